@@ -1,0 +1,49 @@
+"""sim_tasks: MuJoCo dual-arm tasks as gymnasium envs, with embodiment, task and expert plugins.
+
+Importing the package registers one gymnasium id per registered task, e.g.
+``gym.make("sim_tasks/CubeTransfer-v0", obs_type="state")``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+
+from sim_tasks.registry import EMBODIMENTS, EXPERTS, TASKS
+
+__all__ = ["EMBODIMENTS", "EXPERTS", "TASKS", "gym_id", "register_envs", "task_for_gym_id"]
+
+
+def gym_id(task: str) -> str:
+    """Gymnasium id of a registered task, e.g. ``cube_transfer`` -> ``sim_tasks/CubeTransfer-v0``."""
+    cls = TASKS.get(task)
+    return f"sim_tasks/{cls.gym_name}-v{cls.version}"
+
+
+def task_for_gym_id(env_id: str) -> str:
+    """Inverse of ``gym_id``; raises ValueError for an id no task owns."""
+    for name in TASKS.names():
+        if gym_id(name) == env_id:
+            return name
+    raise ValueError(f"no sim_tasks task has gym id {env_id!r}")
+
+
+def register_envs() -> None:
+    """Register (idempotently) a gymnasium id for every task in the registry."""
+    for name in TASKS.names():
+        env_id = gym_id(name)
+        if env_id in gym.registry:
+            continue
+        kwargs = {"task": name}
+        json.dumps(kwargs)  # registration kwargs must be serializable
+        cls = TASKS.get(name)
+        gym.register(
+            id=env_id,
+            entry_point="sim_tasks.env:BimanualEnv",
+            kwargs=kwargs,
+            max_episode_steps=cls.config_cls().episode_steps,
+        )
+
+
+register_envs()

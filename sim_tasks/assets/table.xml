@@ -1,0 +1,23 @@
+<!-- Shared ALOHA-style workcell: table top at z = 0, lights without shadows, the overhead `top` camera,
+     and visual settings that are cheap in software (EGL/llvmpipe) rendering. Task scenes include it. -->
+<mujoco model="workcell">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002" integrator="implicitfast" cone="pyramidal"/>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+    <quality shadowsize="0" offsamples="0"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
+    <rgba haze="0 0 0 0"/>
+  </visual>
+  <asset>
+    <material name="table" rgba="0.55 0.5 0.45 1" reflectance="0"/>
+    <material name="floor" rgba="0.25 0.27 0.3 1" reflectance="0"/>
+  </asset>
+  <worldbody>
+    <light name="key" pos="0 -0.3 1.5" dir="0 0.2 -1" directional="true" castshadow="false" diffuse="0.6 0.6 0.6"/>
+    <geom name="floor" type="plane" size="2 2 0.1" pos="0 0 -0.75" material="floor" contype="0" conaffinity="0"/>
+    <geom name="table" type="box" size="0.6 0.4 0.02" pos="0 0 -0.02" material="table"
+          contype="1" conaffinity="1" condim="3" friction="1 0.005 0.0001"/>
+    <camera name="top" pos="0 -0.12 0.72" xyaxes="1 0 0 0 0.985 0.174" fovy="78"/>
+  </worldbody>
+</mujoco>

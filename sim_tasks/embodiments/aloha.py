@@ -1,0 +1,213 @@
+"""ALOHA-style embodiment: two ViperX-300-like 6-DOF arms with parallel grippers facing each other.
+
+Action / state layout (14 values, ALOHA order, left before right, arm before gripper):
+
+| index | name                    | unit            | range                         |
+|-------|-------------------------|-----------------|-------------------------------|
+| 0-5   | left_{waist..wrist_rotate} | rad (absolute joint target) | joint limits       |
+| 6     | left_gripper            | 0 closed .. 1 open | [0, 1]                     |
+| 7-12  | right_{waist..wrist_rotate} | rad          | joint limits                  |
+| 13    | right_gripper           | 0 closed .. 1 open | [0, 1]                     |
+
+The gripper value maps linearly to each finger's slide (0 .. ``finger_travel_m``). The arms are
+built from primitives (``assets/vx300_arm.xml``) and attached with the prefixes ``left_`` / ``right_``;
+the wrist cameras are therefore ``left_wrist`` and ``right_wrist``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim_tasks.assets import asset_path
+from sim_tasks.embodiments.base import Embodiment, IKResult
+
+ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class AlohaConfig:
+    """Geometry and start pose of the ALOHA-style workcell."""
+
+    base_separation_m: float = 0.94
+    finger_travel_m: float = 0.04
+    #: start pose of each arm (ACT's sim start pose), rad
+    home_arm_qpos: tuple[float, ...] = (0.0, -0.96, 1.16, 0.0, -0.3, 0.0)
+    home_gripper: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.base_separation_m <= 0.2:
+            raise ValueError(f"base_separation_m must exceed 0.2 m, got {self.base_separation_m}")
+        if len(self.home_arm_qpos) != len(ARM_JOINTS):
+            raise ValueError(f"home_arm_qpos needs {len(ARM_JOINTS)} values")
+        if not 0.0 <= self.home_gripper <= 1.0:
+            raise ValueError("home_gripper must be in [0, 1]")
+
+
+class AlohaEmbodiment(Embodiment):
+    """Two table-mounted ViperX-300-like arms (see the module docstring for the action table)."""
+
+    name = "aloha"
+    floating_base = False
+
+    def __init__(self, config: AlohaConfig | None = None) -> None:
+        self.config = config or AlohaConfig()
+        self._bound = False
+
+    # ----- static description -----
+    @property
+    def action_names(self) -> list[str]:
+        return [f"{s}_{j}" for s in SIDES for j in (*ARM_JOINTS, "gripper")]
+
+    @property
+    def state_names(self) -> list[str]:
+        return self.action_names
+
+    @property
+    def effectors(self) -> tuple[str, ...]:
+        return SIDES
+
+    @property
+    def cameras(self) -> tuple[str, ...]:
+        return tuple(f"{s}_wrist" for s in SIDES)
+
+    def limb_action_slice(self, effector: str) -> slice:
+        i = self._side_index(effector) * 7
+        return slice(i, i + 6)
+
+    def gripper_action_index(self, effector: str) -> int | None:
+        return self._side_index(effector) * 7 + 6
+
+    def _side_index(self, effector: str) -> int:
+        if effector not in SIDES:
+            raise ValueError(f"unknown effector {effector!r} for aloha (known: {', '.join(SIDES)})")
+        return SIDES.index(effector)
+
+    # ----- building -----
+    def build(self, spec: mujoco.MjSpec) -> None:
+        half = self.config.base_separation_m / 2
+        # Left arm at -x facing +x; right arm at +x turned 180 degrees about z to face -x.
+        placements = {"left": ([-half, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]), "right": ([half, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])}
+        for side in SIDES:
+            pos, quat = placements[side]
+            arm = mujoco.MjSpec.from_file(str(asset_path("vx300_arm.xml")))
+            frame = spec.worldbody.add_frame(pos=pos, quat=quat)
+            spec.attach(arm, frame=frame, prefix=f"{side}_")
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self._qadr = {}
+        self._dofadr = {}
+        self._range = {}
+        self._act = {}
+        self._finger_qadr = {}
+        self._finger_act = {}
+        self._tcp = {}
+        self._geoms = {}
+        for side in SIDES:
+            jids = [model.joint(f"{side}_{j}").id for j in ARM_JOINTS]
+            self._qadr[side] = np.array([model.jnt_qposadr[j] for j in jids])
+            self._dofadr[side] = np.array([model.jnt_dofadr[j] for j in jids])
+            self._range[side] = model.jnt_range[jids].copy()
+            self._act[side] = np.array([model.actuator(f"{side}_{j}").id for j in ARM_JOINTS])
+            fingers = [f"{side}_finger_a", f"{side}_finger_b"]
+            self._finger_qadr[side] = np.array([model.jnt_qposadr[model.joint(f).id] for f in fingers])
+            self._finger_act[side] = np.array([model.actuator(f).id for f in fingers])
+            self._tcp[side] = model.site(f"{side}_tcp").id
+            self._geoms[side] = np.array(
+                [model.geom(f"{side}_{g}").id for g in ("finger_a", "finger_b", "palm")]
+            )
+        low, high = [], []
+        for side in SIDES:
+            low += [*self._range[side][:, 0], 0.0]
+            high += [*self._range[side][:, 1], 1.0]
+        self._low = np.array(low, dtype=np.float32)
+        self._high = np.array(high, dtype=np.float32)
+        self._ik_data = mujoco.MjData(model)
+        self._bound = True
+
+    # ----- runtime -----
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._low.copy(), self._high.copy()
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        home = np.array(self.config.home_arm_qpos)
+        finger = self.config.home_gripper * self.config.finger_travel_m
+        for side in SIDES:
+            data.qpos[self._qadr[side]] = home
+            data.qpos[self._finger_qadr[side]] = finger
+        self.apply_action(model, data, self.action_from_state(self.observe(model, data)))
+
+    def apply_action(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray) -> None:
+        travel = self.config.finger_travel_m
+        for i, side in enumerate(SIDES):
+            data.ctrl[self._act[side]] = action[7 * i : 7 * i + 6]
+            data.ctrl[self._finger_act[side]] = action[7 * i + 6] * travel
+
+    def observe(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        parts = []
+        for side in SIDES:
+            parts.append(data.qpos[self._qadr[side]])
+            parts.append([data.qpos[self._finger_qadr[side]].mean() / self.config.finger_travel_m])
+        return np.concatenate(parts).astype(np.float32)
+
+    def action_from_state(self, state: np.ndarray) -> np.ndarray:
+        return np.clip(np.asarray(state, dtype=np.float32), self._low, self._high)
+
+    def effector_geoms(self, effector: str) -> np.ndarray:
+        self._side_index(effector)
+        return self._geoms[effector]
+
+    def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
+        sid = self._tcp[effector]
+        return data.site_xpos[sid].copy(), data.site_xmat[sid].reshape(3, 3).copy()
+
+    def solve_ik(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        effector: str,
+        pos: np.ndarray,
+        mat: np.ndarray,
+        q_init: np.ndarray | None = None,
+        max_iters: int = 60,
+        damping: float = 1e-2,
+    ) -> IKResult:
+        side = effector
+        self._side_index(side)
+        d = self._ik_data
+        d.qpos[:] = data.qpos
+        qadr, dofadr, rng_ = self._qadr[side], self._dofadr[side], self._range[side]
+        q = np.array(data.qpos[qadr] if q_init is None else q_init, dtype=np.float64)
+        target_quat = np.empty(4)
+        mujoco.mju_mat2Quat(target_quat, np.asarray(mat, dtype=np.float64).reshape(9))
+        cur_quat = np.empty(4)
+        rot_local = np.empty(3)
+        jacp = np.zeros((3, model.nv))
+        jacr = np.zeros((3, model.nv))
+        sid = self._tcp[side]
+        pos_err = rot_err = np.inf
+        for _ in range(max_iters):
+            d.qpos[qadr] = q
+            mujoco.mj_kinematics(model, d)
+            mujoco.mj_comPos(model, d)
+            err_p = np.asarray(pos) - d.site_xpos[sid]
+            site_mat = d.site_xmat[sid]
+            mujoco.mju_mat2Quat(cur_quat, site_mat)
+            mujoco.mju_subQuat(rot_local, target_quat, cur_quat)
+            err_r = site_mat.reshape(3, 3) @ rot_local
+            pos_err, rot_err = float(np.linalg.norm(err_p)), float(np.linalg.norm(err_r))
+            if pos_err < 1e-4 and rot_err < 1e-3:
+                break
+            mujoco.mj_jacSite(model, d, jacp, jacr, sid)
+            jac = np.vstack([jacp[:, dofadr], jacr[:, dofadr]])
+            err = np.concatenate([err_p, 0.5 * err_r])
+            jac[3:] *= 0.5
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
+            step = np.linalg.norm(dq)
+            if step > 0.5:
+                dq *= 0.5 / step
+            q = np.clip(q + dq, rng_[:, 0], rng_[:, 1])
+        return IKResult(qpos=q, pos_err_m=pos_err, rot_err_rad=rot_err)

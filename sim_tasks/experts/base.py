@@ -1,0 +1,161 @@
+"""Scripted experts: end-effector waypoint plans turned into joint targets by the embodiment's IK.
+
+An expert acts through the env's normal action interface only; it may read privileged state
+(object poses) to plan, as a scripted demonstrator does. Randomness (waypoint noise) comes from the
+generator handed to ``reset``, normally the env's own ``np_random`` after ``env.reset(seed=...)``.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from sim_tasks.env import BimanualEnv
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where an effector should be at the end of a segment: tool position, rotation, gripper (0..1)."""
+
+    pos: np.ndarray
+    mat: np.ndarray
+    gripper: float
+
+
+#: a target, or a function that computes it from the env when its segment starts
+TargetLike = Target | Callable[[BimanualEnv], Target]
+
+
+@dataclass
+class Segment:
+    """One timed piece of a plan; effectors not named keep their previous target."""
+
+    duration_s: float
+    targets: dict[str, TargetLike] = field(default_factory=dict)
+    name: str = ""
+
+
+def min_jerk(s: float) -> float:
+    """Minimum-jerk time scaling of s in [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(mat, dtype=np.float64).reshape(9))
+    return quat
+
+
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, quat)
+    return mat.reshape(3, 3)
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (wxyz)."""
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        q = q0 + s * (q1 - q0)
+        return q / np.linalg.norm(q)
+    theta = np.arccos(dot)
+    return (np.sin((1 - s) * theta) * q0 + np.sin(s * theta) * q1) / np.sin(theta)
+
+
+class Expert(abc.ABC):
+    """A demonstrator for one task: ``reset(rng)`` after ``env.reset``, then ``act(obs)`` every step."""
+
+    name: str = ""
+
+    def __init__(self, env: BimanualEnv, noise_m: float = 0.0) -> None:
+        if noise_m < 0:
+            raise ValueError(f"noise_m must be >= 0, got {noise_m}")
+        self.env = env
+        self.noise_m = noise_m
+
+    @abc.abstractmethod
+    def reset(self, rng: np.random.Generator) -> None:
+        """Plan the episode from the env's current (just reset) state."""
+
+    @abc.abstractmethod
+    def act(self, obs: dict) -> np.ndarray:
+        """The next action."""
+
+    @property
+    @abc.abstractmethod
+    def done(self) -> bool:
+        """True once the plan has run out (the episode can end)."""
+
+
+class WaypointExpert(Expert):
+    """Follows a list of ``Segment``s with min-jerk Cartesian interpolation and per-step IK."""
+
+    @abc.abstractmethod
+    def plan(self, rng: np.random.Generator) -> list[Segment]:
+        """The segments of this episode."""
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._segments = self.plan(rng)
+        env = self.env
+        state = env.embodiment.observe(env.model, env.data)
+        self._action = env.embodiment.action_from_state(state).astype(np.float64)
+        self._start: dict[str, Target] = {}
+        self._goal: dict[str, Target] = {}
+        for eff in env.embodiment.effectors:
+            pos, mat = env.embodiment.effector_pose(env.data, eff)
+            gi = env.embodiment.gripper_action_index(eff)
+            grip = float(self._action[gi]) if gi is not None else 0.0
+            self._goal[eff] = Target(pos, mat, grip)
+        self._q = {e: self._action[env.embodiment.limb_action_slice(e)].copy() for e in env.embodiment.effectors}
+        self._seg_index = -1
+        self._seg_step = 0
+        self._seg_steps = 0
+        self._finished = False
+
+    @property
+    def done(self) -> bool:
+        return self._finished
+
+    def _advance(self) -> None:
+        self._seg_index += 1
+        if self._seg_index >= len(self._segments):
+            self._finished = True
+            return
+        seg = self._segments[self._seg_index]
+        self._start = dict(self._goal)
+        for eff, tgt in seg.targets.items():
+            resolved = tgt(self.env) if callable(tgt) else tgt
+            if self.noise_m > 0:
+                resolved = Target(resolved.pos + self._rng.normal(0.0, self.noise_m, 3), resolved.mat, resolved.gripper)
+            self._goal[eff] = resolved
+        self._seg_steps = max(1, round(seg.duration_s / self.env.control_dt))
+        self._seg_step = 0
+
+    def act(self, obs: dict) -> np.ndarray:
+        if not self._finished and self._seg_step >= self._seg_steps:
+            self._advance()
+        if self._finished:
+            return self._action.astype(np.float32)
+        self._seg_step += 1
+        s = min_jerk(self._seg_step / self._seg_steps)
+        env, emb = self.env, self.env.embodiment
+        for eff in emb.effectors:
+            a, b = self._start[eff], self._goal[eff]
+            pos = a.pos + s * (b.pos - a.pos)
+            mat = quat_to_mat(slerp(mat_to_quat(a.mat), mat_to_quat(b.mat), s))
+            if a is not b:
+                res = emb.solve_ik(env.model, env.data, eff, pos, mat, q_init=self._q[eff])
+                self._q[eff] = res.qpos
+            self._action[emb.limb_action_slice(eff)] = self._q[eff]
+            gi = emb.gripper_action_index(eff)
+            if gi is not None:
+                self._action[gi] = a.gripper + s * (b.gripper - a.gripper)
+        return self._action.astype(np.float32)

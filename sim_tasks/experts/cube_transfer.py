@@ -1,0 +1,60 @@
+"""Scripted expert for cube transfer: right arm grasps top-down, meets the left arm mid-air, hands over.
+
+The right gripper grasps the cube a little off-centre (towards +x) so that the left gripper, coming in
+horizontally from -x, can close on the free half of the cube without touching the right fingers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim_tasks.env import BimanualEnv
+from sim_tasks.experts.base import Segment, Target, WaypointExpert
+
+#: right tool pointing down (-z), fingers closing along world y
+RIGHT_DOWN = np.column_stack([(0.0, 0.0, -1.0), (0.0, -1.0, 0.0), (-1.0, 0.0, 0.0)])
+#: left tool pointing +x, fingers closing along world y
+LEFT_FORWARD = np.eye(3)
+
+
+class CubeTransferExpert(WaypointExpert):
+    """Pick (right), lift, meet, hand over to the left, release (right), retreat, hold."""
+
+    name = "cube_transfer"
+
+    #: tool offset from the cube centre when the right gripper grasps (m)
+    right_grasp_offset = np.array([0.012, 0.0, 0.008])
+    #: left tool offset from the cube centre at hand-over (m)
+    left_grasp_offset = np.array([-0.03, 0.0, 0.0])
+    meet_point = np.array([0.0, 0.0, 0.2])
+
+    def plan(self, rng: np.random.Generator) -> list[Segment]:
+        cube, _ = self.env.task.cube_pose(self.env.data)
+        grasp = cube + self.right_grasp_offset
+        above = grasp + (0.0, 0.0, 0.1)
+        meet_tool = self.meet_point + self.right_grasp_offset
+        left_pre = self.meet_point + self.left_grasp_offset - (0.08, 0.0, 0.0)
+
+        def left_at_cube(env: BimanualEnv) -> Target:
+            pos, _ = env.task.cube_pose(env.data)
+            return Target(pos + self.left_grasp_offset, LEFT_FORWARD, 1.0)
+
+        def right_up(env: BimanualEnv) -> Target:
+            pos, mat = env.embodiment.effector_pose(env.data, "right")
+            return Target(pos + (0.04, 0.0, 0.08), RIGHT_DOWN, 1.0)
+
+        return [
+            Segment(1.2, {"right": Target(above, RIGHT_DOWN, 1.0)}, "approach"),
+            Segment(0.7, {"right": Target(grasp, RIGHT_DOWN, 1.0)}, "descend"),
+            Segment(0.3, {"right": Target(grasp, RIGHT_DOWN, 0.0)}, "close_right"),
+            Segment(
+                1.2,
+                {"right": Target(meet_tool, RIGHT_DOWN, 0.0), "left": Target(left_pre, LEFT_FORWARD, 1.0)},
+                "lift_and_meet",
+            ),
+            Segment(0.6, {"left": left_at_cube}, "left_approach"),
+            Segment(0.3, {"left": lambda env: Target(*env.embodiment.effector_pose(env.data, "left"), 0.0)}, "close_left"),
+            Segment(0.3, {"right": lambda env: Target(*env.embodiment.effector_pose(env.data, "right"), 1.0)}, "open_right"),
+            Segment(0.6, {"right": right_up}, "retreat_right"),
+            Segment(0.8, {}, "hold"),
+        ]

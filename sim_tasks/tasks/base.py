@@ -1,0 +1,106 @@
+"""The task interface: scene objects, episode initialization, observations, reward terms, success.
+
+A task never steps physics and never touches the robot's actuators; it reads the state through
+``(model, data)`` and the embodiment's named accessors.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+
+from sim_tasks.embodiments.base import Embodiment
+
+#: failure-mode tags an evaluation may count (tasks use a subset)
+FAILURE_TAGS = ("temporal_desync", "grasp_slip", "contact_collision", "wrong_sequence", "overshoot")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Settings common to every task; tasks subclass it with their own fields (SI units)."""
+
+    episode_steps: int = 300
+    control_hz: int = 50
+    terminate_on_success: bool = False
+
+    def __post_init__(self) -> None:
+        if self.episode_steps <= 0:
+            raise ValueError(f"episode_steps must be positive, got {self.episode_steps}")
+        if self.control_hz <= 0:
+            raise ValueError(f"control_hz must be positive, got {self.control_hz}")
+
+
+class Task(abc.ABC):
+    """One manipulation task. Subclasses set the class attributes and implement the hooks."""
+
+    #: registry name (snake_case) and gymnasium id stem (``sim_tasks/<gym_name>-v<version>``)
+    name: ClassVar[str] = ""
+    gym_name: ClassVar[str] = ""
+    version: ClassVar[int] = 0
+    #: the language instruction stored with every recorded frame
+    description: ClassVar[str] = ""
+    #: embodiments this task is written for
+    supported_embodiments: ClassVar[tuple[str, ...]] = ()
+    #: the scene file in ``sim_tasks/assets``
+    scene_file: ClassVar[str] = ""
+    config_cls: ClassVar[type[TaskConfig]] = TaskConfig
+
+    def __init__(self, config: TaskConfig | None = None, **overrides: Any) -> None:
+        base = config or self.config_cls()
+        if overrides:
+            fields = dict(base.__dict__)
+            unknown = set(overrides) - set(fields)
+            if unknown:
+                raise ValueError(f"unknown {self.name} option(s): {', '.join(sorted(unknown))}")
+            fields.update(overrides)
+            base = self.config_cls(**fields)
+        self.config = base
+
+    # ----- scene -----
+    def build(self, spec: mujoco.MjSpec) -> None:
+        """Edit the loaded scene spec (e.g. resize objects from config). Default: nothing."""
+
+    @abc.abstractmethod
+    def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
+        """Resolve object names to indices."""
+
+    # ----- episode -----
+    @abc.abstractmethod
+    def initialize_episode(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+        """Randomize object poses and reset the task's own episode state."""
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Update episode state (stages, counters) once per control step. Default: nothing."""
+
+    @property
+    @abc.abstractmethod
+    def environment_state_names(self) -> list[str]:
+        """Names of the privileged object-state values, in order."""
+
+    @abc.abstractmethod
+    def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Privileged object state (float32), ordered as ``environment_state_names``."""
+
+    @abc.abstractmethod
+    def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        """Reward terms; the env's reward is their sum."""
+
+    @abc.abstractmethod
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        """Task metrics; always contains ``success`` (bool)."""
+
+    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
+        """Failure modes observed so far this episode (subset of FAILURE_TAGS). Default: none."""
+        return []
+
+    # ----- state save / restore for the task's own episode variables -----
+    def get_state(self) -> dict[str, Any]:
+        """The task's episode variables (for env save/restore). Default: none."""
+        return {}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore what ``get_state`` returned."""
