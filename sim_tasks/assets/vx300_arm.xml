@@ -39,7 +39,7 @@
                   <geom name="palm" type="box" size="0.04 0.05 0.018" pos="0.035 0 0"
                         contype="1" conaffinity="1" rgba="0.2 0.2 0.22 1"/>
                   <site name="tcp" pos="0.11 0 0" size="0.004" rgba="1 0 0 0.5" group="4"/>
-                  <camera name="wrist" pos="0.03 0 0.035" xyaxes="0 -1 0 0.42 0 0.91" fovy="75"/>
+                  <camera name="wrist" pos="0.072 0 0.03" xyaxes="0 -1 0 0.42 0 0.91" fovy="75"/>
                   <body name="finger_a" pos="0.08 0 0" childclass="finger" gravcomp="1">
                     <joint name="finger_a" axis="0 1 0"/>
                     <geom name="finger_a" size="0.025 0.005 0.008" pos="0.025 0.005 0"/>

@@ -1,0 +1,1 @@
+"""Console scripts: thin ``main()`` functions that wire arguments to library code."""

@@ -1,0 +1,35 @@
+"""Shared CLI plumbing: one-line errors, quiet third-party logs, headless defaults."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+
+
+class OneLineErrorParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are a single line on stderr and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def fail(prog: str, message: str, code: int = 2) -> None:
+    """Print a one-line error and exit non-zero."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    raise SystemExit(code)
+
+
+def setup_runtime() -> None:
+    """Headless rendering by default and quiet encoder/decoder logs."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        import av
+
+        av.logging.set_level(av.logging.ERROR)
+    except ImportError:
+        pass

@@ -1,0 +1,110 @@
+"""bimanual-record: record scripted-expert demos of a task into a LeRobotDataset v3."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.constants import DEFAULT_DATASETS_DIR, VIDEO_BACKEND
+
+PROG = "bimanual-record"
+
+
+def build_parser() -> OneLineErrorParser:
+    p = OneLineErrorParser(
+        prog=PROG,
+        description=(
+            "Record scripted-expert demonstrations into a LeRobotDataset v3. Episodes are written by worker "
+            "processes as finalized shards and merged as they finish, so a killed run keeps every finished "
+            "episode; running again on the same root resumes and appends."
+        ),
+    )
+    p.add_argument("--task", required=True, help="task name, e.g. cube_transfer")
+    p.add_argument("--episodes", type=int, required=True, help="number of episodes to keep")
+    p.add_argument("--repo-id", default=None, help="dataset id ORG/NAME (default: local/<task>)")
+    p.add_argument(
+        "--root", type=Path, default=None,
+        help=f"dataset directory (default: {DEFAULT_DATASETS_DIR}/<repo-id>); same meaning as lerobot's root",
+    )
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel worker processes")
+    p.add_argument(
+        "--cameras", default="top,left_wrist,right_wrist",
+        help="comma-separated cameras to record as video, or 'none' for state only (no rendering)",
+    )
+    p.add_argument("--image-size", default="240x320", help="camera resolution HxW (default 240x320)")
+    p.add_argument("--seed", type=int, default=None, help="first episode seed (default: continue after the last one)")
+    p.add_argument("--noise", type=float, default=0.0, help="std (m) of noise added to expert waypoints")
+    p.add_argument("--keep-failed", action="store_true", help="also keep episodes the expert failed")
+    p.add_argument("--vcodec", default="h264", choices=["h264", "libsvtav1"], help="video codec")
+    p.add_argument("--merge-every-s", type=float, default=30.0, help="merge finished episodes this often (s)")
+    p.add_argument("--push-to", type=Path, default=None, help="also publish to this local hub directory")
+    p.add_argument("--push-to-hub", action="store_true", help="also push to the Hugging Face Hub (needs a token)")
+    p.add_argument("--task-option", action="append", default=[], metavar="KEY=JSON",
+                   help="override a task config field, e.g. cube_x_range_m=[0.05,0.15]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def parse_task_options(items: list[str]) -> dict:
+    options = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--task-option must be KEY=JSON, got {item!r}")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            raise ValueError(f"--task-option {key}: value is not JSON: {value!r}") from None
+    return options
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_runtime()
+    from bimanual.hub import HubError, push_hub, push_local
+    from bimanual.recorder import RecordConfig, RecordError, record
+    from sim_tasks.env import parse_cameras, parse_image_size
+
+    try:
+        cameras = parse_cameras(args.cameras)
+        image_size = parse_image_size(args.image_size)
+        options = parse_task_options(args.task_option)
+    except ValueError as exc:
+        fail(PROG, str(exc))
+    repo_id = args.repo_id or f"local/{args.task}"
+    cfg = RecordConfig(
+        task=args.task, repo_id=repo_id, episodes=args.episodes, root=args.root, workers=args.workers,
+        cameras=cameras, image_size=image_size, seed=args.seed, keep_failed=args.keep_failed,
+        noise_m=args.noise, vcodec=args.vcodec, merge_every_s=args.merge_every_s, task_options=options,
+    )
+    try:
+        summary = record(cfg, progress=not args.quiet)
+    except RecordError as exc:
+        fail(PROG, str(exc))
+    except KeyboardInterrupt:
+        fail(PROG, f"interrupted; finished episodes were kept in {cfg.dataset_root}", code=130)
+    root = Path(summary.root)
+    print(f"kept {summary.kept} of {summary.attempted} episodes ({summary.frames_recorded} frames) "
+          f"in {summary.elapsed_s:.1f} s; dataset now has {summary.total_episodes} episodes at {root}")
+    if summary.dropped:
+        reasons = "; ".join(f"{n} x {why}" for why, n in sorted(summary.dropped.items()))
+        print(f"dropped {sum(summary.dropped.values())}: {reasons}")
+    if summary.kept_seeds:
+        print(f"seeds: {', '.join(map(str, summary.kept_seeds))}")
+    print("load it with:")
+    print("  from lerobot.datasets.lerobot_dataset import LeRobotDataset")
+    print(f"  ds = LeRobotDataset({repo_id!r}, root={str(root)!r}, video_backend={VIDEO_BACKEND!r})")
+    try:
+        if args.push_to is not None:
+            print(f"published to local hub: {push_local(root, repo_id, args.push_to)}")
+        if args.push_to_hub:
+            print(f"pushed to {push_hub(root, repo_id)}")
+    except HubError as exc:
+        fail(PROG, str(exc))
+    return 0 if summary.kept >= cfg.episodes else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,93 @@
+"""Publish finalized datasets: to a local hub directory laid out by repo id, or to the Hugging Face Hub."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+from bimanual.constants import RECORD_META_FILE, VIDEO_BACKEND
+
+
+class HubError(Exception):
+    """A dataset that cannot be published, or a hub target that cannot take it."""
+
+
+def _check_dataset(root: Path) -> dict:
+    info_path = root / "meta" / "info.json"
+    if not info_path.is_file():
+        raise HubError(f"{root} is not a finalized LeRobotDataset (no meta/info.json)")
+    info = json.loads(info_path.read_text())
+    if int(info.get("total_episodes", 0)) < 1:
+        raise HubError(f"{root} holds no episodes")
+    return info
+
+
+def dataset_card(root: Path, repo_id: str) -> str:
+    """A dataset card (README.md with YAML front matter) made by lerobot's card generator."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.datasets.utils import create_lerobot_dataset_card
+
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    extra = ""
+    record_meta = root / "meta" / RECORD_META_FILE
+    if record_meta.is_file():
+        seeds = json.loads(record_meta.read_text())["episode_seeds"]
+        extra = f"Recorded with bimanual-record; episode seeds {min(seeds)}..{max(seeds)} ({len(seeds)} episodes)."
+    card = create_lerobot_dataset_card(
+        tags=["bimanual", "mujoco", "simulation"], dataset_info=meta.info, license="apache-2.0"
+    )
+    text = str(card)
+    return text + ("\n" + extra + "\n" if extra else "")
+
+
+def push_local(root: Path, repo_id: str, hub_dir: Path) -> Path:
+    """Copy the dataset to ``hub_dir/ORG/NAME`` (replacing an older copy atomically) with a dataset card.
+
+    ``LeRobotDataset(repo_id, root=hub_dir / repo_id)`` loads the result offline.
+    """
+    root, hub_dir = Path(root), Path(hub_dir)
+    _check_dataset(root)
+    if hub_dir.exists() and not hub_dir.is_dir():
+        raise HubError(f"hub directory {hub_dir} exists and is not a directory")
+    dest = hub_dir / repo_id
+    if dest.resolve() == root.resolve():
+        raise HubError(f"hub copy {dest} would be the dataset itself")
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise HubError(f"cannot create hub directory {dest.parent}: {exc.strerror}") from None
+    if not os.access(dest.parent, os.W_OK):
+        raise HubError(f"hub directory {dest.parent} is not writable")
+    if dest.exists() and not (dest / "meta" / "info.json").is_file():
+        raise HubError(f"{dest} exists and is not a dataset; refusing to replace it")
+    staging = dest.with_name(f".{dest.name}.incoming")
+    old = dest.with_name(f".{dest.name}.old")
+    for stale in (staging, old):
+        if stale.exists():
+            shutil.rmtree(stale)
+    shutil.copytree(root, staging)
+    (staging / "README.md").write_text(dataset_card(staging, repo_id))
+    if dest.exists():
+        os.rename(dest, old)
+    os.rename(staging, dest)
+    if old.exists():
+        shutil.rmtree(old)
+    return dest
+
+
+def push_hub(root: Path, repo_id: str, private: bool = False) -> str:
+    """Upload the dataset to the Hugging Face Hub with lerobot's ``push_to_hub``; returns its URL."""
+    from huggingface_hub import get_token
+
+    if os.environ.get("HF_HUB_OFFLINE", "0") not in ("", "0"):
+        raise HubError("HF_HUB_OFFLINE is set; unset it to push to the Hugging Face Hub")
+    if not get_token():
+        raise HubError("no Hugging Face token configured (run `hf auth login` or set HF_TOKEN)")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    _check_dataset(Path(root))
+    ds = LeRobotDataset(repo_id, root=root, video_backend=VIDEO_BACKEND)
+    ds.push_to_hub(private=private, tags=["bimanual", "mujoco", "simulation"])
+    return f"https://huggingface.co/datasets/{repo_id}"
