@@ -24,6 +24,7 @@ import queue
 import re
 import shutil
 import signal
+import tempfile
 import time
 import traceback
 from collections import Counter
@@ -114,10 +115,14 @@ def check_root(root: Path) -> None:
         probe = probe.parent
     if not probe.is_dir():
         raise RecordError(f"cannot create root {root}: {probe} is not a directory")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise RecordError(f"root {root} is not writable ({probe} denies write access)")
-    if root.exists() and not os.access(root.parent, os.W_OK | os.X_OK):
-        raise RecordError(f"root {root} is not writable ({root.parent} denies write access)")
+    # Try a real write: permission bits say little for root users or read-only mounts.
+    target = root.parent if root.exists() else probe
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".bimanual-write-test-", dir=target)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise RecordError(f"root {root} is not writable ({target}: {exc.strerror})") from None
 
 
 @dataclass
@@ -169,6 +174,17 @@ def _fsync_dir(path: Path) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths with renameat2(RENAME_EXCHANGE); False where unsupported."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        at_fdcwd, rename_exchange = -100, 2
+        ok = libc.renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+    except (OSError, AttributeError):
+        return False
+    return ok
 
 
 def recover(root: Path, wdir: Path) -> None:
@@ -227,8 +243,13 @@ def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> No
     _write_json_atomic(merging / "meta" / RECORD_META_FILE, meta)
     _fsync_dir(merging / "meta")
     if root.exists():
-        os.rename(root, previous)
-    os.rename(merging, root)
+        if not _exchange(merging, root):
+            os.rename(root, previous)
+            os.rename(merging, root)
+        else:
+            os.rename(merging, previous)  # after the exchange, "merging" holds the old copy
+    else:
+        os.rename(merging, root)
     _fsync_dir(root.parent)
     if previous.exists():
         shutil.rmtree(previous)
@@ -359,6 +380,9 @@ def _worker(cfg: dict[str, Any], shard_root: str, run_id: str, tasks: mp.Queue, 
     import logging
 
     logging.disable(logging.WARNING)
+    import warnings
+
+    warnings.filterwarnings("ignore", message="Cannot enable progress bars")
     with contextlib.suppress(ImportError):
         import av
 

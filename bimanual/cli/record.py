@@ -21,8 +21,9 @@ def build_parser() -> OneLineErrorParser:
             "episode; running again on the same root resumes and appends."
         ),
     )
-    p.add_argument("--task", required=True, help="task name, e.g. cube_transfer")
-    p.add_argument("--episodes", type=int, required=True, help="number of episodes to keep")
+    p.add_argument("--config", type=Path, default=None, help="YAML preset (keys are flag names, e.g. image_size)")
+    p.add_argument("--task", default=None, help="task name, e.g. cube_transfer (required)")
+    p.add_argument("--episodes", type=int, default=None, help="number of episodes to keep (required)")
     p.add_argument("--repo-id", default=None, help="dataset id ORG/NAME (default: local/<task>)")
     p.add_argument(
         "--root", type=Path, default=None,
@@ -60,8 +61,34 @@ def parse_task_options(items: list[str]) -> dict:
     return options
 
 
+def load_preset(parser: OneLineErrorParser, path: Path) -> None:
+    """Apply a YAML preset as parser defaults (so command-line flags still win)."""
+    import yaml
+
+    try:
+        preset = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        parser.error(f"cannot read --config {path}: {exc}")
+    if not isinstance(preset, dict):
+        parser.error(f"--config {path} must hold a mapping of flag names to values")
+    known = {a.dest for a in parser._actions}
+    unknown = sorted(set(preset) - known)
+    if unknown:
+        parser.error(f"unknown key(s) in {path}: {', '.join(unknown)}")
+    for key in ("root", "push_to"):
+        if preset.get(key) is not None:
+            preset[key] = Path(preset[key])
+    parser.set_defaults(**preset)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    pre, _ = parser.parse_known_args(argv)
+    if pre.config is not None:
+        load_preset(parser, pre.config)
+    args = parser.parse_args(argv)
+    if args.task is None or args.episodes is None:
+        parser.error("--task and --episodes are required (on the command line or in --config)")
     setup_runtime()
     from bimanual.hub import HubError, push_hub, push_local
     from bimanual.recorder import RecordConfig, RecordError, record

@@ -1,0 +1,35 @@
+"""Shared fixtures. Tests run offline and headless (HF_HUB_OFFLINE=1, MUJOCO_GL=egl)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+TINY = (64, 64)
+CAMS = ("top", "left_wrist")
+
+
+@pytest.fixture(scope="session")
+def recorded(tmp_path_factory) -> dict:
+    """Two short low-resolution cube-transfer episodes recorded by the real recorder (2 workers)."""
+    from bimanual.recorder import RecordConfig, record
+
+    root = tmp_path_factory.mktemp("rec") / "local" / "cube_small"
+    cfg = RecordConfig(
+        task="cube_transfer", repo_id="local/cube_small", episodes=2, root=root, workers=2,
+        cameras=CAMS, image_size=TINY, seed=10, task_options={"episode_steps": 300},
+    )
+    summary = record(cfg, progress=False, log=lambda *_: None)
+    return {"root": root, "repo_id": "local/cube_small", "summary": summary, "cfg": cfg}
+
+
+@pytest.fixture
+def repo_root() -> Path:
+    return Path(__file__).resolve().parents[1]
