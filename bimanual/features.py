@@ -9,7 +9,7 @@ from sim_tasks.env import BimanualEnv
 
 
 def dataset_features(env: BimanualEnv) -> dict[str, dict[str, Any]]:
-    """Feature dict for ``LeRobotDataset.create``: state, env state, action, cameras as video, reward, success, seed."""
+    """Features for ``LeRobotDataset.create``: state, env state, action, videos, reward, success, seed."""
     emb, task = env.embodiment, env.task
     features: dict[str, dict[str, Any]] = {
         OBS_STATE: {"dtype": "float32", "shape": (len(emb.state_names),), "names": list(emb.state_names)},

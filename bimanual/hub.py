@@ -34,7 +34,8 @@ def dataset_card(root: Path, repo_id: str) -> str:
     record_meta = root / "meta" / RECORD_META_FILE
     if record_meta.is_file():
         seeds = json.loads(record_meta.read_text())["episode_seeds"]
-        extra = f"Recorded with bimanual-record; episode seeds {min(seeds)}..{max(seeds)} ({len(seeds)} episodes)."
+        span = f"{min(seeds)}..{max(seeds)}"
+        extra = f"Recorded with bimanual-record; episode seeds {span} ({len(seeds)} episodes)."
     card = create_lerobot_dataset_card(
         tags=["bimanual", "mujoco", "simulation"], dataset_info=meta.info, license="apache-2.0"
     )

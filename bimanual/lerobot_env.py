@@ -52,8 +52,11 @@ class BimanualEnvConfig(EnvConfig):
         from sim_tasks.env import BimanualEnv
 
         probe = BimanualEnv(
-            self.task, obs_type=self.obs_type, cameras=self.cameras,
-            image_size=(self.image_height, self.image_width), render_mode=None,
+            self.task,
+            obs_type=self.obs_type,
+            cameras=self.cameras,
+            image_size=(self.image_height, self.image_width),
+            render_mode=None,
         )
         self.fps = round(1.0 / probe.control_dt)
         if self.episode_length is None:
@@ -61,7 +64,9 @@ class BimanualEnvConfig(EnvConfig):
         n_act = probe.action_space.shape[0]
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(n_act,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=probe.observation_space["agent_pos"].shape),
+            "agent_pos": PolicyFeature(
+                type=FeatureType.STATE, shape=probe.observation_space["agent_pos"].shape
+            ),
             "environment_state": PolicyFeature(
                 type=FeatureType.ENV, shape=probe.observation_space["environment_state"].shape
             ),
@@ -93,12 +98,16 @@ class BimanualEnvConfig(EnvConfig):
             "max_episode_steps": self.episode_length,
         }
 
-    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+    def create_envs(
+        self, n_envs: int, use_async_envs: bool = False
+    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         factory = functools.partial(make_sim_env, self.gym_id, self.gym_kwargs)
         if use_async_envs and n_envs > 1:
             vec = gym.vector.AsyncVectorEnv(
                 [factory] * n_envs, context="forkserver", autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
             )
         else:
-            vec = gym.vector.SyncVectorEnv([factory] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+            vec = gym.vector.SyncVectorEnv(
+                [factory] * n_envs, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
+            )
         return {self.type: {0: vec}}

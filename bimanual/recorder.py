@@ -109,7 +109,9 @@ def check_root(root: Path) -> None:
     if root.exists() and not root.is_dir():
         raise RecordError(f"root {root} exists and is not a directory")
     if root.is_dir() and any(root.iterdir()) and not (root / "meta" / "info.json").is_file():
-        raise RecordError(f"root {root} exists, is not empty and is not a LeRobotDataset; choose another --root")
+        raise RecordError(
+            f"root {root} exists, is not empty and is not a LeRobotDataset; choose another --root"
+        )
     probe = root
     while not probe.exists():
         probe = probe.parent
@@ -211,7 +213,9 @@ def finished_shards(wdir: Path) -> list[Path]:
     shards = wdir / "shards"
     if not shards.is_dir():
         return []
-    return sorted((p for p in shards.iterdir() if p.is_dir() and not p.name.endswith(".tmp")), key=lambda p: p.name)
+    return sorted(
+        (p for p in shards.iterdir() if p.is_dir() and not p.name.endswith(".tmp")), key=lambda p: p.name
+    )
 
 
 def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> None:
@@ -356,10 +360,15 @@ def write_episode_shard(env, rollout: Rollout, repo_id: str, shard_dir: Path, vc
     if success != rollout.success:
         ds.finalize()
         shutil.rmtree(tmp, ignore_errors=True)
-        raise RuntimeError(f"seed {rollout.seed}: replay diverged from the expert run (non-deterministic physics)")
+        raise RuntimeError(
+            f"seed {rollout.seed}: replay diverged from the expert run (non-deterministic physics)"
+        )
     ds.save_episode()
     ds.finalize()
-    _write_json_atomic(tmp / "meta" / RECORD_META_FILE, {"episode_seeds": [rollout.seed], "shards": [], "next_seed": rollout.seed + 1})
+    _write_json_atomic(
+        tmp / "meta" / RECORD_META_FILE,
+        {"episode_seeds": [rollout.seed], "shards": [], "next_seed": rollout.seed + 1},
+    )
     os.rename(tmp, shard_dir)
     return len(rollout.actions)
 
@@ -395,8 +404,11 @@ def _worker(cfg: dict[str, Any], shard_root: str, run_id: str, tasks: mp.Queue, 
         dry = BimanualEnv(cfg["task"], obs_type="state", task_options=options)
         if cfg["cameras"]:
             rec = BimanualEnv(
-                cfg["task"], obs_type="pixels_agent_pos", cameras=cfg["cameras"],
-                image_size=cfg["image_size"], task_options=options,
+                cfg["task"],
+                obs_type="pixels_agent_pos",
+                cameras=cfg["cameras"],
+                image_size=cfg["image_size"],
+                task_options=options,
             )
         else:
             rec = dry
@@ -502,9 +514,14 @@ def record(cfg: RecordConfig, progress: bool = True, log=print) -> RecordSummary
         run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
         max_attempts = cfg.max_attempts or (3 * cfg.episodes + 10)
         payload = {
-            "task": cfg.task, "repo_id": cfg.repo_id, "cameras": list(cfg.cameras),
-            "image_size": list(cfg.image_size), "noise_m": cfg.noise_m, "keep_failed": cfg.keep_failed,
-            "vcodec": cfg.vcodec, "task_options": dict(cfg.task_options),
+            "task": cfg.task,
+            "repo_id": cfg.repo_id,
+            "cameras": list(cfg.cameras),
+            "image_size": list(cfg.image_size),
+            "noise_m": cfg.noise_m,
+            "keep_failed": cfg.keep_failed,
+            "vcodec": cfg.vcodec,
+            "task_options": dict(cfg.task_options),
         }
         ctx = mp.get_context("spawn")
         tasks: mp.Queue = ctx.Queue()

@@ -83,8 +83,14 @@ def record_time(episodes: int, workers: int) -> tuple[float, int]:
 
     tmp = Path(tempfile.mkdtemp(prefix="bimanual-bench-"))
     try:
-        cfg = RecordConfig(task="cube_transfer", repo_id="bench/cube_transfer", episodes=episodes,
-                           root=tmp / "ds", workers=workers, image_size=(240, 320))
+        cfg = RecordConfig(
+            task="cube_transfer",
+            repo_id="bench/cube_transfer",
+            episodes=episodes,
+            root=tmp / "ds",
+            workers=workers,
+            image_size=(240, 320),
+        )
         t = time.perf_counter()
         summary = record(cfg, progress=False, log=lambda *_: None)
         return time.perf_counter() - t, summary.kept
@@ -109,12 +115,30 @@ def main() -> None:
         rows.append(("gym_aloha AlohaTransferCube-v0, pixels_agent_pos (steps/s)", f"{ref:.1f}", "-", ""))
         ratio = top480 / ref
         rows.append(("  speed-up ours / gym_aloha", f"{ratio:.1f}x", ">= 5x", "ok" if ratio >= 5 else "MISS"))
-    three = ours(200, obs_type="pixels_agent_pos", cameras=("top", "left_wrist", "right_wrist"), image_size=(240, 320))
-    rows.append(("CubeTransfer-v0, 3 cameras 240x320 (steps/s)", f"{three:.1f}", ">= 25", "ok" if three >= 25 else "MISS"))
+    three = ours(
+        200, obs_type="pixels_agent_pos", cameras=("top", "left_wrist", "right_wrist"), image_size=(240, 320)
+    )
+    rows.append(
+        (
+            "CubeTransfer-v0, 3 cameras 240x320 (steps/s)",
+            f"{three:.1f}",
+            ">= 25",
+            "ok" if three >= 25 else "MISS",
+        )
+    )
     phys = ours(3000, obs_type="state")
-    rows.append(("CubeTransfer-v0, physics only (control steps/s)", f"{phys:.0f}", ">= 1000", "ok" if phys >= 1000 else "MISS"))
+    rows.append(
+        (
+            "CubeTransfer-v0, physics only (control steps/s)",
+            f"{phys:.0f}",
+            ">= 1000",
+            "ok" if phys >= 1000 else "MISS",
+        )
+    )
     rate, expert_sps = expert_success(100)
-    rows.append(("scripted expert success, seeds 0-99", f"{rate:.0%}", ">= 95%", "ok" if rate >= 0.95 else "MISS"))
+    rows.append(
+        ("scripted expert success, seeds 0-99", f"{rate:.0%}", ">= 95%", "ok" if rate >= 0.95 else "MISS")
+    )
     rows.append(("  expert + physics (control steps/s)", f"{expert_sps:.0f}", "-", ""))
     if not args.skip_record:
         secs, kept = record_time(args.record_episodes, args.workers)

@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import importlib.metadata
 from collections.abc import Callable, Iterator
-from typing import Generic, TypeVar
-
-T = TypeVar("T")
 
 
 class UnknownNameError(KeyError):
@@ -21,7 +18,7 @@ class UnknownNameError(KeyError):
         return str(self.args[0])
 
 
-class Registry(Generic[T]):
+class Registry[T]:
     """A registry filled lazily from one entry-point group plus explicit ``register`` calls."""
 
     def __init__(self, kind: str, group: str) -> None:

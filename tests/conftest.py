@@ -23,8 +23,15 @@ def recorded(tmp_path_factory) -> dict:
 
     root = tmp_path_factory.mktemp("rec") / "local" / "cube_small"
     cfg = RecordConfig(
-        task="cube_transfer", repo_id="local/cube_small", episodes=2, root=root, workers=2,
-        cameras=CAMS, image_size=TINY, seed=10, task_options={"episode_steps": 300},
+        task="cube_transfer",
+        repo_id="local/cube_small",
+        episodes=2,
+        root=root,
+        workers=2,
+        cameras=CAMS,
+        image_size=TINY,
+        seed=10,
+        task_options={"episode_steps": 300},
     )
     summary = record(cfg, progress=False, log=lambda *_: None)
     return {"root": root, "repo_id": "local/cube_small", "summary": summary, "cfg": cfg}

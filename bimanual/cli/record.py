@@ -21,29 +21,45 @@ def build_parser() -> OneLineErrorParser:
             "episode; running again on the same root resumes and appends."
         ),
     )
-    p.add_argument("--config", type=Path, default=None, help="YAML preset (keys are flag names, e.g. image_size)")
+    p.add_argument(
+        "--config", type=Path, default=None, help="YAML preset (keys are flag names, e.g. image_size)"
+    )
     p.add_argument("--task", default=None, help="task name, e.g. cube_transfer (required)")
     p.add_argument("--episodes", type=int, default=None, help="number of episodes to keep (required)")
     p.add_argument("--repo-id", default=None, help="dataset id ORG/NAME (default: local/<task>)")
     p.add_argument(
-        "--root", type=Path, default=None,
+        "--root",
+        type=Path,
+        default=None,
         help=f"dataset directory (default: {DEFAULT_DATASETS_DIR}/<repo-id>); same meaning as lerobot's root",
     )
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel worker processes")
     p.add_argument(
-        "--cameras", default="top,left_wrist,right_wrist",
+        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel worker processes"
+    )
+    p.add_argument(
+        "--cameras",
+        default="top,left_wrist,right_wrist",
         help="comma-separated cameras to record as video, or 'none' for state only (no rendering)",
     )
     p.add_argument("--image-size", default="240x320", help="camera resolution HxW (default 240x320)")
-    p.add_argument("--seed", type=int, default=None, help="first episode seed (default: continue after the last one)")
+    p.add_argument(
+        "--seed", type=int, default=None, help="first episode seed (default: continue after the last one)"
+    )
     p.add_argument("--noise", type=float, default=0.0, help="std (m) of noise added to expert waypoints")
     p.add_argument("--keep-failed", action="store_true", help="also keep episodes the expert failed")
     p.add_argument("--vcodec", default="h264", choices=["h264", "libsvtav1"], help="video codec")
     p.add_argument("--merge-every-s", type=float, default=30.0, help="merge finished episodes this often (s)")
     p.add_argument("--push-to", type=Path, default=None, help="also publish to this local hub directory")
-    p.add_argument("--push-to-hub", action="store_true", help="also push to the Hugging Face Hub (needs a token)")
-    p.add_argument("--task-option", action="append", default=[], metavar="KEY=JSON",
-                   help="override a task config field, e.g. cube_x_range_m=[0.05,0.15]")
+    p.add_argument(
+        "--push-to-hub", action="store_true", help="also push to the Hugging Face Hub (needs a token)"
+    )
+    p.add_argument(
+        "--task-option",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="override a task config field, e.g. cube_x_range_m=[0.05,0.15]",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -102,9 +118,19 @@ def main(argv: list[str] | None = None) -> int:
         fail(PROG, str(exc))
     repo_id = args.repo_id or f"local/{args.task}"
     cfg = RecordConfig(
-        task=args.task, repo_id=repo_id, episodes=args.episodes, root=args.root, workers=args.workers,
-        cameras=cameras, image_size=image_size, seed=args.seed, keep_failed=args.keep_failed,
-        noise_m=args.noise, vcodec=args.vcodec, merge_every_s=args.merge_every_s, task_options=options,
+        task=args.task,
+        repo_id=repo_id,
+        episodes=args.episodes,
+        root=args.root,
+        workers=args.workers,
+        cameras=cameras,
+        image_size=image_size,
+        seed=args.seed,
+        keep_failed=args.keep_failed,
+        noise_m=args.noise,
+        vcodec=args.vcodec,
+        merge_every_s=args.merge_every_s,
+        task_options=options,
     )
     try:
         summary = record(cfg, progress=not args.quiet)
@@ -113,8 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         fail(PROG, f"interrupted; finished episodes were kept in {cfg.dataset_root}", code=130)
     root = Path(summary.root)
-    print(f"kept {summary.kept} of {summary.attempted} episodes ({summary.frames_recorded} frames) "
-          f"in {summary.elapsed_s:.1f} s; dataset now has {summary.total_episodes} episodes at {root}")
+    print(
+        f"kept {summary.kept} of {summary.attempted} episodes ({summary.frames_recorded} frames) "
+        f"in {summary.elapsed_s:.1f} s; dataset now has {summary.total_episodes} episodes at {root}"
+    )
     if summary.dropped:
         reasons = "; ".join(f"{n} x {why}" for why, n in sorted(summary.dropped.items()))
         print(f"dropped {sum(summary.dropped.values())}: {reasons}")

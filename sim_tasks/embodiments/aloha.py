@@ -90,7 +90,10 @@ class AlohaEmbodiment(Embodiment):
     def build(self, spec: mujoco.MjSpec) -> None:
         half = self.config.base_separation_m / 2
         # Left arm at -x facing +x; right arm at +x turned 180 degrees about z to face -x.
-        placements = {"left": ([-half, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]), "right": ([half, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])}
+        placements = {
+            "left": ([-half, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]),
+            "right": ([half, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]),
+        }
         for side in SIDES:
             pos, quat = placements[side]
             arm = mujoco.MjSpec.from_file(str(asset_path("vx300_arm.xml")))

@@ -114,7 +114,9 @@ class WaypointExpert(Expert):
             gi = env.embodiment.gripper_action_index(eff)
             grip = float(self._action[gi]) if gi is not None else 0.0
             self._goal[eff] = Target(pos, mat, grip)
-        self._q = {e: self._action[env.embodiment.limb_action_slice(e)].copy() for e in env.embodiment.effectors}
+        self._q = {
+            e: self._action[env.embodiment.limb_action_slice(e)].copy() for e in env.embodiment.effectors
+        }
         self._seg_index = -1
         self._seg_step = 0
         self._seg_steps = 0
@@ -134,7 +136,9 @@ class WaypointExpert(Expert):
         for eff, tgt in seg.targets.items():
             resolved = tgt(self.env) if callable(tgt) else tgt
             if self.noise_m > 0:
-                resolved = Target(resolved.pos + self._rng.normal(0.0, self.noise_m, 3), resolved.mat, resolved.gripper)
+                resolved = Target(
+                    resolved.pos + self._rng.normal(0.0, self.noise_m, 3), resolved.mat, resolved.gripper
+                )
             self._goal[eff] = resolved
         self._seg_steps = max(1, round(seg.duration_s / self.env.control_dt))
         self._seg_step = 0

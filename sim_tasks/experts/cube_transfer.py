@@ -53,8 +53,16 @@ class CubeTransferExpert(WaypointExpert):
                 "lift_and_meet",
             ),
             Segment(0.6, {"left": left_at_cube}, "left_approach"),
-            Segment(0.3, {"left": lambda env: Target(*env.embodiment.effector_pose(env.data, "left"), 0.0)}, "close_left"),
-            Segment(0.3, {"right": lambda env: Target(*env.embodiment.effector_pose(env.data, "right"), 1.0)}, "open_right"),
+            Segment(
+                0.3,
+                {"left": lambda env: Target(*env.embodiment.effector_pose(env.data, "left"), 0.0)},
+                "close_left",
+            ),
+            Segment(
+                0.3,
+                {"right": lambda env: Target(*env.embodiment.effector_pose(env.data, "right"), 1.0)},
+                "open_right",
+            ),
             Segment(0.6, {"right": right_up}, "retreat_right"),
             Segment(0.8, {}, "hold"),
         ]

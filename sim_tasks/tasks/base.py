@@ -61,7 +61,7 @@ class Task(abc.ABC):
         self.config = base
 
     # ----- scene -----
-    def build(self, spec: mujoco.MjSpec) -> None:
+    def build(self, spec: mujoco.MjSpec) -> None:  # noqa: B027 - optional hook
         """Edit the loaded scene spec (e.g. resize objects from config). Default: nothing."""
 
     @abc.abstractmethod
@@ -70,10 +70,12 @@ class Task(abc.ABC):
 
     # ----- episode -----
     @abc.abstractmethod
-    def initialize_episode(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
         """Randomize object poses and reset the task's own episode state."""
 
-    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:  # noqa: B027 - optional hook
         """Update episode state (stages, counters) once per control step. Default: nothing."""
 
     @property
@@ -102,5 +104,5 @@ class Task(abc.ABC):
         """The task's episode variables (for env save/restore). Default: none."""
         return {}
 
-    def set_state(self, state: dict[str, Any]) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:  # noqa: B027 - optional hook
         """Restore what ``get_state`` returned."""

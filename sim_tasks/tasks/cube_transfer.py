@@ -115,7 +115,9 @@ class CubeTransferTask(Task):
         self._was_lifted = False
         self._tags: set[str] = set()
 
-    def initialize_episode(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
         c = self.config
         x = rng.uniform(*c.cube_x_range_m)
         y = rng.uniform(*c.cube_y_range_m)

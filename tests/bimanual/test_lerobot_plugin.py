@@ -19,8 +19,13 @@ def test_plugin_discovered_by_lerobot():
 
     register_third_party_plugins()
     cls = EnvConfig.get_choice_class("bimanual")
-    cfg = cls(task="cube_transfer", obs_type="pixels_agent_pos", cameras="top,right_wrist",
-              image_height=32, image_width=40)
+    cfg = cls(
+        task="cube_transfer",
+        obs_type="pixels_agent_pos",
+        cameras="top,right_wrist",
+        image_height=32,
+        image_width=40,
+    )
     assert cfg.gym_id == "sim_tasks/CubeTransfer-v0" and cfg.fps == 50
     assert cfg.features_map["pixels/right_wrist"] == "observation.images.right_wrist"
     assert cfg.features["pixels/top"].shape == (32, 40, 3) and cfg.features["action"].shape == (14,)
@@ -32,8 +37,9 @@ def test_make_env_sync_and_async_and_preprocess():
 
     from bimanual.lerobot_env import BimanualEnvConfig
 
-    cfg = BimanualEnvConfig(task="cube_transfer", obs_type="pixels_agent_pos", cameras="top",
-                            image_height=24, image_width=32)
+    cfg = BimanualEnvConfig(
+        task="cube_transfer", obs_type="pixels_agent_pos", cameras="top", image_height=24, image_width=32
+    )
     for use_async in (False, True):  # async workers are fresh processes (lerobot's aloha env fails here)
         envs = make_env(cfg, n_envs=2, use_async_envs=use_async)
         vec = envs["bimanual"][0]
@@ -42,7 +48,9 @@ def test_make_env_sync_and_async_and_preprocess():
         assert batch["observation.images.top"].shape == (2, 3, 24, 32)
         assert batch["observation.state"].shape == (2, 14)
         assert batch["observation.environment_state"].shape == (2, 7)
-        assert not torch.equal(batch["observation.environment_state"][0], batch["observation.environment_state"][1])
+        assert not torch.equal(
+            batch["observation.environment_state"][0], batch["observation.environment_state"][1]
+        )
         obs, reward, term, trunc, info = vec.step(np.asarray(obs["agent_pos"]))
         assert reward.shape == (2,) and "is_success" in info
         assert vec.call("_max_episode_steps")[0] == 300
@@ -52,18 +60,41 @@ def test_make_env_sync_and_async_and_preprocess():
 def test_lerobot_train_then_lerobot_eval(recorded, tmp_path):
     out = tmp_path / "train"
     common_env = [
-        "--env.type=bimanual", "--env.task=cube_transfer", "--env.episode_length=30",
-        "--env.obs_type=pixels_agent_pos", "--env.cameras=top,left_wrist", "--env.image_height=64",
+        "--env.type=bimanual",
+        "--env.task=cube_transfer",
+        "--env.episode_length=30",
+        "--env.obs_type=pixels_agent_pos",
+        "--env.cameras=top,left_wrist",
+        "--env.image_height=64",
         "--env.image_width=64",
     ]
     train = [
-        str(BIN / "lerobot-train"), f"--dataset.repo_id={recorded['repo_id']}", f"--dataset.root={recorded['root']}",
-        "--dataset.video_backend=pyav", "--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
-        "--policy.pretrained_backbone_weights=null", "--policy.dim_model=32", "--policy.dim_feedforward=64",
-        "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.n_heads=2",
-        "--policy.chunk_size=5", "--policy.n_action_steps=5", "--policy.use_vae=false",
-        "--steps=2", "--batch_size=2", "--num_workers=0", "--env_eval_freq=2", "--eval.n_episodes=1",
-        "--eval.batch_size=1", "--save_freq=2", "--log_freq=1", f"--output_dir={out}", "--wandb.enable=false",
+        str(BIN / "lerobot-train"),
+        f"--dataset.repo_id={recorded['repo_id']}",
+        f"--dataset.root={recorded['root']}",
+        "--dataset.video_backend=pyav",
+        "--policy.type=act",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        "--policy.pretrained_backbone_weights=null",
+        "--policy.dim_model=32",
+        "--policy.dim_feedforward=64",
+        "--policy.n_encoder_layers=1",
+        "--policy.n_decoder_layers=1",
+        "--policy.n_heads=2",
+        "--policy.chunk_size=5",
+        "--policy.n_action_steps=5",
+        "--policy.use_vae=false",
+        "--steps=2",
+        "--batch_size=2",
+        "--num_workers=0",
+        "--env_eval_freq=2",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        "--save_freq=2",
+        "--log_freq=1",
+        f"--output_dir={out}",
+        "--wandb.enable=false",
         *common_env,
     ]
     res = subprocess.run(train, capture_output=True, text=True, timeout=600)
@@ -72,9 +103,18 @@ def test_lerobot_train_then_lerobot_eval(recorded, tmp_path):
     assert (ckpt / "config.json").is_file() and (ckpt / "model.safetensors").is_file()
     eval_dir = tmp_path / "eval"
     res = subprocess.run(
-        [str(BIN / "lerobot-eval"), f"--policy.path={ckpt}", "--policy.device=cpu", *common_env,
-         "--eval.n_episodes=2", "--eval.batch_size=2", f"--output_dir={eval_dir}"],
-        capture_output=True, text=True, timeout=600,
+        [
+            str(BIN / "lerobot-eval"),
+            f"--policy.path={ckpt}",
+            "--policy.device=cpu",
+            *common_env,
+            "--eval.n_episodes=2",
+            "--eval.batch_size=2",
+            f"--output_dir={eval_dir}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert res.returncode == 0, res.stderr[-3000:]
     info = json.loads((eval_dir / "eval_info.json").read_text())

@@ -68,7 +68,9 @@ def test_recorded_actions_replay_to_the_same_episode(recorded):
 
 def test_resume_appends_new_seeds(tmp_path):
     root = tmp_path / "ds"
-    kw = dict(task="cube_transfer", repo_id="me/resume", root=root, workers=1, cameras=(), image_size=(32, 32))
+    kw = dict(
+        task="cube_transfer", repo_id="me/resume", root=root, workers=1, cameras=(), image_size=(32, 32)
+    )
     record(RecordConfig(episodes=1, **kw), progress=False)
     second = record(RecordConfig(episodes=2, **kw), progress=False)
     ds = load(root, "me/resume")
@@ -89,9 +91,24 @@ def _episodes_in(root: Path) -> int:
 def test_kill_9_keeps_finished_episodes(tmp_path):
     root = tmp_path / "crash"
     cmd = [
-        str(BIN / "bimanual-record"), "--task", "cube_transfer", "--episodes", "12", "--workers", "2",
-        "--repo-id", "me/crash", "--root", str(root), "--cameras", "top", "--image-size", "32x32",
-        "--merge-every-s", "0", "--quiet",
+        str(BIN / "bimanual-record"),
+        "--task",
+        "cube_transfer",
+        "--episodes",
+        "12",
+        "--workers",
+        "2",
+        "--repo-id",
+        "me/crash",
+        "--root",
+        str(root),
+        "--cameras",
+        "top",
+        "--image-size",
+        "32x32",
+        "--merge-every-s",
+        "0",
+        "--quiet",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 240
@@ -110,9 +127,17 @@ def test_kill_9_keeps_finished_episodes(tmp_path):
     assert out.stdout.strip() == ""
     # the next run on the same root recovers finished shards, then appends
     summary = record(
-        RecordConfig(task="cube_transfer", repo_id="me/crash", episodes=1, root=root, workers=1,
-                     cameras=("top",), image_size=(32, 32)),
-        progress=False, log=lambda *_: None,
+        RecordConfig(
+            task="cube_transfer",
+            repo_id="me/crash",
+            episodes=1,
+            root=root,
+            workers=1,
+            cameras=("top",),
+            image_size=(32, 32),
+        ),
+        progress=False,
+        log=lambda *_: None,
     )
     total = load(root, "me/crash").num_episodes
     assert total == n_after_kill + summary.recovered_shards + 1
@@ -121,7 +146,9 @@ def test_kill_9_keeps_finished_episodes(tmp_path):
 
 
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(BIN / "bimanual-record"), *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [str(BIN / "bimanual-record"), *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 @pytest.mark.parametrize(
@@ -185,15 +212,35 @@ def test_push_to_local_hub_and_load_from_it(recorded, tmp_path):
 
 def test_push_cli_and_hub_without_token(recorded, tmp_path, monkeypatch):
     res = subprocess.run(
-        [str(BIN / "bimanual-push"), "--root", str(recorded["root"]), "--repo-id", "local/cube_small",
-         "--to", str(tmp_path / "h")], capture_output=True, text=True, timeout=120,
+        [
+            str(BIN / "bimanual-push"),
+            "--root",
+            str(recorded["root"]),
+            "--repo-id",
+            "local/cube_small",
+            "--to",
+            str(tmp_path / "h"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "h" / "local" / "cube_small" / "meta" / "info.json").is_file()
     env = {**os.environ, "HF_HUB_OFFLINE": "0", "HF_TOKEN": "", "HF_HOME": str(tmp_path / "hf")}
     res = subprocess.run(
-        [str(BIN / "bimanual-push"), "--root", str(recorded["root"]), "--repo-id", "local/cube_small", "--hub"],
-        capture_output=True, text=True, timeout=120, env=env,
+        [
+            str(BIN / "bimanual-push"),
+            "--root",
+            str(recorded["root"]),
+            "--repo-id",
+            "local/cube_small",
+            "--hub",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
     )
     assert res.returncode != 0 and "no Hugging Face token" in res.stderr
 
@@ -201,10 +248,21 @@ def test_push_cli_and_hub_without_token(recorded, tmp_path, monkeypatch):
 def test_preset_file_and_flag_override(tmp_path, repo_root):
     root = tmp_path / "p"
     res = run_cli(
-        "--config", str(repo_root / "configs/record/cube_transfer.yaml"), "--episodes", "1", "--workers", "1",
-        "--cameras", "none", "--root", str(root), "--quiet",
+        "--config",
+        str(repo_root / "configs/record/cube_transfer.yaml"),
+        "--episodes",
+        "1",
+        "--workers",
+        "1",
+        "--cameras",
+        "none",
+        "--root",
+        str(root),
+        "--quiet",
     )
     assert res.returncode == 0, res.stderr
     assert "kept 1 of 1 episodes" in res.stdout and "LeRobotDataset('local/cube_transfer'" in res.stdout
     info = json.loads((root / "meta" / "info.json").read_text())
-    assert info["total_episodes"] == 1 and not any(k.startswith("observation.images") for k in info["features"])
+    assert info["total_episodes"] == 1 and not any(
+        k.startswith("observation.images") for k in info["features"]
+    )

@@ -55,7 +55,10 @@ def test_success_false_at_reset_true_at_scripted_end_state(env):
     metrics = env.task.evaluate(env.model, env.data)
     assert metrics["success"] and metrics["stage"] == 4
     assert env.task.reward_terms(env.model, env.data) == {
-        "touch": 1.0, "lift": 1.0, "handover_contact": 1.0, "held_left_only": 1.0
+        "touch": 1.0,
+        "lift": 1.0,
+        "handover_contact": 1.0,
+        "held_left_only": 1.0,
     }
 
 
@@ -89,7 +92,10 @@ def test_expert_with_noise_still_succeeds_and_differs(env):
 def test_ik_reaches_grasp_poses(env):
     env.reset(seed=0)
     emb = env.embodiment
-    for eff, mat, pos in (("right", RIGHT_DOWN, (0.1, 0.05, 0.03)), ("left", LEFT_FORWARD, (-0.05, 0.0, 0.2))):
+    for eff, mat, pos in (
+        ("right", RIGHT_DOWN, (0.1, 0.05, 0.03)),
+        ("left", LEFT_FORWARD, (-0.05, 0.0, 0.2)),
+    ):
         res = emb.solve_ik(env.model, env.data, eff, np.array(pos), mat)
         assert res.converged, (eff, res)
 

@@ -150,7 +150,9 @@ def test_only_requested_cameras_are_rendered(monkeypatch):
     rendered = []
     env.reset(seed=0)
     original = env._renderer.render
-    monkeypatch.setattr(env._renderer, "render", lambda data, cam: rendered.append(cam) or original(data, cam))
+    monkeypatch.setattr(
+        env._renderer, "render", lambda data, cam: rendered.append(cam) or original(data, cam)
+    )
     action = hold_action(env, env._observation())
     rendered.clear()
     env.step(action)
