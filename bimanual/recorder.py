@@ -392,10 +392,9 @@ def _worker(cfg: dict[str, Any], shard_root: str, run_id: str, tasks: mp.Queue, 
     import warnings
 
     warnings.filterwarnings("ignore", message="Cannot enable progress bars")
-    with contextlib.suppress(ImportError):
-        import av
+    from bimanual.runtime import quiet_ffmpeg
 
-        av.logging.set_level(av.logging.ERROR)
+    quiet_ffmpeg()
     from sim_tasks import EXPERTS
     from sim_tasks.env import BimanualEnv
 

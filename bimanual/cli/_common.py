@@ -7,6 +7,8 @@ import logging
 import os
 import sys
 
+from bimanual.runtime import quiet_ffmpeg
+
 
 class OneLineErrorParser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are a single line on stderr and exit code 2."""
@@ -27,9 +29,4 @@ def setup_runtime() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    try:
-        import av
-
-        av.logging.set_level(av.logging.ERROR)
-    except ImportError:
-        pass
+    quiet_ffmpeg()
