@@ -114,3 +114,9 @@ def test_dropped_cube_is_tagged_grasp_slip(env):
     for _ in range(60):
         obs, _, _, _, info = env.step(action)
     assert "grasp_slip" in info["failure_tags"] and not info["is_success"]
+
+
+@pytest.mark.slow
+def test_expert_success_over_100_seeds(env):
+    wins = sum(bool(run_expert(env, seed)["info"]["is_success"]) for seed in range(100))
+    assert wins >= 95
