@@ -29,4 +29,7 @@ def setup_runtime() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    # lerobot probes torchcodec, which cannot load without system FFmpeg libraries, and logs a page of
+    # tracebacks before falling back; we always pass video_backend="pyav", so the probe's result is moot.
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     quiet_ffmpeg()

@@ -1,0 +1,75 @@
+"""bimanual-eval: success rate (95% Wilson interval), task metrics, failure tags, latency and videos."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.constants import EVAL_SEED_START
+
+PROG = "bimanual-eval"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = OneLineErrorParser(
+        prog=PROG,
+        description="Roll a lerobot checkpoint out in its task's env and write OUTPUT_DIR/eval_info.json.",
+    )
+    p.add_argument(
+        "--policy.path",
+        dest="policy_path",
+        type=Path,
+        required=True,
+        help="a pretrained_model dir, a checkpoint dir or a bimanual-train output dir",
+    )
+    p.add_argument("--task", default=None, help="task name (default: the one the policy was trained on)")
+    p.add_argument("--n_episodes", type=int, default=50)
+    p.add_argument("--batch_size", type=int, default=10, help="envs run at once")
+    p.add_argument("--output_dir", type=Path, required=True)
+    p.add_argument("--seed_start", type=int, default=EVAL_SEED_START)
+    p.add_argument("--videos", type=int, default=2, help="episodes to save as mp4")
+    p.add_argument(
+        "--temporal_ensemble_coeff", type=float, default=None, help="ACT temporal ensembling (0.01)"
+    )
+    p.add_argument("--async_envs", action="store_true", help="run the envs in worker processes")
+    p.add_argument("--device", default=None, help="cpu, cuda, mps (default: best available)")
+    p.add_argument("--episode_length", type=int, default=None, help="override the task's episode length")
+    args = p.parse_args(argv)
+    setup_runtime()
+    from bimanual.evaluate import EvalConfig, EvalError, evaluate
+
+    cfg = EvalConfig(
+        policy_path=args.policy_path,
+        output_dir=args.output_dir,
+        task=args.task,
+        n_episodes=args.n_episodes,
+        batch_size=args.batch_size,
+        seed_start=args.seed_start,
+        videos=args.videos,
+        temporal_ensemble_coeff=args.temporal_ensemble_coeff,
+        async_envs=args.async_envs,
+        device=args.device,
+        episode_length=args.episode_length,
+    )
+    try:
+        res = evaluate(cfg)
+    except EvalError as exc:
+        fail(PROG, str(exc))
+    o, lat = res["overall"], res["latency_ms"]
+    lo, hi = o["success_ci95"]
+    print(
+        f"{res['task']} {res['policy']['type']}: success {o['success_rate']:.1%} "
+        f"(95% CI {lo:.1%}-{hi:.1%}, {o['n_success']}/{o['n_episodes']})"
+    )
+    print(
+        f"latency: per step p50 {lat['per_step']['p50']:.2f} ms, per chunk p50 {lat['per_chunk']['p50']:.2f} ms "
+        f"/ p95 {lat['per_chunk']['p95']:.2f} ms (batch {lat['batch_size']}, {lat['device']})"
+    )
+    if o["failure_tags"]:
+        print("failures: " + ", ".join(f"{t} {s:.0%}" for t, s in o["failure_tags"].items()))
+    print(f"wrote {Path(args.output_dir) / 'eval_info.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

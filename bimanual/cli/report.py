@@ -1,0 +1,37 @@
+"""bimanual-report: tables and plots comparing eval results (report.md, report.html, PNGs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+
+PROG = "bimanual-report"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = OneLineErrorParser(
+        prog=PROG,
+        description="Read eval_info.json files (given, or found under the given directories) and write "
+        "OUTPUT_DIR/report.md, report.html, success.png and latency.png.",
+    )
+    p.add_argument(
+        "runs", nargs="+", type=Path, help="eval output dirs, parents of them, or eval_info.json files"
+    )
+    p.add_argument("--output_dir", type=Path, required=True)
+    p.add_argument("--title", default="bimanual policy report")
+    args = p.parse_args(argv)
+    setup_runtime()
+    from bimanual.report import ReportError, find_runs, write_report
+
+    try:
+        runs = find_runs(args.runs)
+        files = write_report(runs, args.output_dir, title=args.title)
+    except ReportError as exc:
+        fail(PROG, str(exc))
+    print(f"{len(runs)} run(s) -> {files['md']} and {files['html']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,341 @@
+"""bimanual-eval: roll a checkpoint out in its task's env and write ``eval_info.json`` (+ videos).
+
+Seeds come from ``EVAL_SEED_START`` upwards, disjoint from recording seeds. Several envs run at
+once (a gymnasium vector env, processes with ``async_envs``) and the policy acts on the whole batch.
+Success of an episode: the env reported ``is_success`` at any step. The success rate comes with a
+95% Wilson score interval; latency is measured around ``select_action`` (per step) and around the
+policy's ``predict_action_chunk`` (per chunk, when the policy actually runs its network).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bimanual.constants import EVAL_SEED_START, OBS_IMAGES
+
+EVAL_INFO_FILE = "eval_info.json"
+
+
+class EvalError(Exception):
+    """A bad evaluation request (reported as a one-line error)."""
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95% by default)."""
+    if n <= 0:
+        raise ValueError("n must be positive")
+    if not 0 <= successes <= n:
+        raise ValueError("successes must be in [0, n]")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def percentiles_ms(samples_s: list[float]) -> dict[str, float | int]:
+    if not samples_s:
+        return {"p50": float("nan"), "p95": float("nan"), "n": 0}
+    arr = np.asarray(samples_s) * 1000.0
+    return {"p50": float(np.percentile(arr, 50)), "p95": float(np.percentile(arr, 95)), "n": int(arr.size)}
+
+
+@dataclass
+class EvalConfig:
+    """One evaluation run."""
+
+    policy_path: Path
+    output_dir: Path
+    task: str | None = None
+    n_episodes: int = 50
+    batch_size: int = 10
+    seed_start: int = EVAL_SEED_START
+    videos: int = 2
+    temporal_ensemble_coeff: float | None = None
+    async_envs: bool = False
+    device: str | None = None
+    episode_length: int | None = None
+
+    def validate(self) -> None:
+        if self.n_episodes < 1:
+            raise EvalError(f"--n_episodes must be at least 1, got {self.n_episodes}")
+        if self.batch_size < 1:
+            raise EvalError(f"--batch_size must be at least 1, got {self.batch_size}")
+        if self.seed_start < EVAL_SEED_START:
+            raise EvalError(f"--seed_start must be >= {EVAL_SEED_START} (lower seeds are for recording)")
+        if self.videos < 0:
+            raise EvalError("--videos must be >= 0")
+        out = Path(self.output_dir)
+        if out.exists() and not out.is_dir():
+            raise EvalError(f"--output_dir {out} exists and is not a directory")
+        if (out / EVAL_INFO_FILE).exists():
+            raise EvalError(f"--output_dir {out} already holds an {EVAL_INFO_FILE}; choose another directory")
+
+
+def _observation_setup(policy_cfg) -> dict[str, Any]:
+    """Env kwargs that produce what the policy was trained on (state or cameras at their size)."""
+    cams, size = [], None
+    for key, feat in policy_cfg.input_features.items():
+        if key.startswith(OBS_IMAGES + "."):
+            cams.append(key.split(".", 2)[2])
+            size = (int(feat.shape[1]), int(feat.shape[2]))
+    if cams:
+        return {
+            "obs_type": "pixels_agent_pos",
+            "cameras": ",".join(cams),
+            "image_height": size[0],
+            "image_width": size[1],
+        }
+    return {"obs_type": "state"}
+
+
+def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
+    """Policy + processors from a lerobot ``pretrained_model`` directory (offline)."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies import make_pre_post_processors
+    from lerobot.policies.factory import get_policy_class
+
+    overrides = [f"--device={device}"]
+    if temporal_ensemble_coeff is not None:
+        overrides += [f"--temporal_ensemble_coeff={temporal_ensemble_coeff}", "--n_action_steps=1"]
+    try:
+        cfg = PreTrainedConfig.from_pretrained(ckpt, cli_overrides=overrides)
+    except Exception as exc:  # draccus raises several types for bad overrides
+        raise EvalError(f"cannot load policy config from {ckpt}: {exc}") from None
+    if temporal_ensemble_coeff is not None and cfg.type not in ("act",):
+        raise EvalError(f"temporal ensembling applies to ACT policies, not {cfg.type!r}")
+    cfg.pretrained_path = ckpt
+    policy = get_policy_class(cfg.type).from_pretrained(ckpt, config=cfg)
+    policy.eval()
+    pre, post = make_pre_post_processors(
+        policy_cfg=cfg,
+        pretrained_path=str(ckpt),
+        preprocessor_overrides={"device_processor": {"device": device}},
+    )
+    return policy, pre, post, cfg
+
+
+class _ChunkTimer:
+    """Times the policy's ``predict_action_chunk`` calls (the steps where it runs its network)."""
+
+    def __init__(self, policy) -> None:
+        self.samples: list[float] = []
+        inner = policy.predict_action_chunk
+
+        def timed(*args, **kwargs):
+            t = time.perf_counter()
+            out = inner(*args, **kwargs)
+            self.samples.append(time.perf_counter() - t)
+            return out
+
+        policy.predict_action_chunk = timed
+
+
+def write_video(path: Path, frames: list[np.ndarray], fps: int) -> None:
+    """Encode RGB frames as an H.264 mp4 with PyAV."""
+    import av
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    h, w = frames[0].shape[:2]
+    with av.open(str(path), mode="w") as container:
+        stream = container.add_stream("libx264", rate=fps)
+        stream.width, stream.height = w - w % 2, h - h % 2
+        stream.pix_fmt = "yuv420p"
+        for frame in frames:
+            vf = av.VideoFrame.from_ndarray(
+                np.ascontiguousarray(frame[: stream.height, : stream.width]), format="rgb24"
+            )
+            for packet in stream.encode(vf):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+
+
+def _metric_value(value: Any) -> float | None:
+    if isinstance(value, (bool, np.bool_)):
+        return float(value)
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    return None
+
+
+def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
+    """Run the evaluation; writes ``output_dir/eval_info.json`` and returns its content."""
+    import torch
+    from lerobot.envs.utils import preprocess_observation
+    from tqdm import tqdm
+
+    from bimanual.lerobot_env import BimanualEnvConfig
+    from bimanual.train import checkpoint_dir, default_device, run_meta_for_checkpoint
+
+    cfg.validate()
+    try:
+        ckpt = checkpoint_dir(Path(cfg.policy_path))
+    except FileNotFoundError as exc:
+        raise EvalError(str(exc)) from None
+    train_meta = run_meta_for_checkpoint(ckpt)
+    task = cfg.task or train_meta.get("task")
+    if task is None:
+        raise EvalError("the checkpoint does not say its task; pass --task=NAME")
+    device = cfg.device or default_device()
+    policy, pre, post, pcfg = load_policy(ckpt, device, cfg.temporal_ensemble_coeff)
+    obs_setup = _observation_setup(pcfg)
+    try:
+        env_cfg = BimanualEnvConfig(task=task, episode_length=cfg.episode_length, **obs_setup)
+    except (KeyError, ValueError) as exc:
+        raise EvalError(str(exc).strip("'\"")) from None
+    n_state = env_cfg.features["agent_pos"].shape
+    want_state = pcfg.input_features.get("observation.state")
+    if want_state is not None and tuple(want_state.shape) != tuple(n_state):
+        raise EvalError(
+            f"policy expects observation.state {tuple(want_state.shape)}, task {task!r} gives {n_state}"
+        )
+    if tuple(pcfg.output_features["action"].shape) != tuple(env_cfg.features["action"].shape):
+        raise EvalError(
+            f"policy actions {tuple(pcfg.output_features['action'].shape)} do not fit task {task!r}"
+        )
+
+    out_dir = Path(cfg.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n_envs = min(cfg.batch_size, cfg.n_episodes)
+    vec = env_cfg.create_envs(n_envs, use_async_envs=cfg.async_envs)[env_cfg.type][0]
+    timer = _ChunkTimer(policy)
+    step_times: list[float] = []
+    episodes: list[dict[str, Any]] = []
+    videos: list[str] = []
+    fps = env_cfg.fps
+    max_steps = env_cfg.episode_length
+    bar = tqdm(total=cfg.n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
+    try:
+        for batch_start in range(0, cfg.n_episodes, n_envs):
+            n = min(n_envs, cfg.n_episodes - batch_start)
+            seeds = [cfg.seed_start + batch_start + i for i in range(n_envs)]
+            obs, info = vec.reset(seed=seeds)
+            policy.reset()
+            done = np.zeros(n_envs, dtype=bool)
+            success = np.zeros(n_envs, dtype=bool)
+            steps = np.zeros(n_envs, dtype=int)
+            final: list[dict[str, Any] | None] = [None] * n_envs
+            record = len(videos) < cfg.videos
+            frames: list[np.ndarray] = []
+            for _ in range(max_steps):
+                batch = preprocess_observation(obs)
+                batch["task"] = list(vec.call("task_description"))
+                batch = pre(batch)
+                t = time.perf_counter()
+                with torch.inference_mode():
+                    action = policy.select_action(batch)
+                step_times.append(time.perf_counter() - t)
+                action = post(action).to("cpu").numpy()
+                if not np.all(np.isfinite(action)):
+                    raise EvalError("the policy produced NaN or inf actions")
+                obs, _, terminated, truncated, info = vec.step(action)
+                if record and not done[0]:
+                    frames.append(vec.call("render")[0])
+                ended = (terminated | truncated) & ~done
+                step_info = info.get("final_info", info) if np.any(ended) else info
+                is_succ = np.asarray(info.get("is_success", np.zeros(n_envs, bool)), dtype=bool)
+                if "final_info" in info:
+                    fin = np.asarray(info["final_info"].get("is_success", np.zeros(n_envs, bool)), dtype=bool)
+                    is_succ = is_succ | (fin & ended)
+                success |= is_succ & ~done
+                steps += ~done
+                for i in np.flatnonzero(ended):
+                    final[i] = _env_info(step_info, i)
+                done |= ended
+                if done.all():
+                    break
+            for i in range(n_envs):
+                if final[i] is None:
+                    final[i] = _env_info(info, i)
+            for i in range(n):
+                fi = final[i] or {}
+                metrics = {k: v for k, v in ((k, _metric_value(v)) for k, v in fi.items()) if v is not None}
+                for k in ("is_success", "success", "physics_unstable"):
+                    metrics.pop(k, None)
+                tags = [] if success[i] else list(fi.get("failure_tags", []) or [])
+                if fi.get("physics_unstable"):
+                    tags.append("physics_unstable")
+                episodes.append(
+                    {
+                        "seed": seeds[i],
+                        "success": bool(success[i]),
+                        "steps": int(steps[i]),
+                        "failure_tags": sorted(set(tags)),
+                        "metrics": metrics,
+                    }
+                )
+            if record and frames:
+                path = out_dir / "videos" / f"episode_{batch_start:04d}_seed_{seeds[0]}.mp4"
+                write_video(path, frames, fps)
+                videos.append(str(path.relative_to(out_dir)))
+            bar.update(n)
+            bar.set_postfix(success=f"{np.mean([e['success'] for e in episodes]):.0%}")
+    finally:
+        bar.close()
+        vec.close()
+
+    n_succ = sum(e["success"] for e in episodes)
+    n_ep = len(episodes)
+    lo, hi = wilson_interval(n_succ, n_ep)
+    metric_names = sorted({k for e in episodes for k in e["metrics"]})
+    tag_counts = Counter(t for e in episodes for t in e["failure_tags"])
+    overall = {
+        "success_rate": n_succ / n_ep,
+        "success_ci95": [lo, hi],
+        "n_episodes": n_ep,
+        "n_success": n_succ,
+        "metrics": {
+            m: float(np.mean([e["metrics"][m] for e in episodes if m in e["metrics"]])) for m in metric_names
+        },
+        "failure_tags": {t: c / n_ep for t, c in sorted(tag_counts.items())},
+    }
+    result = {
+        "task": task,
+        "policy": {
+            "type": pcfg.type,
+            "path": str(ckpt),
+            "obs_mode": train_meta.get("obs_mode", "pixels" if obs_setup["obs_type"] != "state" else "state"),
+            "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
+        },
+        "overall": overall,
+        "latency_ms": {
+            "per_step": percentiles_ms(step_times),
+            "per_chunk": percentiles_ms(timer.samples),
+            "batch_size": n_envs,
+            "device": device,
+        },
+        "seeds": [cfg.seed_start, cfg.seed_start + cfg.n_episodes - 1],
+        "train": train_meta,
+        "videos": videos,
+        "episodes": episodes,
+    }
+    (out_dir / EVAL_INFO_FILE).write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """The info of sub-env ``i`` from a vector env's batched info dict."""
+    out: dict[str, Any] = {}
+    for key, val in info.items():
+        if key.startswith("_") or key in ("final_info", "final_obs"):
+            continue
+        mask = info.get(f"_{key}")
+        if mask is not None and not bool(np.asarray(mask)[i]):
+            continue
+        if isinstance(val, dict):
+            out[key] = _env_info(val, i)
+        else:
+            try:
+                out[key] = val[i]
+            except (IndexError, TypeError, KeyError):
+                continue
+    return out
