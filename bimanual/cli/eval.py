@@ -61,9 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{res['task']} {res['policy']['type']}: success {o['success_rate']:.1%} "
         f"(95% CI {lo:.1%}-{hi:.1%}, {o['n_success']}/{o['n_episodes']})"
     )
+    step, chunk = lat["per_step"], lat["per_chunk"]
     print(
-        f"latency: per step p50 {lat['per_step']['p50']:.2f} ms, per chunk p50 {lat['per_chunk']['p50']:.2f} ms "
-        f"/ p95 {lat['per_chunk']['p95']:.2f} ms (batch {lat['batch_size']}, {lat['device']})"
+        f"latency: per step p50 {step['p50']:.2f} ms, per chunk p50 {chunk['p50']:.2f} ms / "
+        f"p95 {chunk['p95']:.2f} ms (batch {lat['batch_size']}, {lat['device']})"
     )
     if o["failure_tags"]:
         print("failures: " + ", ".join(f"{t} {s:.0%}" for t, s in o["failure_tags"].items()))
