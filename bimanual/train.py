@@ -97,7 +97,8 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
             "num_inference_steps": 10,
         }
         if obs_mode == "state":
-            out.update(down_dims=[128, 256, 512], diffusion_step_embed_dim=128)
+            # lerobot's UNet is op-overhead bound on a CPU: two levels keep 10 DDIM steps near 25 ms.
+            out.update(down_dims=[64, 128], kernel_size=5, diffusion_step_embed_dim=64)
         else:
             out.update(crop_shape=None)
         return out

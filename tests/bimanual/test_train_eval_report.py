@@ -1,0 +1,301 @@
+"""bimanual-train / bimanual-eval / bimanual-report: presets, short real trainings, eval output, report."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from bimanual.evaluate import EvalConfig, EvalError, evaluate, load_policy, wilson_interval
+from bimanual.report import ReportError, find_runs, write_report
+from bimanual.train import TrainError, build_config, checkpoint_dir
+
+BIN = Path(sys.executable).parent
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = ROOT / "tests" / "fixtures"
+TRAIN_PRESETS = sorted((ROOT / "configs" / "train").glob("*.yaml"))
+
+# tiny models so that a couple of steps run in seconds on a CPU
+TINY = {
+    "act": [
+        "--policy.dim_model=32",
+        "--policy.dim_feedforward=64",
+        "--policy.n_heads=2",
+        "--policy.n_encoder_layers=1",
+        "--policy.chunk_size=5",
+        "--policy.n_action_steps=5",
+    ],
+    "diffusion": [
+        "--policy.down_dims=[16,32]",
+        "--policy.horizon=8",
+        "--policy.n_action_steps=4",
+        "--policy.num_inference_steps=2",
+        "--policy.diffusion_step_embed_dim=16",
+    ],
+}
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "lo", "hi"),
+    [(8, 10, 0.4902, 0.9433), (0, 10, 0.0, 0.2775), (10, 10, 0.7225, 1.0), (50, 100, 0.4038, 0.5962)],
+)
+def test_wilson_interval_known_values(k, n, lo, hi):
+    a, b = wilson_interval(k, n)
+    assert a == pytest.approx(lo, abs=1e-4) and b == pytest.approx(hi, abs=1e-4)
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+def dataset_args(recorded) -> list[str]:
+    return [f"--dataset.repo_id={recorded['repo_id']}", f"--dataset.root={recorded['root']}"]
+
+
+@pytest.mark.parametrize("preset", TRAIN_PRESETS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("obs_mode", ["state", "pixels"])
+def test_every_train_preset_builds_its_policy(preset, obs_mode, recorded, tmp_path):
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.factory import get_policy_class
+
+    cfg, meta = build_config(
+        [
+            f"--config={preset}",
+            f"--obs_mode={obs_mode}",
+            *dataset_args(recorded),
+            f"--output_dir={tmp_path / 'out'}",
+        ]
+    )
+    assert meta["task"] == yaml.safe_load(preset.read_text())["task"] and meta["demos"] == 2
+    assert cfg["policy"]["push_to_hub"] is False and cfg["dataset"]["video_backend"] == "pyav"
+    pol = dict(cfg["policy"])
+    ptype = pol.pop("type")
+    feats = {
+        k: PolicyFeature(type=FeatureType[v["type"]], shape=tuple(v["shape"]))
+        for k, v in pol.pop("input_features").items()
+    }
+    outs = {
+        k: PolicyFeature(type=FeatureType[v["type"]], shape=tuple(v["shape"]))
+        for k, v in pol.pop("output_features").items()
+    }
+    if obs_mode == "state":
+        assert set(feats) == {"observation.state", "observation.environment_state"}
+    else:
+        assert "observation.images.top" in feats and "observation.environment_state" not in feats
+    pcfg = PreTrainedConfig.get_choice_class(ptype)(**pol, input_features=feats, output_features=outs)
+    policy = get_policy_class(ptype)(pcfg)
+    assert sum(p.numel() for p in policy.parameters()) > 0
+
+
+def train_cli(args: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / "bimanual-train"), *args], capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def trained(recorded, tmp_path_factory) -> dict[tuple[str, str], Path]:
+    """Two-step trainings of each policy in each observation mode, through the real CLI."""
+    out: dict[tuple[str, str], Path] = {}
+    base = tmp_path_factory.mktemp("train")
+    for ptype in ("act", "diffusion"):
+        for mode in ("state", "pixels"):
+            run = base / f"{ptype}_{mode}"
+            res = train_cli(
+                [
+                    f"--config={ROOT}/configs/train/cube_transfer_{ptype}.yaml",
+                    f"--obs_mode={mode}",
+                    *dataset_args(recorded),
+                    f"--output_dir={run}",
+                    "--steps=2",
+                    "--batch_size=2",
+                    "--save_freq=2",
+                    "--log_freq=1",
+                    *TINY[ptype],
+                ]
+            )
+            assert res.returncode == 0, res.stderr[-2500:]
+            out[(ptype, mode)] = run
+    return out
+
+
+@pytest.mark.parametrize("ptype", ["act", "diffusion"])
+@pytest.mark.parametrize("mode", ["state", "pixels"])
+def test_two_step_train_save_and_reload(trained, ptype, mode):
+    run = trained[(ptype, mode)]
+    ckpt = checkpoint_dir(run)
+    meta = json.loads((run / "bimanual_train.json").read_text())
+    assert meta["policy_type"] == ptype and meta["obs_mode"] == mode and meta["train_time_s"] > 0
+    policy, pre, post, cfg = load_policy(ckpt, "cpu", None)
+    assert cfg.type == ptype
+    assert ("observation.images.top" in cfg.input_features) == (mode == "pixels")
+    batch = {"observation.state": torch.zeros(1, 14), "task": ["x"]}
+    if mode == "state":
+        batch["observation.environment_state"] = torch.zeros(1, 7)
+    else:
+        batch["observation.images.top"] = torch.zeros(1, 3, 64, 64)
+        batch["observation.images.left_wrist"] = torch.zeros(1, 3, 64, 64)
+    with torch.inference_mode():
+        action = post(policy.select_action(pre(batch)))
+    assert action.shape == (1, 14) and torch.isfinite(action).all()
+
+
+def test_resume_continues_a_run(trained, tmp_path):
+    run = tmp_path / "resumed"
+    shutil.copytree(trained[("act", "state")], run, symlinks=True)
+    cfg_path = run / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    cfg = json.loads(cfg_path.read_text())
+    cfg["output_dir"] = str(run)
+    cfg_path.write_text(json.dumps(cfg))
+    res = train_cli(["--resume", f"--output_dir={run}", "--steps=4"])
+    assert res.returncode == 0, res.stderr[-2500:]
+    assert (run / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
+
+
+@pytest.mark.parametrize("mode", ["state", "pixels"])
+def test_eval_two_episodes_writes_eval_info(trained, mode, tmp_path):
+    out = tmp_path / "eval"
+    res = evaluate(
+        EvalConfig(
+            policy_path=trained[("act", mode)],
+            output_dir=out,
+            n_episodes=2,
+            batch_size=2,
+            videos=1,
+            episode_length=20,
+        ),
+        progress=False,
+    )
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info == json.loads(json.dumps(res))
+    o = info["overall"]
+    assert o["n_episodes"] == 2 and 0.0 <= o["success_rate"] <= 1.0
+    lo, hi = o["success_ci95"]
+    assert 0.0 <= lo <= o["success_rate"] <= hi <= 1.0
+    assert {"max_stage", "cube_height_m"} <= set(o["metrics"])
+    for kind in ("per_step", "per_chunk"):
+        assert (
+            info["latency_ms"][kind]["p50"] > 0
+            and info["latency_ms"][kind]["p95"] >= info["latency_ms"][kind]["p50"]
+        )
+    seeds = [e["seed"] for e in info["episodes"]]
+    assert seeds == [1_000_000, 1_000_001] and all(e["steps"] == 20 for e in info["episodes"])
+    assert info["train"]["demos"] == 2 and info["policy"]["obs_mode"] == mode
+    video = out / info["videos"][0]
+    assert video.is_file() and video.stat().st_size > 1000
+
+
+def test_eval_temporal_ensembling_and_cli(trained, tmp_path):
+    out = tmp_path / "te"
+    res = subprocess.run(
+        [
+            str(BIN / "bimanual-eval"),
+            f"--policy.path={trained[('act', 'state')]}",
+            "--n_episodes=2",
+            "--batch_size=1",
+            f"--output_dir={out}",
+            "--temporal_ensemble_coeff=0.01",
+            "--episode_length=10",
+            "--videos=0",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["policy"]["temporal_ensemble_coeff"] == 0.01
+    # with ensembling the network runs at every step
+    assert info["latency_ms"]["per_chunk"]["n"] == info["latency_ms"]["per_step"]["n"] == 20
+    assert "success" in res.stdout and "95% CI" in res.stdout
+
+
+def test_bad_input_errors(recorded, tmp_path):
+    res = subprocess.run(
+        [str(BIN / "bimanual-eval"), f"--policy.path={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'e'}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode != 0 and "no checkpoint" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    res = train_cli(
+        [
+            f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
+            "--policy.type=transformer9000",
+            *dataset_args(recorded),
+            f"--output_dir={tmp_path / 't'}",
+        ]
+    )
+    assert res.returncode != 0 and "unknown policy type 'transformer9000'" in res.stderr
+    # a dataset whose features do not match the task
+    fake = tmp_path / "fake"
+    (fake / "meta").mkdir(parents=True)
+    info = json.loads((Path(recorded["root"]) / "meta" / "info.json").read_text())
+    info["features"]["observation.state"]["shape"] = [10]
+    (fake / "meta" / "info.json").write_text(json.dumps(info))
+    with pytest.raises(TrainError, match="does not match task 'cube_transfer'"):
+        build_config(
+            [
+                f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
+                "--dataset.repo_id=a/b",
+                f"--dataset.root={fake}",
+                f"--output_dir={tmp_path / 'o'}",
+            ]
+        )
+    with pytest.raises(TrainError, match="not a finalized LeRobotDataset"):
+        build_config(
+            [
+                f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
+                "--dataset.repo_id=a/b",
+                f"--dataset.root={tmp_path}",
+                f"--output_dir={tmp_path / 'o2'}",
+            ]
+        )
+    with pytest.raises(TrainError, match="already exists"):
+        build_config(
+            [
+                f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
+                *dataset_args(recorded),
+                f"--output_dir={FIXTURES}",
+            ]
+        )
+    with pytest.raises(EvalError, match="seed_start"):
+        EvalConfig(policy_path=tmp_path, output_dir=tmp_path / "x", seed_start=5).validate()
+
+
+def test_report_renders_from_fixture_results(tmp_path):
+    runs = find_runs([FIXTURES / "eval_runs"])
+    assert [r.policy for r in runs] == ["act", "diffusion"]
+    files = write_report(runs, tmp_path / "report")
+    md = files["md"].read_text()
+    assert "| cube_transfer | act | act_cube | 90.0% | 69.9% - 97.2% | 20 |" in md
+    assert "| cube_transfer | diffusion | dp_cube | 75.0% |" in md
+    assert (
+        "grasp_slip 15.0%, contact_collision 10.0%" in md or "contact_collision 10.0%, grasp_slip 15.0%" in md
+    )
+    assert "25.0" in md  # train minutes of the ACT fixture
+    html = files["html"].read_text()
+    assert html.count("data:image/png;base64,") == 2 and "<table>" in html
+    for png in (files["success"], files["latency"]):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+    res = subprocess.run(
+        [str(BIN / "bimanual-report"), str(FIXTURES / "eval_runs"), "--output_dir", str(tmp_path / "cli")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0 and (tmp_path / "cli" / "report.html").is_file()
+
+
+def test_report_bad_input(tmp_path):
+    with pytest.raises(ReportError, match="no eval_info.json"):
+        find_runs([tmp_path])
+    (tmp_path / "eval_info.json").write_text("{not json")
+    with pytest.raises(ReportError, match="not valid JSON"):
+        find_runs([tmp_path])
+    (tmp_path / "eval_info.json").write_text(json.dumps({"task": "x"}))
+    with pytest.raises(ReportError, match="missing policy"):
+        find_runs([tmp_path])
