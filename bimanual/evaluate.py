@@ -103,6 +103,8 @@ def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
     from lerobot.policies import make_pre_post_processors
     from lerobot.policies.factory import get_policy_class
 
+    import bimanual.policies.act_sync  # noqa: F401  (registers act_sync checkpoints)
+
     overrides = [f"--device={device}"]
     if temporal_ensemble_coeff is not None:
         overrides += [f"--temporal_ensemble_coeff={temporal_ensemble_coeff}", "--n_action_steps=1"]
@@ -110,7 +112,7 @@ def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
         cfg = PreTrainedConfig.from_pretrained(ckpt, cli_overrides=overrides)
     except Exception as exc:  # draccus raises several types for bad overrides
         raise EvalError(f"cannot load policy config from {ckpt}: {exc}") from None
-    if temporal_ensemble_coeff is not None and cfg.type not in ("act",):
+    if temporal_ensemble_coeff is not None and cfg.type not in ("act", "act_sync"):
         raise EvalError(f"temporal ensembling applies to ACT policies, not {cfg.type!r}")
     cfg.pretrained_path = ckpt
     policy = get_policy_class(cfg.type).from_pretrained(ckpt, config=cfg)

@@ -28,7 +28,7 @@ import yaml
 
 from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, VIDEO_BACKEND
 
-POLICY_TYPES = ("act", "diffusion")
+POLICY_TYPES = ("act", "act_sync", "diffusion")
 OBS_MODES = ("state", "pixels")
 TRAIN_META_FILE = "bimanual_train.json"
 
@@ -72,7 +72,7 @@ def default_device() -> str:
 def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
     """Policy settings by type and observation mode (state mode: compact, CPU-trainable sizes)."""
     backbone = "ResNet18_Weights.IMAGENET1K_V1" if imagenet_weights_available() else None
-    if policy_type == "act":
+    if policy_type in ("act", "act_sync"):
         out: dict[str, Any] = {
             "pretrained_backbone_weights": backbone,
             "chunk_size": 50,
@@ -291,6 +291,8 @@ class _LossOnProgressBar(logging.Filter):
 def run_lerobot_train(args: list[str]) -> None:
     """Call lerobot's ``lerobot-train`` main with ``args`` as its command line."""
     from lerobot.scripts import lerobot_train
+
+    import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
 
     argv = sys.argv
     sys.argv = ["lerobot-train", *args]

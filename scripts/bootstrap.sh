@@ -31,10 +31,10 @@ if [[ ! -x .venv/bin/python ]]; then
 fi
 
 stamp=.venv/.bimanual-install-stamp
-want=$(cat pyproject.toml scripts/constraints.txt bimanual/plugins/lerobot_env_bimanual/pyproject.toml | sha256sum | cut -d' ' -f1)
+want=$(cat pyproject.toml scripts/constraints.txt bimanual/plugins/*/pyproject.toml | sha256sum | cut -d' ' -f1)
 if [[ ! -f $stamp || "$(cat "$stamp")" != "$want" ]]; then
   echo "installing bimanual into .venv (first time: a few minutes) ..."
   .venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".[test,bench]" \
-    -e bimanual/plugins/lerobot_env_bimanual
+    -e bimanual/plugins/lerobot_env_bimanual -e bimanual/plugins/lerobot_policy_bimanual
   echo "$want" > "$stamp"
 fi

@@ -1,0 +1,1 @@
+"""lerobot policy plugins shipped with bimanual (registered with lerobot's ``PreTrainedConfig``)."""
