@@ -37,6 +37,7 @@ TINY = {
         "--policy.n_action_steps=4",
         "--policy.num_inference_steps=2",
         "--policy.diffusion_step_embed_dim=16",
+        "--num_workers=0",
     ],
 }
 
