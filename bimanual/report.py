@@ -64,7 +64,9 @@ def find_runs(paths: list[Path]) -> list[Run]:
         missing = [k for k in REQUIRED if k not in info]
         if missing:
             raise ReportError(f"{f} is not a bimanual-eval result (missing {', '.join(missing)})")
-        runs.append(Run(name=f.parent.name, path=f, info=info))
+        # "eval" alone says little (bimanual-train runs keep theirs in <run>/eval): name it by the run.
+        name = f.parent.name if f.parent.name != "eval" else f.parent.parent.name
+        runs.append(Run(name=name, path=f, info=info))
     runs.sort(key=lambda r: (r.task, r.policy, r.name))
     return runs
 
