@@ -48,38 +48,101 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     data = args.dataset or out / "data" / "cube_transfer_50"
     if args.dataset is None and not (data / "meta" / "info.json").is_file():
-        run([str(BIN / "bimanual-record"), "--task", "cube_transfer", "--episodes", str(args.demos),
-             "--workers", "2", "--cameras", "none", "--repo-id", "bench/cube_transfer", "--root", str(data),
-             "--seed", "0", "--quiet"], out / "record.log")
+        run(
+            [
+                str(BIN / "bimanual-record"),
+                "--task",
+                "cube_transfer",
+                "--episodes",
+                str(args.demos),
+                "--workers",
+                "2",
+                "--cameras",
+                "none",
+                "--repo-id",
+                "bench/cube_transfer",
+                "--root",
+                str(data),
+                "--seed",
+                "0",
+                "--quiet",
+            ],
+            out / "record.log",
+        )
     rows = []
     for policy in args.policies.split(","):
         run_dir = out / f"train_{policy}"
         if not (run_dir / "bimanual_train.json").is_file():
-            run([str(BIN / "bimanual-train"), f"--config={ROOT}/configs/train/cube_transfer_{policy}.yaml",
-                 "--dataset.repo_id=bench/cube_transfer", f"--dataset.root={data}", f"--output_dir={run_dir}"],
-                out / f"train_{policy}.log")
+            run(
+                [
+                    str(BIN / "bimanual-train"),
+                    f"--config={ROOT}/configs/train/cube_transfer_{policy}.yaml",
+                    "--dataset.repo_id=bench/cube_transfer",
+                    f"--dataset.root={data}",
+                    f"--output_dir={run_dir}",
+                ],
+                out / f"train_{policy}.log",
+            )
         meta = json.loads((run_dir / "bimanual_train.json").read_text())
         ev = out / f"eval_{policy}"
         if not (ev / "eval_info.json").is_file():
-            run([str(BIN / "bimanual-eval"), f"--policy.path={run_dir}", "--n_episodes", str(args.eval_episodes),
-                 "--batch_size", "10", "--output_dir", str(ev), "--videos", "2"], out / f"eval_{policy}.log")
+            run(
+                [
+                    str(BIN / "bimanual-eval"),
+                    f"--policy.path={run_dir}",
+                    "--n_episodes",
+                    str(args.eval_episodes),
+                    "--batch_size",
+                    "10",
+                    "--output_dir",
+                    str(ev),
+                    "--videos",
+                    "2",
+                ],
+                out / f"eval_{policy}.log",
+            )
         lat_dir = out / f"latency_{policy}"
         if not (lat_dir / "eval_info.json").is_file():
-            run([str(BIN / "bimanual-eval"), f"--policy.path={run_dir}", "--n_episodes", "3", "--batch_size", "1",
-                 "--output_dir", str(lat_dir), "--videos", "0"], out / f"latency_{policy}.log")
+            run(
+                [
+                    str(BIN / "bimanual-eval"),
+                    f"--policy.path={run_dir}",
+                    "--n_episodes",
+                    "3",
+                    "--batch_size",
+                    "1",
+                    "--output_dir",
+                    str(lat_dir),
+                    "--videos",
+                    "0",
+                ],
+                out / f"latency_{policy}.log",
+            )
         info = json.loads((ev / "eval_info.json").read_text())
         lat = json.loads((lat_dir / "eval_info.json").read_text())["latency_ms"]["per_chunk"]
         rows.append((policy, info["overall"], meta["train_time_s"] / 60, lat))
-    subprocess.run([str(BIN / "bimanual-report"), *[str(out / f"eval_{p}") for p in args.policies.split(",")],
-                    "--output_dir", str(out / "report"), "--title", "cube transfer, state mode, 50 demos"],
-                   check=True)
-    print(f"{'policy':<10} {'success (95% CI)':>24} {'bar':>6} {'train min':>10} {'bar':>6} "
-          f"{'chunk ms p50/p95 (batch 1)':>28} {'bar':>6}")
+    subprocess.run(
+        [
+            str(BIN / "bimanual-report"),
+            *[str(out / f"eval_{p}") for p in args.policies.split(",")],
+            "--output_dir",
+            str(out / "report"),
+            "--title",
+            "cube transfer, state mode, 50 demos",
+        ],
+        check=True,
+    )
+    print(
+        f"{'policy':<10} {'success (95% CI)':>24} {'bar':>6} {'train min':>10} {'bar':>6} "
+        f"{'chunk ms p50/p95 (batch 1)':>28} {'bar':>6}"
+    )
     for policy, o, minutes, lat in rows:
         sbar, lbar = BARS.get(policy, (None, None))
         lo, hi = o["success_ci95"]
-        print(f"{policy:<10} {o['success_rate']:>7.1%} ({lo:.1%}-{hi:.1%}) {_bar(sbar, '%'):>6} {minutes:>10.1f} "
-              f"{'45':>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} {_bar(lbar, 'ms'):>6}")
+        print(
+            f"{policy:<10} {o['success_rate']:>7.1%} ({lo:.1%}-{hi:.1%}) {_bar(sbar, '%'):>6} {minutes:>10.1f} "
+            f"{'45':>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} {_bar(lbar, 'ms'):>6}"
+        )
     print(f"report: {out / 'report' / 'report.md'}")
 
 
