@@ -140,8 +140,8 @@ def main() -> None:
         sbar, lbar = BARS.get(policy, (None, None))
         lo, hi = o["success_ci95"]
         print(
-            f"{policy:<10} {o['success_rate']:>7.1%} ({lo:.1%}-{hi:.1%}) {_bar(sbar, '%'):>6} {minutes:>10.1f} "
-            f"{'45':>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} {_bar(lbar, 'ms'):>6}"
+            f"{policy:<10} {o['success_rate']:>7.1%} ({lo:.1%}-{hi:.1%}) {_bar(sbar, '%'):>6} "
+            f"{minutes:>10.1f} {'45':>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} {_bar(lbar, 'ms'):>6}"
         )
     print(f"report: {out / 'report' / 'report.md'}")
 
