@@ -296,16 +296,15 @@ def run_lerobot_train(args: list[str]) -> None:
 
     argv = sys.argv
     sys.argv = ["lerobot-train", *args]
-    handler_filter = _LossOnProgressBar()
+    # A logger-level filter: lerobot's init_logging() replaces the root handlers, not the logger's filters.
+    loss_filter = _LossOnProgressBar()
     root_logger = logging.getLogger()
-    for h in root_logger.handlers:
-        h.addFilter(handler_filter)
+    root_logger.addFilter(loss_filter)
     try:
         lerobot_train.main()
     finally:
         sys.argv = argv
-        for h in root_logger.handlers:
-            h.removeFilter(handler_filter)
+        root_logger.removeFilter(loss_filter)
 
 
 def train(argv: list[str]) -> Path:

@@ -93,6 +93,7 @@ def test_two_step_training_logs_sync_loss(recorded, tmp_path):
         timeout=600,
     )
     assert res.returncode == 0, res.stderr[-2500:]
+    assert "loss=" in res.stderr  # the progress bar carries the loss
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
     from bimanual.evaluate import load_policy
 
