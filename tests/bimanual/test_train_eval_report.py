@@ -300,3 +300,11 @@ def test_report_bad_input(tmp_path):
     (tmp_path / "eval_info.json").write_text(json.dumps({"task": "x"}))
     with pytest.raises(ReportError, match="missing policy"):
         find_runs([tmp_path])
+
+
+def test_eval_with_async_envs_matches_sync(trained, tmp_path):
+    kw = dict(policy_path=trained[("act", "state")], n_episodes=2, batch_size=2, videos=0, episode_length=15)
+    sync = evaluate(EvalConfig(output_dir=tmp_path / "s", **kw), progress=False)
+    asyn = evaluate(EvalConfig(output_dir=tmp_path / "a", async_envs=True, **kw), progress=False)
+    strip = lambda res: [(e["seed"], e["success"], e["metrics"]) for e in res["episodes"]]  # noqa: E731
+    assert strip(sync) == strip(asyn)  # same seeds, same policy, same outcome in worker processes
