@@ -76,6 +76,9 @@ class EvalConfig:
         out = Path(self.output_dir)
         if out.exists() and not out.is_dir():
             raise EvalError(f"--output_dir {out} exists and is not a directory")
+        from bimanual.train import check_writable
+
+        check_writable(out, "--output_dir", EvalError)
         if (out / EVAL_INFO_FILE).exists():
             raise EvalError(f"--output_dir {out} already holds an {EVAL_INFO_FILE}; choose another directory")
 

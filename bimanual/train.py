@@ -207,6 +207,20 @@ def input_features(info: dict[str, Any], obs_mode: str) -> dict[str, dict[str, A
 # ----- building the run -----
 
 
+def check_writable(path: Path, flag: str, error: type[Exception]) -> None:
+    """Raise ``error`` unless ``path`` (or its nearest existing parent) is a directory we can write in."""
+    probe = Path(path)
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise error(f"{flag} {path}: {probe} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        raise error(f"{flag} {path} is not writable ({probe}: {exc.strerror})") from None
+
+
 def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     """(lerobot TrainPipelineConfig as a dict, our run metadata) from bimanual-train arguments."""
     preset_path = None
@@ -234,6 +248,7 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     if not merged_user.get("output_dir"):
         raise TrainError("give --output_dir=DIR")
     out_dir = Path(merged_user["output_dir"])
+    check_writable(out_dir, "--output_dir", TrainError)
     if out_dir.exists() and any(out_dir.iterdir()):
         raise TrainError(
             f"--output_dir {out_dir} already exists and is not empty (use --resume to continue it)"

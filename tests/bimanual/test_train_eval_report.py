@@ -263,6 +263,16 @@ def test_bad_input_errors(recorded, tmp_path):
                 f"--output_dir={FIXTURES}",
             ]
         )
+    with pytest.raises(TrainError, match="not writable"):
+        build_config(
+            [
+                f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
+                *dataset_args(recorded),
+                "--output_dir=/proc/bimanual-test/run",
+            ]
+        )
+    with pytest.raises(EvalError, match="not writable"):
+        EvalConfig(policy_path=tmp_path, output_dir=Path("/proc/bimanual-test/eval")).validate()
     with pytest.raises(EvalError, match="seed_start"):
         EvalConfig(policy_path=tmp_path, output_dir=tmp_path / "x", seed_start=5).validate()
 
