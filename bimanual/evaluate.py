@@ -210,6 +210,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
 
     out_dir = Path(cfg.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed_start)  # diffusion sampling noise: same seeds, same rollouts
     n_envs = min(cfg.batch_size, cfg.n_episodes)
     vec = env_cfg.create_envs(n_envs, use_async_envs=cfg.async_envs)[env_cfg.type][0]
     timer = _ChunkTimer(policy)
