@@ -138,8 +138,8 @@ def plot_success(runs: list[Run], path: Path) -> None:
                     lo, hi = o["success_ci95"]
                     xs.append(i + (j - (len(labels) - 1) / 2) * width)
                     ys.append(100 * o["success_rate"])
-                    err[0].append(100 * (o["success_rate"] - lo))
-                    err[1].append(100 * (hi - o["success_rate"]))
+                    err[0].append(max(0.0, 100 * (o["success_rate"] - lo)))
+                    err[1].append(max(0.0, 100 * (hi - o["success_rate"])))
         ax.bar(xs, ys, width, yerr=np.array(err), capsize=3, label=label)
     ax.set_xticks(range(len(tasks)), tasks)
     ax.set_ylabel("success (%) with 95% CI")

@@ -223,6 +223,8 @@ def check_writable(path: Path, flag: str, error: type[Exception]) -> None:
 
 def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     """(lerobot TrainPipelineConfig as a dict, our run metadata) from bimanual-train arguments."""
+    import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
+
     preset_path = None
     rest = []
     for arg in argv:

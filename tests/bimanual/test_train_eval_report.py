@@ -51,6 +51,7 @@ def test_wilson_interval_known_values(k, n, lo, hi):
     assert a == pytest.approx(lo, abs=1e-4) and b == pytest.approx(hi, abs=1e-4)
     with pytest.raises(ValueError):
         wilson_interval(3, 2)
+    assert wilson_interval(0, 200)[0] == 0.0 and wilson_interval(200, 200)[1] == 1.0
 
 
 def dataset_args(recorded) -> list[str]:
@@ -299,6 +300,15 @@ def test_report_renders_from_fixture_results(tmp_path):
         timeout=300,
     )
     assert res.returncode == 0 and (tmp_path / "cli" / "report.html").is_file()
+
+
+def test_report_with_a_zero_success_run(tmp_path):
+    info = json.loads((FIXTURES / "eval_runs" / "dp_cube" / "eval_info.json").read_text())
+    info["overall"].update(success_rate=0.0, success_ci95=[5.5e-17, 0.019], n_success=0)
+    (tmp_path / "zero").mkdir()
+    (tmp_path / "zero" / "eval_info.json").write_text(json.dumps(info))
+    files = write_report(find_runs([tmp_path / "zero"]), tmp_path / "rep")
+    assert "| 0.0% |" in files["md"].read_text() and files["success"].stat().st_size > 5000
 
 
 def test_report_bad_input(tmp_path):
