@@ -79,7 +79,7 @@ class EvalConfig:
         out = Path(self.output_dir)
         if out.exists() and not out.is_dir():
             raise EvalError(f"--output_dir {out} exists and is not a directory")
-        from bimanual.train import check_writable
+        from bimanual.paths import check_writable
 
         check_writable(out, "--output_dir", EvalError)
         if (out / EVAL_INFO_FILE).exists():

@@ -24,7 +24,6 @@ import queue
 import re
 import shutil
 import signal
-import tempfile
 import time
 import traceback
 from collections import Counter
@@ -47,6 +46,7 @@ from bimanual.constants import (
     image_key,
 )
 from bimanual.features import comparable, dataset_features
+from bimanual.paths import nearest_existing, write_error
 
 REPO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*$")
 VCODECS = ("h264", "libsvtav1")
@@ -112,19 +112,14 @@ def check_root(root: Path) -> None:
         raise RecordError(
             f"root {root} exists, is not empty and is not a LeRobotDataset; choose another --root"
         )
-    probe = root
-    while not probe.exists():
-        probe = probe.parent
+    probe = nearest_existing(root)
     if not probe.is_dir():
         raise RecordError(f"cannot create root {root}: {probe} is not a directory")
-    # Try a real write: permission bits say little for root users or read-only mounts.
+    # The merge swaps copies next to the root, so its parent must take writes too.
     target = root.parent if root.exists() else probe
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".bimanual-write-test-", dir=target)
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as exc:
-        raise RecordError(f"root {root} is not writable ({target}: {exc.strerror})") from None
+    reason = write_error(target)
+    if reason:
+        raise RecordError(f"root {root} is not writable ({target}: {reason})")
 
 
 @dataclass

@@ -27,6 +27,7 @@ from typing import Any
 import yaml
 
 from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, VIDEO_BACKEND
+from bimanual.paths import check_writable
 
 POLICY_TYPES = ("act", "act_sync", "diffusion")
 OBS_MODES = ("state", "pixels")
@@ -205,20 +206,6 @@ def input_features(info: dict[str, Any], obs_mode: str) -> dict[str, dict[str, A
 
 
 # ----- building the run -----
-
-
-def check_writable(path: Path, flag: str, error: type[Exception]) -> None:
-    """Raise ``error`` unless ``path`` (or its nearest existing parent) is a directory we can write in."""
-    probe = Path(path)
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise error(f"{flag} {path}: {probe} is not a directory")
-    try:
-        with tempfile.TemporaryFile(dir=probe):
-            pass
-    except OSError as exc:
-        raise error(f"{flag} {path} is not writable ({probe}: {exc.strerror})") from None
 
 
 def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:

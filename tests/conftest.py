@@ -13,6 +13,26 @@ from pathlib import Path  # noqa: E402
 import pytest  # noqa: E402
 
 TINY = (64, 64)
+
+#: bimanual-train overrides for tiny models, so that a couple of steps run in seconds on a CPU
+TINY_POLICY_ARGS = {
+    "act": [
+        "--policy.dim_model=32",
+        "--policy.dim_feedforward=64",
+        "--policy.n_heads=2",
+        "--policy.n_encoder_layers=1",
+        "--policy.chunk_size=5",
+        "--policy.n_action_steps=5",
+    ],
+    "diffusion": [
+        "--policy.down_dims=[16,32]",
+        "--policy.horizon=8",
+        "--policy.n_action_steps=4",
+        "--policy.num_inference_steps=2",
+        "--policy.diffusion_step_embed_dim=16",
+        "--num_workers=0",
+    ],
+}
 CAMS = ("top", "left_wrist")
 
 
@@ -35,6 +55,11 @@ def recorded(tmp_path_factory) -> dict:
     )
     summary = record(cfg, progress=False, log=lambda *_: None)
     return {"root": root, "repo_id": "local/cube_small", "summary": summary, "cfg": cfg}
+
+
+@pytest.fixture(scope="session")
+def tiny_policy_args() -> dict[str, list[str]]:
+    return TINY_POLICY_ARGS
 
 
 @pytest.fixture

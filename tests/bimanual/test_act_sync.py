@@ -68,7 +68,7 @@ def test_registered_with_lerobot():
         ACTSyncConfig(sync_loss_weight=-1.0, pretrained_backbone_weights=None)
 
 
-def test_two_step_training_logs_sync_loss(recorded, tmp_path):
+def test_two_step_training_logs_sync_loss(recorded, tmp_path, tiny_policy_args):
     out = tmp_path / "sync"
     res = subprocess.run(
         [
@@ -81,12 +81,7 @@ def test_two_step_training_logs_sync_loss(recorded, tmp_path):
             "--batch_size=2",
             "--log_freq=1",
             "--save_freq=2",
-            "--policy.dim_model=32",
-            "--policy.dim_feedforward=64",
-            "--policy.n_heads=2",
-            "--policy.n_encoder_layers=1",
-            "--policy.chunk_size=5",
-            "--policy.n_action_steps=5",
+            *tiny_policy_args["act"],
         ],
         capture_output=True,
         text=True,

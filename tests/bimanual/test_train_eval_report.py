@@ -21,26 +21,6 @@ ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures"
 TRAIN_PRESETS = sorted((ROOT / "configs" / "train").glob("*.yaml"))
 
-# tiny models so that a couple of steps run in seconds on a CPU
-TINY = {
-    "act": [
-        "--policy.dim_model=32",
-        "--policy.dim_feedforward=64",
-        "--policy.n_heads=2",
-        "--policy.n_encoder_layers=1",
-        "--policy.chunk_size=5",
-        "--policy.n_action_steps=5",
-    ],
-    "diffusion": [
-        "--policy.down_dims=[16,32]",
-        "--policy.horizon=8",
-        "--policy.n_action_steps=4",
-        "--policy.num_inference_steps=2",
-        "--policy.diffusion_step_embed_dim=16",
-        "--num_workers=0",
-    ],
-}
-
 
 @pytest.mark.parametrize(
     ("k", "n", "lo", "hi"),
@@ -99,7 +79,7 @@ def train_cli(args: list[str]) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def trained(recorded, tmp_path_factory) -> dict[tuple[str, str], Path]:
+def trained(recorded, tmp_path_factory, tiny_policy_args) -> dict[tuple[str, str], Path]:
     """Two-step trainings of each policy in each observation mode, through the real CLI."""
     out: dict[tuple[str, str], Path] = {}
     base = tmp_path_factory.mktemp("train")
@@ -116,7 +96,7 @@ def trained(recorded, tmp_path_factory) -> dict[tuple[str, str], Path]:
                     "--batch_size=2",
                     "--save_freq=2",
                     "--log_freq=1",
-                    *TINY[ptype],
+                    *tiny_policy_args[ptype],
                 ]
             )
             assert res.returncode == 0, res.stderr[-2500:]
