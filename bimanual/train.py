@@ -70,6 +70,20 @@ def default_device() -> str:
     return "cpu"
 
 
+def training_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
+    """Run-level settings by policy type and observation mode (on top of ``DEFAULTS``)."""
+    if policy_type in ("act", "act_sync") and obs_mode == "state":
+        # lerobot's ACT preset keeps the learning rate constant; a compact model trained from scratch
+        # for a fixed budget ends closer to the demos with a cosine decay (the optimizer's lr and
+        # weight decay are filled in from the policy's optimizer_lr / optimizer_weight_decay).
+        return {
+            "use_policy_training_preset": False,
+            "optimizer": {"type": "adamw", "grad_clip_norm": 10.0},
+            "scheduler": {"type": "diffuser", "name": "cosine", "num_warmup_steps": 500},
+        }
+    return {}
+
+
 def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
     """Policy settings by type and observation mode (state mode: compact, CPU-trainable sizes)."""
     backbone = "ResNet18_Weights.IMAGENET1K_V1" if imagenet_weights_available() else None
@@ -78,6 +92,14 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
             "pretrained_backbone_weights": backbone,
             "chunk_size": 50,
             "n_action_steps": 50,
+        }
+        # lerobot's ACT normalizes STATE/ACTION/VISUAL only: the environment state (object poses, in
+        # metres) would reach the network raw, an order of magnitude smaller than everything else.
+        out["normalization_mapping"] = {
+            "VISUAL": "MEAN_STD",
+            "STATE": "MEAN_STD",
+            "ENV": "MEAN_STD",
+            "ACTION": "MEAN_STD",
         }
         if obs_mode == "state":
             # lerobot's 1e-5 is tuned for fine-tuning an ImageNet backbone; a small model from scratch
@@ -89,6 +111,7 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
                 n_encoder_layers=2,
                 n_decoder_layers=1,
                 optimizer_lr=1e-4,
+                optimizer_weight_decay=1e-4,
             )
         return out
     if policy_type == "diffusion":
@@ -96,6 +119,13 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
             "pretrained_backbone_weights": backbone,
             "noise_scheduler_type": "DDIM",
             "num_inference_steps": 10,
+            # as for ACT: lerobot's mapping leaves the environment state unnormalized
+            "normalization_mapping": {
+                "VISUAL": "MEAN_STD",
+                "STATE": "MIN_MAX",
+                "ENV": "MIN_MAX",
+                "ACTION": "MIN_MAX",
+            },
         }
         if obs_mode == "state":
             # lerobot's UNet is op-overhead bound on a CPU: two levels keep 10 DDIM steps near 25 ms.
@@ -243,9 +273,15 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
             f"--output_dir {out_dir} already exists and is not empty (use --resume to continue it)"
         )
     base = deep_merge(
-        DEFAULTS, {"policy": {**policy_defaults(policy_type, obs_mode), "device": default_device()}}
+        deep_merge(DEFAULTS, training_defaults(policy_type, obs_mode)),
+        {"policy": {**policy_defaults(policy_type, obs_mode), "device": default_device()}},
     )
     cfg = deep_merge(base, merged_user)
+    if not cfg.get("use_policy_training_preset", True) and isinstance(cfg.get("optimizer"), dict):
+        opt = cfg["optimizer"]
+        for key, policy_key in (("lr", "optimizer_lr"), ("weight_decay", "optimizer_weight_decay")):
+            if key not in opt and policy_key in cfg["policy"]:
+                opt[key] = cfg["policy"][policy_key]
     info = dataset_info(Path(ds["root"]))
     check_dataset_matches_task(info, task)
     cfg["policy"]["input_features"] = input_features(info, obs_mode)
@@ -297,8 +333,13 @@ def run_lerobot_train(args: list[str]) -> None:
     from lerobot.scripts import lerobot_train
 
     import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
+    from bimanual.frame_cache import wrap_dataset_factory
 
     argv = sys.argv
+    # Workaround: lerobot 0.6.1 serves frames at 3-7 ms each (and decodes videos a state policy never
+    # reads); state-only policies train from an in-memory copy of the numeric columns instead.
+    make_datasets = lerobot_train.make_train_eval_datasets
+    lerobot_train.make_train_eval_datasets = wrap_dataset_factory(make_datasets)
     sys.argv = ["lerobot-train", *args]
     # A logger-level filter: lerobot's init_logging() replaces the root handlers, not the logger's filters.
     loss_filter = _LossOnProgressBar()
@@ -308,6 +349,7 @@ def run_lerobot_train(args: list[str]) -> None:
         lerobot_train.main()
     finally:
         sys.argv = argv
+        lerobot_train.make_train_eval_datasets = make_datasets
         root_logger.removeFilter(loss_filter)
 
 

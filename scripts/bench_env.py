@@ -108,7 +108,7 @@ def main() -> None:
     rows: list[tuple[str, str, str, str]] = []
     top480 = ours(300, obs_type="pixels_agent_pos", cameras=("top",), image_size=(480, 640))
     ref = gym_aloha_rate(30)
-    rows.append(("CubeTransfer-v0, top 480x640 (steps/s)", f"{top480:.1f}", "-", ""))
+    rows.append(("CubeTransfer-v1, top 480x640 (steps/s)", f"{top480:.1f}", "-", ""))
     if ref is None:
         rows.append(("gym_aloha AlohaTransferCube-v0, pixels_agent_pos", "not installed", "-", ""))
     else:
@@ -120,7 +120,7 @@ def main() -> None:
     )
     rows.append(
         (
-            "CubeTransfer-v0, 3 cameras 240x320 (steps/s)",
+            "CubeTransfer-v1, 3 cameras 240x320 (steps/s)",
             f"{three:.1f}",
             ">= 25",
             "ok" if three >= 25 else "MISS",
@@ -129,7 +129,7 @@ def main() -> None:
     phys = ours(3000, obs_type="state")
     rows.append(
         (
-            "CubeTransfer-v0, physics only (control steps/s)",
+            "CubeTransfer-v1, physics only (control steps/s)",
             f"{phys:.0f}",
             ">= 1000",
             "ok" if phys >= 1000 else "MISS",

@@ -1,7 +1,7 @@
 """sim_tasks: MuJoCo dual-arm tasks as gymnasium envs, with embodiment, task and expert plugins.
 
 Importing the package registers one gymnasium id per registered task, e.g.
-``gym.make("sim_tasks/CubeTransfer-v0", obs_type="state")``.
+``gym.make("sim_tasks/CubeTransfer-v1", obs_type="state")``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ __all__ = ["EMBODIMENTS", "EXPERTS", "TASKS", "gym_id", "register_envs", "task_f
 
 
 def gym_id(task: str) -> str:
-    """Gymnasium id of a registered task, e.g. ``cube_transfer`` -> ``sim_tasks/CubeTransfer-v0``."""
+    """Gymnasium id of a registered task, e.g. ``cube_transfer`` -> ``sim_tasks/CubeTransfer-v1``."""
     cls = TASKS.get(task)
     return f"sim_tasks/{cls.gym_name}-v{cls.version}"
 

@@ -6,7 +6,5 @@ policy:
   n_obs_steps: 2
   horizon: 16
   n_action_steps: 8
-# Data loading (two observation frames, 16-step horizons) is the CPU bottleneck: one loader worker.
-num_workers: 1
 batch_size: 64
 steps: 8000

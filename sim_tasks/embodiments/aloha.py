@@ -25,6 +25,8 @@ from sim_tasks.assets import asset_path
 from sim_tasks.embodiments.base import Embodiment, IKResult
 
 ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
+#: relative cost of moving each arm joint in the IK (the forearm roll only when nothing else will do)
+IK_JOINT_COST = (1.0, 1.0, 1.0, 10.0, 1.0, 1.0)
 SIDES = ("left", "right")
 
 
@@ -129,6 +131,8 @@ class AlohaEmbodiment(Embodiment):
         self._low = np.array(low, dtype=np.float32)
         self._high = np.array(high, dtype=np.float32)
         self._ik_data = mujoco.MjData(model)
+        self._home = np.array(self.config.home_arm_qpos, dtype=np.float64)
+        self._ik_weight = 1.0 / np.asarray(IK_JOINT_COST, dtype=np.float64)
         self._bound = True
 
     # ----- runtime -----
@@ -177,7 +181,15 @@ class AlohaEmbodiment(Embodiment):
         q_init: np.ndarray | None = None,
         max_iters: int = 60,
         damping: float = 1e-2,
+        posture_gain: float = 0.2,
     ) -> IKResult:
+        """Damped least squares on the tool site, with a null-space pull towards the home posture.
+
+        The pull matters at the wrist singularity (wrist angle 0: forearm roll and wrist rotate share an
+        axis), which a top-down grasp passes through: without it the roll/rotate pair drifts freely
+        there and the arm lands on the roll = +pi or -pi branch depending on where the target is, so
+        neighbouring demos would hold numerically opposite joint values for the same pose.
+        """
         side = effector
         self._side_index(side)
         d = self._ik_data
@@ -208,7 +220,10 @@ class AlohaEmbodiment(Embodiment):
             jac = np.vstack([jacp[:, dofadr], jacr[:, dofadr]])
             err = np.concatenate([err_p, 0.5 * err_r])
             jac[3:] *= 0.5
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
+            # weighted DLS: motion of the forearm roll costs more (see the docstring)
+            jw = jac * self._ik_weight
+            pinv = jw.T @ np.linalg.inv(jw @ jac.T + damping**2 * np.eye(6))
+            dq = pinv @ err + (np.eye(len(q)) - pinv @ jac) @ (posture_gain * (self._home - q))
             step = np.linalg.norm(dq)
             if step > 0.5:
                 dq *= 0.5 / step

@@ -2,6 +2,12 @@
 
 The right gripper grasps the cube a little off-centre (towards +x) so that the left gripper, coming in
 horizontally from -x, can close on the free half of the cube without touching the right fingers.
+
+The right arm first tips its gripper down facing where its waist points (no yaw demand on the wrist
+while it passes through the wrist singularity at wrist angle 0), and turns the fingers square to the
+cube only on the way down, with the wrist rotate. Asking for the final yaw from the start makes the
+IK spin forearm roll against wrist rotate near the singularity, onto a branch that depends on the cube's
+side: neighbouring demos then hold joint values up to 2 rad apart for nearly the same motion.
 """
 
 from __future__ import annotations
@@ -10,6 +16,21 @@ import numpy as np
 
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
+
+
+def yaw_matrix(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def heading_change(env: BimanualEnv, side: str, point: np.ndarray) -> float:
+    """Waist yaw (rad) that turns ``side``'s arm from its current heading to face ``point`` (xy)."""
+    base = env.data.xanchor[env.model.joint(f"{side}_waist").id]
+    tool, _ = env.embodiment.effector_pose(env.data, side)
+    now = np.arctan2(tool[1] - base[1], tool[0] - base[0])
+    want = np.arctan2(point[1] - base[1], point[0] - base[0])
+    return float(np.angle(np.exp(1j * (want - now))))
+
 
 #: right tool pointing down (-z), fingers closing along world y
 RIGHT_DOWN = np.column_stack([(0.0, 0.0, -1.0), (0.0, -1.0, 0.0), (-1.0, 0.0, 0.0)])
@@ -34,6 +55,7 @@ class CubeTransferExpert(WaypointExpert):
         above = grasp + (0.0, 0.0, 0.1)
         meet_tool = self.meet_point + self.right_grasp_offset
         left_pre = self.meet_point + self.left_grasp_offset - (0.08, 0.0, 0.0)
+        facing_cube = yaw_matrix(heading_change(self.env, "right", above)) @ RIGHT_DOWN
 
         def left_at_cube(env: BimanualEnv) -> Target:
             pos, _ = env.task.cube_pose(env.data)
@@ -44,7 +66,7 @@ class CubeTransferExpert(WaypointExpert):
             return Target(pos + (0.04, 0.0, 0.08), RIGHT_DOWN, 1.0)
 
         return [
-            Segment(1.2, {"right": Target(above, RIGHT_DOWN, 1.0)}, "approach"),
+            Segment(1.2, {"right": Target(above, facing_cube, 1.0)}, "approach"),
             Segment(0.7, {"right": Target(grasp, RIGHT_DOWN, 1.0)}, "descend"),
             Segment(0.3, {"right": Target(grasp, RIGHT_DOWN, 0.0)}, "close_right"),
             Segment(

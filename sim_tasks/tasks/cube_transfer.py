@@ -1,9 +1,8 @@
 """Cube transfer: the right arm picks up a cube and hands it to the left arm (ACT's sim transfer task).
 
-Gymnasium id ``sim_tasks/CubeTransfer-v0``; embodiment ``aloha``.
+Gymnasium id ``sim_tasks/CubeTransfer-v1``; embodiment ``aloha``.
 
-Observation (``environment_state``, 7 values): cube position (x, y, z in m, world frame) and cube
-orientation quaternion (w, x, y, z).
+Observation (``environment_state``, 3 values): cube position (x, y, z in m, world frame).
 
 Randomization: the cube is placed uniformly in ``cube_x_range_m`` x ``cube_y_range_m`` on the table
 (in reach of the right arm), upright, with yaw drawn from ``cube_yaw_range_rad``.
@@ -17,7 +16,10 @@ Failure tags: ``grasp_slip`` (the cube fell back onto the table after it had bee
 ``contact_collision`` (the two grippers touched each other), ``wrong_sequence`` (the left gripper
 touched the cube before the right one had lifted it).
 
-Version history: v0 — first release.
+Version history: v0 — first release (environment_state also carried the cube quaternion).
+v1 — environment_state is the cube position only: the quaternion's x/y/z parts stay within ~0.002 of zero
+in the demos, so per-feature normalization turned a small knock of the cube at eval time into inputs
+tens of standard deviations out of distribution.
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ class CubeTransferTask(Task):
 
     name = "cube_transfer"
     gym_name = "CubeTransfer"
-    version = 0
+    version = 1
     description = "Pick up the red cube with the right arm and hand it over to the left arm."
     supported_embodiments = ("aloha",)
     scene_file = "cube_transfer.xml"
@@ -131,11 +133,11 @@ class CubeTransferTask(Task):
     # ----- observations -----
     @property
     def environment_state_names(self) -> list[str]:
-        return ["cube_x", "cube_y", "cube_z", "cube_qw", "cube_qx", "cube_qy", "cube_qz"]
+        return ["cube_x", "cube_y", "cube_z"]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         q = self._cube_qadr
-        return data.qpos[q : q + 7].astype(np.float32)
+        return data.qpos[q : q + 3].astype(np.float32)
 
     def cube_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Cube position (3,) and quaternion wxyz (4,)."""

@@ -26,7 +26,7 @@ def test_plugin_discovered_by_lerobot():
         image_height=32,
         image_width=40,
     )
-    assert cfg.gym_id == "sim_tasks/CubeTransfer-v0" and cfg.fps == 50
+    assert cfg.gym_id == "sim_tasks/CubeTransfer-v1" and cfg.fps == 50
     assert cfg.features_map["pixels/right_wrist"] == "observation.images.right_wrist"
     assert cfg.features["pixels/top"].shape == (32, 40, 3) and cfg.features["action"].shape == (14,)
 

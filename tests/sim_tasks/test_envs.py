@@ -142,7 +142,7 @@ def test_gym_ids_registered_for_every_task():
     for name in TASK_NAMES:
         assert gym_id(name) in gym.registry
         assert sim_tasks.task_for_gym_id(gym_id(name)) == name
-    assert gym_id("cube_transfer") == "sim_tasks/CubeTransfer-v0"
+    assert gym_id("cube_transfer") == "sim_tasks/CubeTransfer-v1"
 
 
 def test_only_requested_cameras_are_rendered(monkeypatch):
