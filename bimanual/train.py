@@ -103,10 +103,10 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
         }
         if obs_mode == "state":
             # lerobot's 1e-5 is tuned for fine-tuning an ImageNet backbone; a small model from scratch
-            # wants more. Sizes: ~1.2 steps/s per CPU core at batch 32.
+            # wants more. Sizes: ~20 steps/s at batch 32 on two CPU cores (dim 256: ~9).
             out.update(
-                dim_model=256,
-                dim_feedforward=1024,
+                dim_model=128,
+                dim_feedforward=512,
                 n_heads=8,
                 n_encoder_layers=2,
                 n_decoder_layers=1,
@@ -128,8 +128,17 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
             },
         }
         if obs_mode == "state":
-            # lerobot's UNet is op-overhead bound on a CPU: two levels keep 10 DDIM steps near 25 ms.
-            out.update(down_dims=[64, 128], kernel_size=5, diffusion_step_embed_dim=64)
+            # lerobot's UNet is op-overhead bound on a CPU: two levels keep 10 DDIM steps near 20 ms.
+            # Predicting the clean action sequence ("sample") instead of the noise ("epsilon"): with this
+            # small UNet and 10 DDIM steps, epsilon prediction never learned to reach the cube (0/50
+            # after 8000 steps), sample prediction reached 44/50 with the same budget.
+            out.update(
+                down_dims=[64, 128],
+                kernel_size=5,
+                diffusion_step_embed_dim=64,
+                prediction_type="sample",
+                optimizer_lr=5e-4,
+            )
         else:
             out.update(crop_shape=None)
         return out

@@ -9,4 +9,4 @@ policy:
   n_action_steps: 10
   # Scripted demos are unimodal given the state; the VAE's latent only adds noise here.
   use_vae: false
-steps: 4000
+steps: 20000

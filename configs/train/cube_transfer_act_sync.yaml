@@ -10,4 +10,4 @@ policy:
   # Scripted demos are unimodal given the state; the VAE's latent only adds noise here.
   use_vae: false
   sync_loss_weight: 0.1
-steps: 4000
+steps: 20000

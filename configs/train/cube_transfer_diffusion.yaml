@@ -7,4 +7,4 @@ policy:
   horizon: 16
   n_action_steps: 8
 batch_size: 64
-steps: 8000
+steps: 25000
