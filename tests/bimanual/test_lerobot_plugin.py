@@ -47,7 +47,7 @@ def test_make_env_sync_and_async_and_preprocess():
         batch = preprocess_observation(obs)
         assert batch["observation.images.top"].shape == (2, 3, 24, 32)
         assert batch["observation.state"].shape == (2, 14)
-        assert batch["observation.environment_state"].shape == (2, 7)
+        assert batch["observation.environment_state"].shape == (2, 3)
         assert not torch.equal(
             batch["observation.environment_state"][0], batch["observation.environment_state"][1]
         )

@@ -116,7 +116,10 @@ def test_two_step_train_save_and_reload(trained, ptype, mode):
     assert ("observation.images.top" in cfg.input_features) == (mode == "pixels")
     batch = {"observation.state": torch.zeros(1, 14), "task": ["x"]}
     if mode == "state":
-        batch["observation.environment_state"] = torch.zeros(1, 7)
+        n_env = cfg.input_features["observation.environment_state"].shape[0]
+        batch["observation.environment_state"] = torch.zeros(1, n_env)
+        # lerobot's own mappings leave the environment state unnormalized; ours do not
+        assert cfg.normalization_mapping["ENV"].value != "IDENTITY"
     else:
         batch["observation.images.top"] = torch.zeros(1, 3, 64, 64)
         batch["observation.images.left_wrist"] = torch.zeros(1, 3, 64, 64)
