@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/bootstrap.sh
 export MUJOCO_GL="${MUJOCO_GL:-egl}" HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"
-EPISODES="${EPISODES:-20}" STEPS="${STEPS:-600}" EVAL_EPISODES="${EVAL_EPISODES:-20}"
+EPISODES="${EPISODES:-20}" STEPS="${STEPS:-2000}" EVAL_EPISODES="${EVAL_EPISODES:-20}"
 OUT="${OUT:-outputs/quickstart}"
 DATA=datasets/local/cube_transfer_state
 bin=.venv/bin

@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         f"p95 {chunk['p95']:.2f} ms (batch {lat['batch_size']}, {lat['device']})"
     )
     if o["failure_tags"]:
-        print("failures: " + ", ".join(f"{t} {s:.0%}" for t, s in o["failure_tags"].items()))
+        print("failures: " + ", ".join(f"{t} {s:.1%}" for t, s in o["failure_tags"].items()))
     print(f"wrote {Path(args.output_dir) / 'eval_info.json'}")
     return 0
 
