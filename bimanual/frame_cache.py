@@ -127,7 +127,6 @@ def wrap_dataset_factory(make_datasets):
         floor_stats(train.meta.stats, numeric)
         if policy_reads_cameras(cfg.policy) or not hasattr(train, "hf_dataset") or cfg.dataset.streaming:
             return train, held_out
-        wrap = InMemoryFrames
-        return wrap(train), (wrap(held_out) if held_out is not None else None)
+        return InMemoryFrames(train), (InMemoryFrames(held_out) if held_out is not None else None)
 
     return make

@@ -346,7 +346,8 @@ def run_lerobot_train(args: list[str]) -> None:
 
     argv = sys.argv
     # Workaround: lerobot 0.6.1 serves frames at 3-7 ms each (and decodes videos a state policy never
-    # reads); state-only policies train from an in-memory copy of the numeric columns instead.
+    # reads); state-only policies train from an in-memory copy of the numeric columns instead. The same
+    # wrapper floors near-zero normalization spreads before lerobot builds its normalizers.
     make_datasets = lerobot_train.make_train_eval_datasets
     lerobot_train.make_train_eval_datasets = wrap_dataset_factory(make_datasets)
     sys.argv = ["lerobot-train", *args]

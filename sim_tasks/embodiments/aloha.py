@@ -204,6 +204,7 @@ class AlohaEmbodiment(Embodiment):
         jacr = np.zeros((3, model.nv))
         sid = self._tcp[side]
         pos_err = rot_err = np.inf
+        damp_eye = damping**2 * np.eye(6)
         for _ in range(max_iters):
             d.qpos[qadr] = q
             mujoco.mj_kinematics(model, d)
@@ -220,10 +221,12 @@ class AlohaEmbodiment(Embodiment):
             jac = np.vstack([jacp[:, dofadr], jacr[:, dofadr]])
             err = np.concatenate([err_p, 0.5 * err_r])
             jac[3:] *= 0.5
-            # weighted DLS: motion of the forearm roll costs more (see the docstring)
+            # weighted DLS: motion of the forearm roll costs more (see the docstring); J W J^T is
+            # symmetric, so W J^T (J W J^T + d^2 I)^-1 is one solve
             jw = jac * self._ik_weight
-            pinv = jw.T @ np.linalg.inv(jw @ jac.T + damping**2 * np.eye(6))
-            dq = pinv @ err + (np.eye(len(q)) - pinv @ jac) @ (posture_gain * (self._home - q))
+            pinv = np.linalg.solve(jw @ jac.T + damp_eye, jw).T
+            pull = posture_gain * (self._home - q)
+            dq = pinv @ (err - jac @ pull) + pull
             step = np.linalg.norm(dq)
             if step > 0.5:
                 dq *= 0.5 / step

@@ -7,7 +7,7 @@ The right arm first tips its gripper down facing where its waist points (no yaw 
 while it passes through the wrist singularity at wrist angle 0), and turns the fingers square to the
 cube only on the way down, with the wrist rotate. Asking for the final yaw from the start makes the
 IK spin forearm roll against wrist rotate near the singularity, onto a branch that depends on the cube's
-side: neighbouring demos then hold joint values up to 2 rad apart for nearly the same motion.
+side: neighbouring demos then hold joint values about 2*pi apart for nearly the same motion.
 """
 
 from __future__ import annotations
