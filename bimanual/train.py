@@ -84,6 +84,23 @@ def training_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
     return {}
 
 
+def env_normalized(policy_type: str) -> dict[str, str]:
+    """lerobot's normalization mapping for a policy type, plus the environment state (as the state).
+
+    lerobot 0.6.1's ACT and Diffusion mappings name VISUAL, STATE and ACTION only, so the environment
+    state (object poses, in metres) would reach the network raw, far smaller than everything else.
+    """
+    import dataclasses
+
+    from lerobot.configs.policies import PreTrainedConfig
+
+    fields = dataclasses.fields(PreTrainedConfig.get_choice_class(policy_type))
+    default = next(f for f in fields if f.name == "normalization_mapping").default_factory()
+    mapping = {k: v.value for k, v in default.items()}
+    mapping.setdefault("ENV", mapping["STATE"])
+    return mapping
+
+
 def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
     """Policy settings by type and observation mode (state mode: compact, CPU-trainable sizes)."""
     backbone = "ResNet18_Weights.IMAGENET1K_V1" if imagenet_weights_available() else None
@@ -93,14 +110,7 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
             "chunk_size": 50,
             "n_action_steps": 50,
         }
-        # lerobot's ACT normalizes STATE/ACTION/VISUAL only: the environment state (object poses, in
-        # metres) would reach the network raw, an order of magnitude smaller than everything else.
-        out["normalization_mapping"] = {
-            "VISUAL": "MEAN_STD",
-            "STATE": "MEAN_STD",
-            "ENV": "MEAN_STD",
-            "ACTION": "MEAN_STD",
-        }
+        out["normalization_mapping"] = env_normalized(policy_type)
         if obs_mode == "state":
             # lerobot's 1e-5 is tuned for fine-tuning an ImageNet backbone; a small model from scratch
             # wants more. Sizes: ~20 steps/s at batch 32 on two CPU cores (dim 256: ~9).
@@ -119,13 +129,7 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
             "pretrained_backbone_weights": backbone,
             "noise_scheduler_type": "DDIM",
             "num_inference_steps": 10,
-            # as for ACT: lerobot's mapping leaves the environment state unnormalized
-            "normalization_mapping": {
-                "VISUAL": "MEAN_STD",
-                "STATE": "MIN_MAX",
-                "ENV": "MIN_MAX",
-                "ACTION": "MIN_MAX",
-            },
+            "normalization_mapping": env_normalized(policy_type),
         }
         if obs_mode == "state":
             # lerobot's UNet is op-overhead bound on a CPU: two levels keep 10 DDIM steps near 20 ms.
