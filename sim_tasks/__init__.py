@@ -7,6 +7,7 @@ Importing the package registers one gymnasium id per registered task, e.g.
 from __future__ import annotations
 
 import json
+import warnings
 
 import gymnasium as gym
 
@@ -30,9 +31,17 @@ def task_for_gym_id(env_id: str) -> str:
 
 
 def register_envs() -> None:
-    """Register (idempotently) a gymnasium id for every task in the registry."""
+    """Register (idempotently) a gymnasium id for every task in the registry.
+
+    A task plugin that fails to import is skipped with a warning, so one broken third-party
+    package does not take the others down; ``TASKS.get`` on it still raises the import error.
+    """
     for name in TASKS.names():
-        env_id = gym_id(name)
+        try:
+            env_id = gym_id(name)
+        except Exception as exc:  # noqa: BLE001 - any import-time failure of a plugin
+            warnings.warn(f"sim_tasks: task plugin {name!r} failed to load: {exc}", stacklevel=2)
+            continue
         if env_id in gym.registry:
             continue
         kwargs = {"task": name}
