@@ -66,6 +66,8 @@ class EvalConfig:
     async_envs: bool = False
     device: str | None = None
     episode_length: int | None = None
+    #: task config overrides as a JSON object; None: the ones the training demos were recorded with
+    task_options: str | None = None
 
     def validate(self) -> None:
         if self.n_episodes < 1:
@@ -196,8 +198,16 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     device = cfg.device or default_device()
     policy, pre, post, pcfg = load_policy(ckpt, device, cfg.temporal_ensemble_coeff)
     obs_setup = _observation_setup(pcfg)
+    if cfg.task_options is not None:
+        options_json = cfg.task_options
+    elif cfg.task is None or cfg.task == train_meta.get("task"):
+        options_json = json.dumps(train_meta.get("task_options") or {}, sort_keys=True)
+    else:
+        options_json = ""
     try:
-        env_cfg = BimanualEnvConfig(task=task, episode_length=cfg.episode_length, **obs_setup)
+        env_cfg = BimanualEnvConfig(
+            task=task, episode_length=cfg.episode_length, task_options=options_json, **obs_setup
+        )
     except (KeyError, ValueError) as exc:
         raise EvalError(str(exc).strip("'\"")) from None
     n_state = env_cfg.features["agent_pos"].shape
@@ -309,6 +319,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     }
     result = {
         "task": task,
+        "task_options": env_cfg.task_options_dict,
         "policy": {
             "type": pcfg.type,
             "path": str(ckpt),

@@ -9,6 +9,7 @@ distribution (installed by the set-up scripts) imports this module, so ``lerobot
 from __future__ import annotations
 
 import functools
+import json
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -45,6 +46,8 @@ class BimanualEnvConfig(EnvConfig):
     cameras: str = "top"
     image_height: int = 240
     image_width: int = 320
+    #: task config overrides as a JSON object, e.g. ``{"fold_type": "triangle"}`` (empty: defaults)
+    task_options: str = ""
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -53,6 +56,7 @@ class BimanualEnvConfig(EnvConfig):
 
         probe = BimanualEnv(
             self.task,
+            task_options=self.task_options_dict,
             obs_type=self.obs_type,
             cameras=self.cameras,
             image_size=(self.image_height, self.image_width),
@@ -80,6 +84,19 @@ class BimanualEnvConfig(EnvConfig):
         probe.close()
 
     @property
+    def task_options_dict(self) -> dict:
+        """``task_options`` parsed; ValueError unless it is empty or a JSON object."""
+        if not self.task_options.strip():
+            return {}
+        try:
+            value = json.loads(self.task_options)
+        except json.JSONDecodeError:
+            raise ValueError(f"env task_options must be a JSON object, got {self.task_options!r}") from None
+        if not isinstance(value, dict):
+            raise ValueError(f"env task_options must be a JSON object, got {self.task_options!r}")
+        return value
+
+    @property
     def package_name(self) -> str:
         return "sim_tasks"
 
@@ -96,6 +113,7 @@ class BimanualEnvConfig(EnvConfig):
             "cameras": self.cameras,
             "image_size": (self.image_height, self.image_width),
             "max_episode_steps": self.episode_length,
+            "task_options": self.task_options_dict,
         }
 
     def create_envs(

@@ -230,9 +230,15 @@ def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> No
             repo_ids=[repo_id] * len(sources), aggr_repo_id=repo_id, roots=sources, aggr_root=merging
         )
     seeds = list(meta["episode_seeds"])
+    variant: dict[str, Any] = {}
     for shard in shards:
-        seeds += read_record_meta(shard)["episode_seeds"]
+        shard_meta = read_record_meta(shard)
+        seeds += shard_meta["episode_seeds"]
+        for key in ("task", "task_options"):
+            if key in shard_meta:
+                variant.setdefault(key, shard_meta[key])
     meta = {
+        **variant,
         **meta,
         "episode_seeds": seeds,
         "shards": list(meta["shards"]) + [s.name for s in shards],
@@ -317,8 +323,14 @@ def drop_reason(r: Rollout) -> str:
     return f"expert failed (final stage {r.info.get('stage', '?')}, {tags})"
 
 
-def write_episode_shard(env, rollout: Rollout, repo_id: str, shard_dir: Path, vcodec: str) -> int:
-    """Replay a rollout with rendering into a new one-episode LeRobotDataset; returns its frame count."""
+def write_episode_shard(
+    env, rollout: Rollout, repo_id: str, shard_dir: Path, vcodec: str, task_options: dict[str, Any]
+) -> int:
+    """Replay a rollout with rendering into a new one-episode LeRobotDataset; returns its frame count.
+
+    ``task_options`` (the task config overrides the env was built with) go into the shard's record
+    metadata, so that training and evaluation rebuild the same task variant.
+    """
     from lerobot.configs.video import RGBEncoderConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -362,7 +374,13 @@ def write_episode_shard(env, rollout: Rollout, repo_id: str, shard_dir: Path, vc
     ds.finalize()
     _write_json_atomic(
         tmp / "meta" / RECORD_META_FILE,
-        {"episode_seeds": [rollout.seed], "shards": [], "next_seed": rollout.seed + 1},
+        {
+            "episode_seeds": [rollout.seed],
+            "shards": [],
+            "next_seed": rollout.seed + 1,
+            "task": env.task.name,
+            "task_options": dict(task_options),
+        },
     )
     os.rename(tmp, shard_dir)
     return len(rollout.actions)
@@ -426,7 +444,7 @@ def _worker(cfg: dict[str, Any], shard_root: str, run_id: str, tasks: mp.Queue, 
                 results.put(("dropped", seed, drop_reason(rollout)))
                 continue
             shard = Path(shard_root) / f"{run_id}-{seed:07d}"
-            n = write_episode_shard(rec, rollout, cfg["repo_id"], shard, cfg["vcodec"])
+            n = write_episode_shard(rec, rollout, cfg["repo_id"], shard, cfg["vcodec"], cfg["task_options"])
             results.put(("kept", seed, {"frames": n, "success": rollout.success}))
         except Exception:
             results.put(("error", seed, traceback.format_exc(limit=4)))
@@ -470,6 +488,20 @@ def check_compatible(root: Path, features: dict[str, dict[str, Any]]) -> None:
         )
 
 
+def check_same_variant(root: Path, meta: dict[str, Any], cfg: RecordConfig) -> None:
+    """RecordError if ``root`` was recorded for another task or other task options than this run's."""
+    if "task" in meta and meta["task"] != cfg.task:
+        raise RecordError(
+            f"root {root} holds {meta['task']!r} demos, not {cfg.task!r}; choose another --root"
+        )
+    have = meta.get("task_options")
+    if have is not None and have != json.loads(json.dumps(cfg.task_options)):
+        raise RecordError(
+            f"root {root} was recorded with task options {json.dumps(have, sort_keys=True)}, this run asks "
+            f"for {json.dumps(cfg.task_options, sort_keys=True)}; choose another --root"
+        )
+
+
 def record(cfg: RecordConfig, progress: bool = True, log=print) -> RecordSummary:
     """Record ``cfg.episodes`` kept episodes into ``cfg.dataset_root`` (appending to what is there)."""
     from tqdm import tqdm
@@ -492,6 +524,7 @@ def record(cfg: RecordConfig, progress: bool = True, log=print) -> RecordSummary
             summary.recovered_shards = len(leftovers)
             log(f"recovered {len(leftovers)} finished episode(s) of an interrupted run into {root}")
         meta = read_record_meta(root)
+        check_same_variant(root, meta, cfg)
         used = set(meta["episode_seeds"])
         next_seed = cfg.seed if cfg.seed is not None else int(meta.get("next_seed", 0))
 

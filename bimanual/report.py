@@ -29,7 +29,11 @@ class Run:
 
     @property
     def task(self) -> str:
-        return self.info["task"]
+        """The task name, with its non-default options (``towel_fold[fold_type=triangle]``)."""
+        opts = self.info.get("task_options") or {}
+        if not opts:
+            return self.info["task"]
+        return self.info["task"] + "[" + ",".join(f"{k}={v}" for k, v in sorted(opts.items())) + "]"
 
     @property
     def policy(self) -> str:

@@ -206,13 +206,23 @@ def dataset_info(root: Path) -> dict[str, Any]:
     return json.loads(info_path.read_text())
 
 
-def check_dataset_matches_task(info: dict[str, Any], task: str) -> None:
+def recorded_variant(root: Path) -> tuple[str | None, dict[str, Any]]:
+    """(task, task options) a dataset was recorded with by bimanual-record; (None, {}) if unknown."""
+    from bimanual.recorder import read_record_meta
+
+    meta = read_record_meta(Path(root))
+    return meta.get("task"), dict(meta.get("task_options") or {})
+
+
+def check_dataset_matches_task(
+    info: dict[str, Any], task: str, task_options: dict[str, Any] | None = None
+) -> None:
     """TrainError when the dataset's state/action/env-state features are not the task's."""
     from bimanual.features import dataset_features
     from sim_tasks.env import BimanualEnv
 
     try:
-        env = BimanualEnv(task, obs_type="state", render_mode=None)
+        env = BimanualEnv(task, obs_type="state", render_mode=None, task_options=task_options)
     except (KeyError, ValueError) as exc:
         raise TrainError(str(exc).strip("'\"")) from None
     want = dataset_features(env)
@@ -296,7 +306,10 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
             if key not in opt and policy_key in cfg["policy"]:
                 opt[key] = cfg["policy"][policy_key]
     info = dataset_info(Path(ds["root"]))
-    check_dataset_matches_task(info, task)
+    recorded_task, task_options = recorded_variant(Path(ds["root"]))
+    if recorded_task is not None and recorded_task != task:
+        raise TrainError(f"dataset {ds['root']} holds {recorded_task!r} demos, not {task!r}")
+    check_dataset_matches_task(info, task, task_options)
     cfg["policy"]["input_features"] = input_features(info, obs_mode)
     cfg["policy"]["output_features"] = {
         ACTION: {"type": "ACTION", "shape": list(info["features"][ACTION]["shape"])}
@@ -304,22 +317,27 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     cfg["dataset"]["root"] = str(cfg["dataset"]["root"])
     cfg["output_dir"] = str(out_dir)
     if cfg.get("env_eval_freq", 0) > 0 and "env" not in cfg:
-        cfg["env"] = env_section(task, obs_mode, info)
+        cfg["env"] = env_section(task, obs_mode, info, task_options)
     meta = {
         "task": task,
         "obs_mode": obs_mode,
         "policy_type": policy_type,
         "dataset_repo_id": ds["repo_id"],
         "dataset_root": str(ds["root"]),
+        "task_options": task_options,
         "demos": int(info["total_episodes"]),
         "frames": int(info["total_frames"]),
     }
     return cfg, meta
 
 
-def env_section(task: str, obs_mode: str, info: dict[str, Any]) -> dict[str, Any]:
+def env_section(
+    task: str, obs_mode: str, info: dict[str, Any], task_options: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The lerobot env config (``--env.type=bimanual``) that matches a run's observation mode."""
     env: dict[str, Any] = {"type": "bimanual", "task": task, "obs_type": "state"}
+    if task_options:
+        env["task_options"] = json.dumps(task_options, sort_keys=True)
     if obs_mode == "pixels":
         cams = [k.split(".", 2)[2] for k in info["features"] if k.startswith(OBS_IMAGES + ".")]
         h, w, _ = info["features"][f"{OBS_IMAGES}.{cams[0]}"]["shape"]

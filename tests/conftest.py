@@ -58,6 +58,38 @@ def recorded(tmp_path_factory) -> dict:
 
 
 @pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """``tiny_dataset(task)``: one 20-step expert episode of ``task`` (top camera at 64x64), recorded once.
+
+    For checks that need a dataset of the right features (presets, the per-task pipeline), not
+    a successful demo: failed episodes are kept.
+    """
+    from bimanual.recorder import RecordConfig, record
+
+    cache: dict[str, dict] = {}
+
+    def make(task: str) -> dict:
+        if task not in cache:
+            root = tmp_path_factory.mktemp(f"tiny_{task}") / "local" / task
+            cfg = RecordConfig(
+                task=task,
+                repo_id=f"local/{task}",
+                episodes=1,
+                root=root,
+                workers=1,
+                cameras=("top",),
+                image_size=TINY,
+                keep_failed=True,
+                task_options={"episode_steps": 20},
+            )
+            record(cfg, progress=False, log=lambda *_: None)
+            cache[task] = {"root": root, "repo_id": f"local/{task}"}
+        return cache[task]
+
+    return make
+
+
+@pytest.fixture(scope="session")
 def tiny_policy_args() -> dict[str, list[str]]:
     return TINY_POLICY_ARGS
 

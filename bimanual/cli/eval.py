@@ -34,6 +34,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--async_envs", action="store_true", help="run the envs in worker processes")
     p.add_argument("--device", default=None, help="cpu, cuda, mps (default: best available)")
     p.add_argument("--episode_length", type=int, default=None, help="override the task's episode length")
+    p.add_argument(
+        "--task_options",
+        default=None,
+        metavar="JSON",
+        help="task config overrides as a JSON object (default: the ones the training demos were recorded with)",
+    )
     args = p.parse_args(argv)
     setup_runtime()
     from bimanual.evaluate import EvalConfig, EvalError, evaluate
@@ -50,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         async_envs=args.async_envs,
         device=args.device,
         episode_length=args.episode_length,
+        task_options=args.task_options,
     )
     try:
         res = evaluate(cfg)

@@ -58,10 +58,55 @@ def build_parser() -> OneLineErrorParser:
         action="append",
         default=[],
         metavar="KEY=JSON",
-        help="override a task config field, e.g. cube_x_range_m=[0.05,0.15]",
+        help=(
+            "override a task config field, e.g. cube_x_range_m=[0.05,0.15]; a field also works as its own "
+            "flag: --fold-type triangle (towel_fold), --n-particles 100 (pour)"
+        ),
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    # presets only: a mapping of task config overrides (`task_options: {fold_type: half}`)
+    p.set_defaults(task_options=None)
     return p
+
+
+def _option_value(text: str):
+    """A task option value: JSON when it parses (numbers, lists, true), else the plain string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def parse_task_flags(task: str, extra: list[str]) -> dict:
+    """Task config fields given as flags (``--fold-type half`` or ``--fold_type=half``).
+
+    ValueError for a flag that is neither a recorder flag nor a field of ``task``'s config.
+    """
+    import dataclasses
+
+    from sim_tasks import TASKS
+
+    fields = {f.name for f in dataclasses.fields(TASKS.get(task).config_cls)}
+    options, i = {}, 0
+    while i < len(extra):
+        tok = extra[i]
+        if not tok.startswith("--") or len(tok) == 2:
+            raise ValueError(f"unrecognized argument {tok!r}")
+        name, sep, value = tok[2:].partition("=")
+        key = name.replace("-", "_")
+        if key not in fields:
+            raise ValueError(
+                f"unrecognized argument {tok!r}: not a {PROG} flag nor a {task} option "
+                f"({task} options: {', '.join(sorted(fields))})"
+            )
+        if not sep:
+            if i + 1 >= len(extra) or extra[i + 1].startswith("--"):
+                raise ValueError(f"--{name} needs a value")
+            value = extra[i + 1]
+            i += 1
+        options[key] = _option_value(value)
+        i += 1
+    return options
 
 
 def parse_task_options(items: list[str]) -> dict:
@@ -87,8 +132,10 @@ def load_preset(parser: OneLineErrorParser, path: Path) -> None:
         parser.error(f"cannot read --config {path}: {exc}")
     if not isinstance(preset, dict):
         parser.error(f"--config {path} must hold a mapping of flag names to values")
-    known = {a.dest for a in parser._actions}
+    known = {a.dest for a in parser._actions} | {"task_options"}
     unknown = sorted(set(preset) - known)
+    if preset.get("task_options") is not None and not isinstance(preset["task_options"], dict):
+        parser.error(f"task_options in {path} must be a mapping of task config fields to values")
     if unknown:
         parser.error(f"unknown key(s) in {path}: {', '.join(unknown)}")
     for key in ("root", "push_to"):
@@ -102,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     pre, _ = parser.parse_known_args(argv)
     if pre.config is not None:
         load_preset(parser, pre.config)
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
     if args.task is None or args.episodes is None:
         parser.error("--task and --episodes are required (on the command line or in --config)")
     setup_runtime()
@@ -113,8 +160,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cameras = parse_cameras(args.cameras)
         image_size = parse_image_size(args.image_size)
-        options = parse_task_options(args.task_option)
+        options = {**(args.task_options or {}), **parse_task_options(args.task_option)}
+        options.update(parse_task_flags(args.task, extra))
     except ValueError as exc:
+        fail(PROG, str(exc))
+    except KeyError as exc:  # unknown task: the registry's message lists the known ones
         fail(PROG, str(exc))
     repo_id = args.repo_id or f"local/{args.task}"
     cfg = RecordConfig(

@@ -80,7 +80,11 @@ def test_resume_appends_new_seeds(tmp_path):
     # a clashing run (other features) is refused and changes nothing
     with pytest.raises(RecordError, match="other features"):
         record(RecordConfig(episodes=1, **{**kw, "cameras": ("top",)}), progress=False)
+    # so is one of another task variant (same features, other task options)
+    with pytest.raises(RecordError, match="task options"):
+        record(RecordConfig(episodes=1, **kw, task_options={"cube_half_size_m": 0.018}), progress=False)
     assert load(root, "me/resume").num_episodes == 3
+    assert read_record_meta(root)["task"] == "cube_transfer" and read_record_meta(root)["task_options"] == {}
 
 
 def _episodes_in(root: Path) -> int:
@@ -266,3 +270,22 @@ def test_preset_file_and_flag_override(tmp_path, repo_root):
     assert info["total_episodes"] == 1 and not any(
         k.startswith("observation.images") for k in info["features"]
     )
+
+
+def test_task_config_fields_as_flags(tmp_path):
+    root = tmp_path / "flags"
+    res = run_cli(
+        *("--task", "cube_transfer", "--episodes", "1", "--workers", "1", "--cameras", "none"),
+        *("--cube-half-size-m", "0.018", "--episode_steps=250", "--root", str(root), "--quiet"),
+    )
+    assert res.returncode == 0, res.stderr
+    meta = read_record_meta(root)
+    assert meta["task_options"] == {"cube_half_size_m": 0.018, "episode_steps": 250}
+    assert json.loads((root / "meta" / "info.json").read_text())["total_frames"] == 250
+    # a flag that is neither the recorder's nor a task field: one line naming the task's options
+    res = run_cli(
+        "--task", "cube_transfer", "--episodes", "1", "--fold-type", "half", "--root", str(tmp_path / "x")
+    )
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "cube_half_size_m" in lines[0], res.stderr
+    assert not (tmp_path / "x").exists()

@@ -40,20 +40,22 @@ def dataset_args(recorded) -> list[str]:
 
 @pytest.mark.parametrize("preset", TRAIN_PRESETS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("obs_mode", ["state", "pixels"])
-def test_every_train_preset_builds_its_policy(preset, obs_mode, recorded, tmp_path):
+def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tmp_path):
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.factory import get_policy_class
 
+    task = yaml.safe_load(preset.read_text())["task"]
     cfg, meta = build_config(
         [
             f"--config={preset}",
             f"--obs_mode={obs_mode}",
-            *dataset_args(recorded),
+            *dataset_args(tiny_dataset(task)),
             f"--output_dir={tmp_path / 'out'}",
         ]
     )
-    assert meta["task"] == yaml.safe_load(preset.read_text())["task"] and meta["demos"] == 2
+    assert meta["task"] == task and meta["demos"] == 1
+    assert meta["task_options"] == {"episode_steps": 20}
     assert cfg["policy"]["push_to_hub"] is False and cfg["dataset"]["video_backend"] == "pyav"
     pol = dict(cfg["policy"])
     ptype = pol.pop("type")
@@ -169,6 +171,8 @@ def test_eval_two_episodes_writes_eval_info(trained, mode, tmp_path):
     seeds = [e["seed"] for e in info["episodes"]]
     assert seeds == [1_000_000, 1_000_001] and all(e["steps"] == 20 for e in info["episodes"])
     assert info["train"]["demos"] == 2 and info["policy"]["obs_mode"] == mode
+    # the eval env is the variant the demos were recorded with
+    assert info["task_options"] == {"episode_steps": 300}
     video = out / info["videos"][0]
     assert video.is_file() and video.stat().st_size > 1000
 
