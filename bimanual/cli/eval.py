@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         "--task_options",
         default=None,
         metavar="JSON",
-        help="task config overrides as a JSON object (default: the ones the training demos were recorded with)",
+        help="task config overrides as a JSON object (default: those the training demos were recorded with)",
     )
     args = p.parse_args(argv)
     setup_runtime()
