@@ -276,22 +276,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
                 if final[i] is None:
                     final[i] = _env_info(info, i)
             for i in range(n):
-                fi = final[i] or {}
-                metrics = {k: v for k, v in ((k, _metric_value(v)) for k, v in fi.items()) if v is not None}
-                for k in ("is_success", "success", "physics_unstable"):
-                    metrics.pop(k, None)
-                tags = [] if success[i] else list(fi.get("failure_tags", []) or [])
-                if fi.get("physics_unstable"):
-                    tags.append("physics_unstable")
-                episodes.append(
-                    {
-                        "seed": seeds[i],
-                        "success": bool(success[i]),
-                        "steps": int(steps[i]),
-                        "failure_tags": sorted(set(tags)),
-                        "metrics": metrics,
-                    }
-                )
+                episodes.append(episode_record(final[i] or {}, seeds[i], bool(success[i]), int(steps[i])))
             if record and frames:
                 path = out_dir / "videos" / f"episode_{batch_start:04d}_seed_{seeds[0]}.mp4"
                 write_video(path, frames, fps)
@@ -302,21 +287,6 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         bar.close()
         vec.close()
 
-    n_succ = sum(e["success"] for e in episodes)
-    n_ep = len(episodes)
-    lo, hi = wilson_interval(n_succ, n_ep)
-    metric_names = sorted({k for e in episodes for k in e["metrics"]})
-    tag_counts = Counter(t for e in episodes for t in e["failure_tags"])
-    overall = {
-        "success_rate": n_succ / n_ep,
-        "success_ci95": [lo, hi],
-        "n_episodes": n_ep,
-        "n_success": n_succ,
-        "metrics": {
-            m: float(np.mean([e["metrics"][m] for e in episodes if m in e["metrics"]])) for m in metric_names
-        },
-        "failure_tags": {t: c / n_ep for t, c in sorted(tag_counts.items())},
-    }
     result = {
         "task": task,
         "task_options": env_cfg.task_options_dict,
@@ -326,7 +296,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
             "obs_mode": train_meta.get("obs_mode", "pixels" if obs_setup["obs_type"] != "state" else "state"),
             "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
         },
-        "overall": overall,
+        "overall": summarize(episodes),
         "latency_ms": {
             "per_step": percentiles_ms(step_times),
             "per_chunk": percentiles_ms(timer.samples),
@@ -340,6 +310,127 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     }
     (out_dir / EVAL_INFO_FILE).write_text(json.dumps(result, indent=1))
     return result
+
+
+def episode_record(final_info: dict[str, Any], seed: int, success: bool, steps: int) -> dict[str, Any]:
+    """One episode's entry of ``eval_info.json`` from its last step's info."""
+    metrics = {k: v for k, v in ((k, _metric_value(v)) for k, v in final_info.items()) if v is not None}
+    for k in ("is_success", "success", "physics_unstable"):
+        metrics.pop(k, None)
+    tags = [] if success else list(final_info.get("failure_tags", []) or [])
+    if final_info.get("physics_unstable"):
+        tags.append("physics_unstable")
+    return {
+        "seed": seed,
+        "success": success,
+        "steps": steps,
+        "failure_tags": sorted(set(tags)),
+        "metrics": metrics,
+    }
+
+
+def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success rate with its 95% Wilson interval, mean task metrics and failure-tag shares."""
+    n_succ = sum(e["success"] for e in episodes)
+    n_ep = len(episodes)
+    lo, hi = wilson_interval(n_succ, n_ep)
+    metric_names = sorted({k for e in episodes for k in e["metrics"]})
+    tag_counts = Counter(t for e in episodes for t in e["failure_tags"])
+    return {
+        "success_rate": n_succ / n_ep,
+        "success_ci95": [lo, hi],
+        "n_episodes": n_ep,
+        "n_success": n_succ,
+        "metrics": {
+            m: float(np.mean([e["metrics"][m] for e in episodes if m in e["metrics"]])) for m in metric_names
+        },
+        "failure_tags": {t: c / n_ep for t, c in sorted(tag_counts.items())},
+    }
+
+
+def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
+    """The task's scripted expert on the evaluation seeds, written like a policy's ``eval_info.json``.
+
+    The baseline row of a report: same seeds, metrics, failure tags and videos as ``evaluate``;
+    ``policy_path`` is ignored, ``task`` is required, latency is the expert's ``act`` time.
+    """
+    from tqdm import tqdm
+
+    from sim_tasks import EXPERTS
+    from sim_tasks.env import BimanualEnv
+
+    cfg.validate()
+    if cfg.task is None:
+        raise EvalError("--expert needs --task=NAME")
+    options = _parse_options(cfg.task_options)
+    try:
+        expert_cls = EXPERTS.get(cfg.task)
+        env = BimanualEnv(cfg.task, obs_type="state", task_options=options)
+    except (KeyError, ValueError) as exc:
+        raise EvalError(str(exc).strip("'\"")) from None
+    max_steps = cfg.episode_length or env._max_episode_steps
+    fps = round(1.0 / env.control_dt)
+    out_dir = Path(cfg.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    episodes: list[dict[str, Any]] = []
+    videos: list[str] = []
+    act_times: list[float] = []
+    bar = tqdm(total=cfg.n_episodes, desc=f"eval {cfg.task} expert", unit="ep", disable=not progress)
+    try:
+        for k in range(cfg.n_episodes):
+            seed = cfg.seed_start + k
+            obs, info = env.reset(seed=seed)
+            expert = expert_cls(env)
+            expert.reset(env.np_random)
+            record = len(videos) < cfg.videos
+            frames, success, steps = [], False, 0
+            for _ in range(max_steps):
+                t = time.perf_counter()
+                action = expert.act(obs)
+                act_times.append(time.perf_counter() - t)
+                obs, _, terminated, truncated, info = env.step(action)
+                steps += 1
+                success |= bool(info["is_success"])
+                if record:
+                    frames.append(env.render())
+                if terminated or truncated:
+                    break
+            episodes.append(episode_record(info, seed, success, steps))
+            if record and frames:
+                path = out_dir / "videos" / f"episode_{k:04d}_seed_{seed}.mp4"
+                write_video(path, frames, fps)
+                videos.append(str(path.relative_to(out_dir)))
+            bar.update(1)
+            bar.set_postfix(success=f"{np.mean([e['success'] for e in episodes]):.0%}")
+    finally:
+        bar.close()
+        env.close()
+    lat = percentiles_ms(act_times)
+    result = {
+        "task": cfg.task,
+        "task_options": options,
+        "policy": {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None},
+        "overall": summarize(episodes),
+        "latency_ms": {"per_step": lat, "per_chunk": lat, "batch_size": 1, "device": "cpu"},
+        "seeds": [cfg.seed_start, cfg.seed_start + cfg.n_episodes - 1],
+        "train": {},
+        "videos": videos,
+        "episodes": episodes,
+    }
+    (out_dir / EVAL_INFO_FILE).write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _parse_options(text: str | None) -> dict[str, Any]:
+    if not text or not text.strip():
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        raise EvalError(f"--task_options must be a JSON object, got {text!r}") from None
+    if not isinstance(value, dict):
+        raise EvalError(f"--task_options must be a JSON object, got {text!r}")
+    return value
 
 
 def _env_info(info: dict[str, Any], i: int) -> dict[str, Any]:

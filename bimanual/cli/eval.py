@@ -19,8 +19,13 @@ def main(argv: list[str] | None = None) -> int:
         "--policy.path",
         dest="policy_path",
         type=Path,
-        required=True,
+        default=None,
         help="a pretrained_model dir, a checkpoint dir or a bimanual-train output dir",
+    )
+    p.add_argument(
+        "--expert",
+        action="store_true",
+        help="evaluate the task's scripted expert instead of a policy (a report's baseline; needs --task)",
     )
     p.add_argument("--task", default=None, help="task name (default: the one the policy was trained on)")
     p.add_argument("--n_episodes", type=int, default=50)
@@ -41,8 +46,12 @@ def main(argv: list[str] | None = None) -> int:
         help="task config overrides as a JSON object (default: those the training demos were recorded with)",
     )
     args = p.parse_args(argv)
+    if args.expert == (args.policy_path is not None):
+        p.error("give either --policy.path=DIR or --expert (with --task=NAME)")
+    if args.expert and args.task is None:
+        p.error("--expert needs --task=NAME")
     setup_runtime()
-    from bimanual.evaluate import EvalConfig, EvalError, evaluate
+    from bimanual.evaluate import EvalConfig, EvalError, evaluate, evaluate_expert
 
     cfg = EvalConfig(
         policy_path=args.policy_path,
@@ -59,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         task_options=args.task_options,
     )
     try:
-        res = evaluate(cfg)
+        res = evaluate_expert(cfg) if args.expert else evaluate(cfg)
     except EvalError as exc:
         fail(PROG, str(exc))
     o, lat = res["overall"], res["latency_ms"]

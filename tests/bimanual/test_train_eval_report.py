@@ -315,3 +315,25 @@ def test_eval_with_async_envs_matches_sync(trained, tmp_path):
     asyn = evaluate(EvalConfig(output_dir=tmp_path / "a", async_envs=True, **kw), progress=False)
     strip = lambda res: [(e["seed"], e["success"], e["metrics"]) for e in res["episodes"]]  # noqa: E731
     assert strip(sync) == strip(asyn)  # same seeds, same policy, same outcome in worker processes
+
+
+def test_expert_baseline_eval_and_report(tmp_path):
+    from bimanual.evaluate import evaluate_expert
+
+    kw = dict(task="cube_transfer", n_episodes=2, batch_size=1, videos=1, episode_length=300)
+    res = evaluate_expert(EvalConfig(policy_path=None, output_dir=tmp_path / "expert", **kw), progress=False)
+    assert res["policy"]["type"] == "expert" and res["overall"]["n_episodes"] == 2
+    assert res["overall"]["success_rate"] == 1.0  # the recording expert solves the eval seeds
+    assert [e["seed"] for e in res["episodes"]] == [1_000_000, 1_000_001]
+    assert res["latency_ms"]["per_step"]["n"] == 600 and (tmp_path / "expert" / res["videos"][0]).is_file()
+    md = write_report(find_runs([tmp_path / "expert"]), tmp_path / "rep")["md"].read_text()
+    assert "| cube_transfer | expert | expert | 100.0% |" in md
+    with pytest.raises(EvalError, match="needs --task"):
+        evaluate_expert(EvalConfig(policy_path=None, output_dir=tmp_path / "x", n_episodes=1), progress=False)
+    res = subprocess.run(
+        [str(BIN / "bimanual-eval"), "--expert", f"--output_dir={tmp_path / 'y'}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 2 and "--expert needs --task" in res.stderr
