@@ -80,8 +80,7 @@ def _fmt_pct(x: float) -> str:
 
 
 def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the task x policy table."""
-    metric_names = sorted({m for r in runs for m in r.info["overall"].get("metrics", {})})
+    """Header and rows of the task x policy table (task metrics are in ``metric_tables``)."""
     header = [
         "task",
         "policy",
@@ -89,7 +88,6 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
         "success",
         "95% CI",
         "episodes",
-        *metric_names,
         "failure tags",
         "chunk ms p50/p95",
         "step ms p50",
@@ -110,7 +108,6 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
                 _fmt_pct(o["success_rate"]),
                 f"{_fmt_pct(lo)} - {_fmt_pct(hi)}",
                 str(o["n_episodes"]),
-                *[f"{o.get('metrics', {}).get(m, float('nan')):.3g}" for m in metric_names],
                 tags,
                 f"{chunk.get('p50', float('nan')):.1f} / {chunk.get('p95', float('nan')):.1f}",
                 f"{lat.get('per_step', {}).get('p50', float('nan')):.2f}",
@@ -119,6 +116,22 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
             ]
         )
     return header, rows
+
+
+def metric_tables(runs: list[Run]) -> list[tuple[str, list[str], list[list[str]]]]:
+    """Per task: (task, header, rows) of each run's mean task metrics (tasks measure different things)."""
+    out = []
+    for task in sorted({r.task for r in runs}):
+        mine = [r for r in runs if r.task == task]
+        names = sorted({m for r in mine for m in r.info["overall"].get("metrics", {})})
+        if not names:
+            continue
+        rows = [
+            [r.policy, r.name, *[f"{r.info['overall']['metrics'].get(m, float('nan')):.3g}" for m in names]]
+            for r in mine
+        ]
+        out.append((task, ["policy", "run", *names], rows))
+    return out
 
 
 def plot_success(runs: list[Run], path: Path) -> None:
@@ -191,6 +204,12 @@ def write_report(runs: list[Run], out_dir: Path, title: str = "bimanual policy r
     )
     md = [f"# {title}", "", note, "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(row) + " |" for row in rows]
+    metrics = metric_tables(runs)
+    if metrics:
+        md += ["", "## Task metrics (episode means)"]
+    for task, m_header, m_rows in metrics:
+        md += ["", f"### {task}", "", "| " + " | ".join(m_header) + " |", "|" + "---|" * len(m_header)]
+        md += ["| " + " | ".join(row) + " |" for row in m_rows]
     md += ["", "![success](success.png)", "", "![latency](latency.png)", "", "Sources:"]
     md += [f"- `{r.path}`" for r in runs]
     (out_dir / "report.md").write_text("\n".join(md) + "\n")
@@ -198,8 +217,16 @@ def write_report(runs: list[Run], out_dir: Path, title: str = "bimanual policy r
     def img(p: Path) -> str:
         return f'<img alt="{p.stem}" src="data:image/png;base64,{base64.b64encode(p.read_bytes()).decode()}">'
 
-    cells = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows)
+    def table(head: list[str], body_rows: list[list[str]]) -> str:
+        cells = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+        body = "".join(
+            "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in body_rows
+        )
+        return f"<table><thead><tr>{cells}</tr></thead><tbody>{body}</tbody></table>"
+
+    metric_html = "".join(f"<h3>{html.escape(t)}</h3>{table(h, r)}" for t, h, r in metrics)
+    if metric_html:
+        metric_html = "<h2>Task metrics (episode means)</h2>" + metric_html
     page = (
         "<!doctype html><html><head><meta charset='utf-8'>"
         f"<title>{html.escape(title)}</title><style>"
@@ -207,7 +234,7 @@ def write_report(runs: list[Run], out_dir: Path, title: str = "bimanual policy r
         "td,th{border:1px solid #ccc;padding:4px 8px;text-align:left}th{background:#f3f3f3}"
         "img{max-width:100%;margin-top:1em}</style></head><body>"
         f"<h1>{html.escape(title)}</h1><p>{html.escape(note)}</p>"
-        f"<table><thead><tr>{cells}</tr></thead><tbody>{body}</tbody></table>"
+        f"{table(header, rows)}{metric_html}"
         f"{img(success_png)}{img(latency_png)}</body></html>"
     )
     (out_dir / "report.html").write_text(page)

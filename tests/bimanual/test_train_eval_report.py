@@ -276,6 +276,9 @@ def test_report_renders_from_fixture_results(tmp_path):
         "grasp_slip 15.0%, contact_collision 10.0%" in md or "contact_collision 10.0%, grasp_slip 15.0%" in md
     )
     assert "25.0" in md  # train minutes of the ACT fixture
+    # task metrics get one table per task
+    section = md.split("### cube_transfer", 1)[1]
+    assert "| policy | run | " in section and "max_stage" in section and "| act | act_cube |" in section
     html = files["html"].read_text()
     assert html.count("data:image/png;base64,") == 2 and "<table>" in html
     for png in (files["success"], files["latency"]):
