@@ -59,7 +59,9 @@ def recorded(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory):
-    """``tiny_dataset(task)``: one 20-step expert episode of ``task`` (top camera at 64x64), recorded once.
+    """``tiny_dataset(task)``: one 20-step expert episode of ``task`` (one camera at 64x64), recorded once.
+
+    The camera is ``top`` where the scene has one, else the scene's first; it is in the result as ``camera``.
 
     For checks that need a dataset of the right features (presets, the per-task pipeline), not
     a successful demo: failed episodes are kept.
@@ -70,6 +72,11 @@ def tiny_dataset(tmp_path_factory):
 
     def make(task: str) -> dict:
         if task not in cache:
+            from sim_tasks.env import BimanualEnv
+
+            probe = BimanualEnv(task, obs_type="state", render_mode=None)
+            cams = probe.available_cameras
+            camera = "top" if "top" in cams else cams[0]
             root = tmp_path_factory.mktemp(f"tiny_{task}") / "local" / task
             cfg = RecordConfig(
                 task=task,
@@ -77,13 +84,13 @@ def tiny_dataset(tmp_path_factory):
                 episodes=1,
                 root=root,
                 workers=1,
-                cameras=("top",),
+                cameras=(camera,),
                 image_size=TINY,
                 keep_failed=True,
                 task_options={"episode_steps": 20},
             )
             record(cfg, progress=False, log=lambda *_: None)
-            cache[task] = {"root": root, "repo_id": f"local/{task}"}
+            cache[task] = {"root": root, "repo_id": f"local/{task}", "camera": camera}
         return cache[task]
 
     return make

@@ -28,7 +28,7 @@ def test_record_train_eval_report(task, tiny_dataset, tiny_policy_args, tmp_path
     item = ds[5]
     assert item["observation.state"].shape == env.observation_space["agent_pos"].shape
     assert item["observation.environment_state"].shape == env.observation_space["environment_state"].shape
-    assert item["observation.images.top"].shape == (3, 64, 64)
+    assert item[f"observation.images.{ds_info['camera']}"].shape == (3, 64, 64)
     assert np.isfinite(item["observation.environment_state"].numpy()).all()
 
     run = train(

@@ -70,7 +70,8 @@ def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tm
     if obs_mode == "state":
         assert set(feats) == {"observation.state", "observation.environment_state"}
     else:
-        assert "observation.images.top" in feats and "observation.environment_state" not in feats
+        assert "observation.images." + tiny_dataset(task)["camera"] in feats
+        assert "observation.environment_state" not in feats
     pcfg = PreTrainedConfig.get_choice_class(ptype)(**pol, input_features=feats, output_features=outs)
     policy = get_policy_class(ptype)(pcfg)
     assert sum(p.numel() for p in policy.parameters()) > 0

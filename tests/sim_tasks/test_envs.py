@@ -29,11 +29,18 @@ def test_check_env_state(task):
 
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_check_env_pixels(task):
-    env = make(task, obs_type="pixels_agent_pos", cameras=("top",), image_size=(32, 48))
+    probe = make(task)
+    cams = probe.available_cameras
+    probe.close()
+    # every camera of the scene and of the robot renders (the robot's own ones are listed by the embodiment)
+    assert set(probe.embodiment.cameras) <= set(cams)
+    env = make(task, obs_type="pixels_agent_pos", cameras=cams, image_size=(32, 48))
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=0)
-    assert obs["pixels"]["top"].shape == (32, 48, 3) and obs["pixels"]["top"].dtype == np.uint8
-    assert obs["pixels"]["top"].std() > 1.0  # a real image, not a blank buffer
+    for cam in cams:
+        img = obs["pixels"][cam]
+        assert img.shape == (32, 48, 3) and img.dtype == np.uint8
+        assert img.std() > 1.0, cam  # a real image, not a blank buffer
     env.close()
 
 
