@@ -1,0 +1,781 @@
+"""Assembly, one hand holds and the other assembles: cap screwing and peg in hole.
+
+Both tasks share ``StagedAssemblyTask``: six subtask stages reached strictly in order (latched), a staged
+reward with one term per stage reached, success at the last stage, and the failure tags below.
+Embodiment ``aloha``: the left arm holds the part standing on the table (bottle / base), the right arm
+brings the other part (cap / peg) to it.
+
+Stages, common form: (1) the left gripper grasps the held part (both fingers touch it); (2) the right
+gripper grasps its part and lifts it (both fingers touch it, it is off the table); (3) the parts are
+aligned; (4) the assembly motion is under way; (5) it is verified complete; (6) both grippers are off
+both parts while (5) still holds. ``info["stage"]`` is the number of stages reached (0..6),
+``info["stage_name"]`` the last one reached ("" at 0); ``info["stages"]`` lists the stage names.
+
+Reward: one term per stage, ``1.0`` once that stage has been reached in order (they sum to the stage
+index). Success: stage 6 reached and its condition (assembled, nothing touching) holds now.
+
+Failure tags: ``wrong_sequence`` — the condition of a stage holds while an earlier stage has not been
+reached yet (e.g. the right lifts its part before the left holds the other, or the peg goes in without
+having been grasped); ``grasp_slip`` — the right's part touched the table after it had been lifted and
+before it was aligned, or the left gripper lost the held part for ``slip_steps`` control steps before
+stage 5; ``contact_collision`` — the two grippers touched, the right gripper touched the held part, the
+left gripper touched the right's part, or the two parts met with a normal force above
+``impact_force_n`` (e.g. the peg rammed into the base's top face, the cap into the bottle's shoulder).
+
+Cap screwing — ``sim_tasks/ScrewCap-v0``
+    Stages: ``grasp_bottle_left``, ``grasp_cap_right``, ``align_cap_to_bottle`` (thread engaged),
+    ``screw_clockwise`` (at least ``screw_start_turns`` turned), ``verify_tight`` (at least
+    ``turns_to_tighten - turn_tolerance`` turns and the cap's inner top within ``seat_tolerance_m`` of
+    the neck's rim), ``release_both``.
+
+    Thread model: the cap is a free body. The bottle carries a small "thread follower" body with a
+    slide and a hinge about the neck axis, tied by a joint equality ``slide = pitch / (2 pi) * hinge``
+    (clockwise seen from above is a negative hinge angle and moves the follower down). The hinge has
+    armature (1e-3) and the equality a stiff solimp so that the coupling does not sag; the hinge's
+    frictionloss is the thread friction, so a released cap holds still; its range ends at
+    ``turns_to_tighten`` turns, the seated stop. Before seating, the cap's hidden inner skirt (a ring
+    of boxes, ``cap_clearance_m`` radial clearance) lets it slide down over the neck only when it is
+    centred on it. When its centre comes down to the thread's start (``turns_to_tighten * pitch``
+    above the seated height) within ``engage_radius_m`` of the axis and within ``engage_tilt_rad`` of
+    upright, the task engages the thread: it zeroes the follower's joints and switches on a weld
+    between the follower and the cap (``data.eq_active``), with the weld's relative pose set to the
+    cap's current yaw on the axis (the skirt's lead-in centres it by at most the clearance). From then
+    on turning the cap is the only way to move it along the neck. Unscrewing past the start
+    (``disengage_rad``) switches the weld off and the cap is free again. The weld's relative pose
+    lives in ``model.eq_data``, which MuJoCo's state does not hold, so it travels through
+    ``get_state``/``set_state``.
+
+    ``environment_state`` (8): bottle x, y; cap x, y, z (world, m); cap angle (rad, clockwise turned on
+    the thread, 0 while not engaged); cap depth (m, advance along the thread); stage index. Object
+    quaternions are left out: both parts are round and stay upright, so their tilt components are
+    near-constant and per-feature normalization would blow small knocks up.
+
+    Randomization: bottle uniform in ``bottle_x_range_m`` x ``bottle_y_range_m`` (upright), cap uniform
+    in ``cap_x_range_m`` x ``cap_y_range_m``, open side down, yaw uniform in [-pi, pi).
+
+    Metrics: ``turns`` (clockwise, since engagement), ``seat_gap_m`` (cap's inner top above the neck's
+    rim), ``engaged``, ``tight``.
+
+Peg in hole — ``sim_tasks/PegInHole-v0``
+    Stages: ``grasp_base_left``, ``grasp_peg_right``, ``align_peg_to_hole`` (peg upright within
+    ``align_tilt_rad``, its axis within ``align_radius_m`` of the hole's, its tip at most
+    ``align_height_m`` above the hole), ``insert_peg`` (tip at least ``enter_depth_m`` into the hole),
+    ``verify_inserted`` (tip at least ``depth_threshold_m`` deep, peg within ``align_tilt_rad`` of the
+    hole's axis), ``release_both``.
+
+    The base is a block with a square hole of side ``2 * peg_radius_m + hole_clearance_m`` and depth
+    ``hole_depth_m``, built from a bottom plate and four walls; the peg is a round cylinder.
+
+    ``environment_state`` (8): base x, y, yaw (rad); peg x, y, z (world, m); peg depth (m, how far the
+    tip is below the hole's top, 0 above it); stage index.
+
+    Randomization: base uniform in ``base_x_range_m`` x ``base_y_range_m`` with yaw in
+    ``base_yaw_range_rad``; peg upright, uniform in ``peg_x_range_m`` x ``peg_y_range_m``.
+
+    Metrics: ``depth_m``, ``lateral_offset_m`` (peg axis to hole axis at the tip), ``tilt_rad``,
+    ``inserted``.
+
+Version history: ScrewCap-v0, PegInHole-v0 — first release.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+
+from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.cube_transfer import contact_codes, geom_lut, touching
+
+SCREW_CAP_STAGES = (
+    "grasp_bottle_left",
+    "grasp_cap_right",
+    "align_cap_to_bottle",
+    "screw_clockwise",
+    "verify_tight",
+    "release_both",
+)
+PEG_IN_HOLE_STAGES = (
+    "grasp_base_left",
+    "grasp_peg_right",
+    "align_peg_to_hole",
+    "insert_peg",
+    "verify_inserted",
+    "release_both",
+)
+
+# contact group flags
+_TABLE, _HELD, _PART = 1, 2, 4
+_LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
+_LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
+
+
+def _check_range(name: str, value: tuple[float, float]) -> None:
+    lo, hi = value
+    if lo > hi:
+        raise ValueError(f"{name} must be (low, high) with low <= high, got {value}")
+
+
+def _yaw_quat(angle: float) -> np.ndarray:
+    return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+
+
+def _yaw_of(mat: np.ndarray) -> float:
+    """Yaw (rad) of a rotation matrix's x axis projected on the xy plane."""
+    return float(np.arctan2(mat[1, 0], mat[0, 0]))
+
+
+@dataclass(frozen=True)
+class AssemblyConfig(TaskConfig):
+    """Settings both assembly tasks share (SI units)."""
+
+    #: the right's part counts as lifted when its lowest point is this far above the table (m)
+    lift_height_m: float = 0.004
+    #: control steps without left-finger contact on the held part that count as a slip
+    slip_steps: int = 5
+    #: part-to-part normal contact force that counts as a collision (N)
+    impact_force_n: float = 40.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.lift_height_m <= 0:
+            raise ValueError(f"lift_height_m must be positive, got {self.lift_height_m}")
+        if self.slip_steps < 1:
+            raise ValueError(f"slip_steps must be >= 1, got {self.slip_steps}")
+        if self.impact_force_n <= 0:
+            raise ValueError(f"impact_force_n must be positive, got {self.impact_force_n}")
+
+
+class StagedAssemblyTask(Task):
+    """Held part (left) + moved part (right), six latched stages; subclasses define stages 3-5."""
+
+    supported_embodiments = ("aloha",)
+    stages: ClassVar[tuple[str, ...]] = ()
+    #: body names of the part the left holds and of the part the right brings
+    held_body: ClassVar[str] = ""
+    part_body: ClassVar[str] = ""
+
+    # ----- binding -----
+    def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
+        held = self._body_geoms(model, self.held_body)
+        part = self._body_geoms(model, self.part_body)
+        self._held_geoms, self._part_geoms = held, part
+        collides = (model.geom_contype[part] != 0) | (model.geom_conaffinity[part] != 0)
+        self._part_collision_geoms = part[collides]
+        self._model = model
+        self._lut = geom_lut(
+            model,
+            {
+                _TABLE: model.geom("table").id,
+                _HELD: held,
+                _PART: part,
+                _LA: model.geom("left_finger_a").id,
+                _LB: model.geom("left_finger_b").id,
+                _LP: model.geom("left_palm").id,
+                _RA: model.geom("right_finger_a").id,
+                _RB: model.geom("right_finger_b").id,
+                _RP: model.geom("right_palm").id,
+            },
+        )
+        # the aloha effector geoms are the fingers and the palm: make sure the lut covers them all
+        for side, flags in (("left", _LEFT), ("right", _RIGHT)):
+            if not np.all(self._lut[embodiment.effector_geoms(side)] & flags):
+                raise ValueError(f"{self.name}: unexpected {side} effector geoms")
+        self._held_qadr, self._held_dofadr = self._free_joint(model, self.held_body)
+        self._part_qadr, self._part_dofadr = self._free_joint(model, self.part_body)
+        self._part_bid = model.body(self.part_body).id
+        self._held_bid = model.body(self.held_body).id
+        self._force = np.zeros(6)
+        self.bind_parts(model)
+        self._reset_episode_state()
+
+    @staticmethod
+    def _body_geoms(model: mujoco.MjModel, body: str) -> np.ndarray:
+        """Geoms of ``body`` and of its descendants."""
+        root = model.body(body).id
+        bodies = [b for b in range(model.nbody) if root in _ancestors(model, b)]
+        return np.flatnonzero(np.isin(model.geom_bodyid, bodies))
+
+    @staticmethod
+    def _free_joint(model: mujoco.MjModel, body: str) -> tuple[int, int]:
+        j = model.joint(f"{body}_joint")
+        return int(j.qposadr[0]), int(j.dofadr[0])
+
+    @abc.abstractmethod
+    def bind_parts(self, model: mujoco.MjModel) -> None:
+        """Resolve the subclass's own names."""
+
+    # ----- episode -----
+    def _reset_episode_state(self) -> None:
+        self._reached = 0
+        self._tags: set[str] = set()
+        self._left_lost_steps = 0
+        self.reset_parts()
+
+    def reset_parts(self) -> None:  # noqa: B027 - optional hook
+        """Reset the subclass's episode variables."""
+
+    def place(self, data: mujoco.MjData, qadr: int, dofadr: int, pos: np.ndarray, yaw: float) -> None:
+        """Put a free body at ``pos`` with ``yaw``, at rest."""
+        data.qpos[qadr : qadr + 3] = pos
+        data.qpos[qadr + 3 : qadr + 7] = _yaw_quat(yaw)
+        data.qvel[dofadr : dofadr + 6] = 0.0
+
+    # ----- contacts and conditions -----
+    def contacts(self, data: mujoco.MjData) -> dict[str, bool]:
+        codes = contact_codes(data, self._lut)
+        return {
+            "left_grasp": touching(codes, _HELD, _LA) and touching(codes, _HELD, _LB),
+            "right_grasp": touching(codes, _PART, _RA) and touching(codes, _PART, _RB),
+            "left_on_held": touching(codes, _HELD, _LEFT),
+            "any_on_parts": touching(codes, _HELD | _PART, _LEFT | _RIGHT),
+            "part_on_table": touching(codes, _PART, _TABLE),
+            "grippers": touching(codes, _LEFT, _RIGHT),
+            "right_on_held": touching(codes, _HELD, _RIGHT),
+            "left_on_part": touching(codes, _PART, _LEFT),
+        }
+
+    def part_force(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        """Largest normal force (N) of a contact between the two parts."""
+        n = data.ncon
+        if n == 0:
+            return 0.0
+        c1 = self._lut[data.contact.geom1[:n]]
+        c2 = self._lut[data.contact.geom2[:n]]
+        pair = (((c1 & _HELD) != 0) & ((c2 & _PART) != 0)) | (((c2 & _HELD) != 0) & ((c1 & _PART) != 0))
+        best = 0.0
+        for i in np.flatnonzero(pair):
+            mujoco.mj_contactForce(model, data, int(i), self._force)
+            best = max(best, float(self._force[0]))
+        return best
+
+    def part_lowest_z(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        """World z of the lowest point of the right's part (its geoms' bounding boxes)."""
+        lo = np.inf
+        for g in self._part_collision_geoms:
+            rot = data.geom_xmat[g].reshape(3, 3)
+            centre = data.geom_xpos[g, 2] + rot[2] @ model.geom_aabb[g, :3]
+            lo = min(lo, float(centre - np.abs(rot[2]) @ model.geom_aabb[g, 3:]))
+        return lo
+
+    def conditions(self, model: mujoco.MjModel, data: mujoco.MjData, c: dict[str, bool]) -> list[bool]:
+        """Whether each stage's condition holds now."""
+        lifted = (
+            c["right_grasp"]
+            and not c["part_on_table"]
+            and self.part_lowest_z(model, data) > self.config.lift_height_m
+        )
+        aligned, moving, done = self.assembly_conditions(model, data)
+        return [c["left_grasp"], lifted, aligned, moving, done, done and not c["any_on_parts"]]
+
+    @abc.abstractmethod
+    def assembly_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[bool, bool, bool]:
+        """Conditions of stages 3 (aligned), 4 (assembling) and 5 (verified complete)."""
+
+    def update_parts(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:  # noqa: B027 - optional hook
+        """Per-control-step physics bookkeeping of the subclass (before stages are checked)."""
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.update_parts(model, data)
+        c = self.contacts(data)
+        cond = self.conditions(model, data, c)
+        while self._reached < len(cond) and cond[self._reached]:
+            self._reached += 1
+        # a later stage's condition holding now means it came before an earlier one
+        if any(cond[self._reached + 1 :]):
+            self._tags.add("wrong_sequence")
+        if 2 <= self._reached < 3 and c["part_on_table"]:
+            self._tags.add("grasp_slip")
+        if 1 <= self._reached < 5:
+            self._left_lost_steps = 0 if c["left_on_held"] else self._left_lost_steps + 1
+            if self._left_lost_steps >= self.config.slip_steps:
+                self._tags.add("grasp_slip")
+        if (
+            c["grippers"]
+            or c["right_on_held"]
+            or c["left_on_part"]
+            or self.part_force(model, data) > self.config.impact_force_n
+        ):
+            self._tags.add("contact_collision")
+
+    # ----- reward, success -----
+    @property
+    def stage(self) -> int:
+        """Stages reached so far, in order (0..6)."""
+        return self._reached
+
+    def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        return {name: float(self._reached > i) for i, name in enumerate(self.stages)}
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        n = len(self.stages)
+        success = False
+        if self._reached == n:
+            c = self.contacts(data)
+            success = bool(self.assembly_conditions(model, data)[2] and not c["any_on_parts"])
+        return {
+            "success": success,
+            "stage": self._reached,
+            "stage_name": self.stages[self._reached - 1] if self._reached else "",
+            "stages": list(self.stages),
+            **self.metrics(model, data),
+        }
+
+    @abc.abstractmethod
+    def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        """Task metrics (floats / bools) added to ``evaluate``."""
+
+    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
+        return sorted(self._tags)
+
+    # ----- state -----
+    def get_state(self) -> dict[str, Any]:
+        return {
+            "reached": self._reached,
+            "tags": sorted(self._tags),
+            "left_lost_steps": self._left_lost_steps,
+            "parts": self.get_parts_state(),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self._reached = int(state["reached"])
+        self._tags = set(state["tags"])
+        self._left_lost_steps = int(state["left_lost_steps"])
+        self.set_parts_state(state["parts"])
+
+    def get_parts_state(self) -> dict[str, Any]:
+        """The subclass's episode variables."""
+        return {}
+
+    def set_parts_state(self, state: dict[str, Any]) -> None:  # noqa: B027 - optional hook
+        """Restore what ``get_parts_state`` returned."""
+
+
+def _ancestors(model: mujoco.MjModel, body: int) -> set[int]:
+    out = {body}
+    while body != 0:
+        body = int(model.body_parentid[body])
+        out.add(body)
+    return out
+
+
+# =====================================================================================================
+# Cap screwing
+# =====================================================================================================
+
+
+@dataclass(frozen=True)
+class ScrewCapConfig(AssemblyConfig):
+    """Placement ranges, thread and tightness settings (m, rad, turns)."""
+
+    episode_steps: int = 800
+    bottle_x_range_m: tuple[float, float] = (-0.05, 0.0)
+    bottle_y_range_m: tuple[float, float] = (-0.05, 0.05)
+    cap_x_range_m: tuple[float, float] = (0.07, 0.15)
+    cap_y_range_m: tuple[float, float] = (-0.08, 0.08)
+    #: cap advance per turn (m)
+    thread_pitch_m: float = 0.003
+    #: turns from the thread's start to the seated stop
+    turns_to_tighten: float = 1.5
+    #: how far short of ``turns_to_tighten`` still counts as tight (turns)
+    turn_tolerance: float = 0.1
+    #: cap's inner top within this of the neck's rim counts as seated (m)
+    seat_tolerance_m: float = 0.001
+    #: turns after which the screwing stage is reached
+    screw_start_turns: float = 0.25
+    neck_radius_m: float = 0.014
+    #: radial gap between the neck and the cap's inner skirt (m)
+    cap_clearance_m: float = 0.0012
+    engage_radius_m: float = 0.002
+    engage_tilt_rad: float = 0.17
+    #: unscrewing this far past the thread's start releases the cap (rad)
+    disengage_rad: float = 0.3
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("bottle_x_range_m", "bottle_y_range_m", "cap_x_range_m", "cap_y_range_m"):
+            _check_range(name, getattr(self, name))
+        if not 0.0005 <= self.thread_pitch_m <= 0.006:
+            raise ValueError(f"thread_pitch_m must be in [0.0005, 0.006], got {self.thread_pitch_m}")
+        if not 0.5 <= self.turns_to_tighten <= 2.5:
+            # the neck's thread length (1 cm below the rim) bounds the travel
+            raise ValueError(f"turns_to_tighten must be in [0.5, 2.5], got {self.turns_to_tighten}")
+        if self.turns_to_tighten * self.thread_pitch_m > 0.01:
+            raise ValueError("turns_to_tighten * thread_pitch_m must not exceed the 1 cm thread length")
+        if not 0 <= self.turn_tolerance < self.turns_to_tighten:
+            raise ValueError("turn_tolerance must be in [0, turns_to_tighten)")
+        if not 0 < self.screw_start_turns < self.turns_to_tighten - self.turn_tolerance:
+            raise ValueError("screw_start_turns must be in (0, turns_to_tighten - turn_tolerance)")
+        if not 0.0003 <= self.cap_clearance_m <= 0.003:
+            raise ValueError(f"cap_clearance_m must be in [0.0003, 0.003], got {self.cap_clearance_m}")
+        if not 0.008 <= self.neck_radius_m <= 0.015:
+            raise ValueError(f"neck_radius_m must be in [0.008, 0.015], got {self.neck_radius_m}")
+        if self.seat_tolerance_m <= 0 or self.engage_radius_m <= 0 or self.engage_tilt_rad <= 0:
+            raise ValueError("seat_tolerance_m, engage_radius_m and engage_tilt_rad must be positive")
+        if self.disengage_rad <= 0:
+            raise ValueError(f"disengage_rad must be positive, got {self.disengage_rad}")
+
+
+#: geometry of the bottle (m, bottle frame: origin at the bottom centre) and cap (cap frame: centre)
+NECK_TOP_Z = 0.125
+CAP_HALF_HEIGHT = 0.009
+CAP_OUTER_RADIUS = 0.019
+CAP_ROOF_THICKNESS = 0.003
+#: the seated cap's inner top sits this far above the neck's rim: the hinge stop, not the rim, takes
+#: the tightening torque (a rim contact would fight the thread equality)
+SEAT_GAP = 0.0003
+SKIRT_SIDES = 8
+SKIRT_THICKNESS = 0.002
+
+
+class ScrewCapTask(StagedAssemblyTask):
+    """Left holds the bottle, right screws the cap on clockwise until tight (see the module docstring)."""
+
+    name = "screw_cap"
+    gym_name = "ScrewCap"
+    version = 0
+    description = (
+        "Hold the bottle with the left arm, put the cap on its neck with the right arm and screw it "
+        "on clockwise until tight."
+    )
+    scene_file = "screw_cap.xml"
+    config_cls = ScrewCapConfig
+    stages = SCREW_CAP_STAGES
+    held_body = "bottle"
+    part_body = "cap"
+
+    # ----- scene -----
+    def build(self, spec: mujoco.MjSpec) -> None:
+        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        neck = spec.geom("bottle_neck")
+        neck_half = float(neck.size[1])
+        neck.size = [c.neck_radius_m, neck_half, 0.0]
+        inner = c.neck_radius_m + c.cap_clearance_m
+        if inner + SKIRT_THICKNESS > CAP_OUTER_RADIUS:
+            raise ValueError("neck_radius_m + cap_clearance_m leaves no room for the cap's skirt")
+        spec.geom("cap_roof").size = [inner, CAP_ROOF_THICKNESS / 2, 0.0]
+        spec.geom("cap_roof").pos = [0.0, 0.0, CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS / 2]
+        cap = spec.body("cap")
+        dflt = spec.find_default("cap_inner")
+        skirt_half_h = CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS / 2
+        r = inner + SKIRT_THICKNESS / 2
+        # the boxes overlap at the corners so the ring has no gaps the neck could catch on
+        half_w = inner * np.tan(np.pi / SKIRT_SIDES) + SKIRT_THICKNESS / 2
+        for i in range(SKIRT_SIDES):
+            a = 2 * np.pi * i / SKIRT_SIDES
+            cap.add_geom(
+                default=dflt,
+                name=f"cap_skirt{i}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[SKIRT_THICKNESS / 2, half_w, skirt_half_h],
+                pos=[r * np.cos(a), r * np.sin(a), -CAP_HALF_HEIGHT + skirt_half_h],
+                quat=_yaw_quat(a),
+            )
+        # thread follower frame: the cap's centre at the thread start
+        self._seated_z = NECK_TOP_Z + SEAT_GAP - (CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS)
+        self._travel = c.turns_to_tighten * c.thread_pitch_m
+        spec.body("thread").pos = [0.0, 0.0, self._seated_z + self._travel]
+        spec.joint("thread_hinge").range = [-2 * np.pi * c.turns_to_tighten, c.disengage_rad + 0.2]
+        spec.joint("thread_slide").range = [-self._travel - 0.002, 0.002]
+        for eq in spec.equalities:
+            if eq.name == "thread_pitch":
+                eq.data[1] = c.thread_pitch_m / (2 * np.pi)
+
+    def bind_parts(self, model: mujoco.MjModel) -> None:
+        self._thread_bid = model.body("thread").id
+        hinge, slide = model.joint("thread_hinge"), model.joint("thread_slide")
+        self._hinge_qadr, self._hinge_dofadr = int(hinge.qposadr[0]), int(hinge.dofadr[0])
+        self._slide_qadr, self._slide_dofadr = int(slide.qposadr[0]), int(slide.dofadr[0])
+        self._weld = model.equality("cap_on_thread").id
+        self._thread_pos = model.body_pos[self._thread_bid].copy()
+        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        self._travel = c.turns_to_tighten * c.thread_pitch_m
+        self._seated_z = float(self._thread_pos[2]) - self._travel
+
+    def reset_parts(self) -> None:
+        self._engaged = False
+        self._weld_yaw = 0.0
+
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
+        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        bottle = (rng.uniform(*c.bottle_x_range_m), rng.uniform(*c.bottle_y_range_m), 0.0)
+        cap = (rng.uniform(*c.cap_x_range_m), rng.uniform(*c.cap_y_range_m), CAP_HALF_HEIGHT)
+        self.place(data, self._held_qadr, self._held_dofadr, np.array(bottle), 0.0)
+        self.place(data, self._part_qadr, self._part_dofadr, np.array(cap), rng.uniform(-np.pi, np.pi))
+        data.qpos[[self._hinge_qadr, self._slide_qadr]] = 0.0
+        data.qvel[[self._hinge_dofadr, self._slide_dofadr]] = 0.0
+        self._reset_episode_state()
+        self._set_weld(model, data, active=False, yaw=0.0)
+
+    # ----- the thread -----
+    def _set_weld(self, model: mujoco.MjModel, data: mujoco.MjData | None, active: bool, yaw: float) -> None:
+        self._engaged = active
+        self._weld_yaw = float(yaw)
+        # relative pose of the cap (body2) in the follower's frame (body1): on the axis, at the
+        # follower's origin, turned by the cap's yaw at engagement
+        model.eq_data[self._weld, 3:6] = 0.0
+        model.eq_data[self._weld, 6:10] = _yaw_quat(self._weld_yaw)
+        if data is not None:
+            data.eq_active[self._weld] = int(active)
+
+    def cap_in_bottle(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Cap centre (3,) and rotation (3, 3) in the bottle's frame."""
+        bm = data.xmat[self._held_bid].reshape(3, 3)
+        rel = bm.T @ (data.xpos[self._part_bid] - data.xpos[self._held_bid])
+        return rel, bm.T @ data.xmat[self._part_bid].reshape(3, 3)
+
+    def update_parts(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        if self._engaged:
+            if data.qpos[self._hinge_qadr] > c.disengage_rad:
+                self._set_weld(model, data, active=False, yaw=0.0)
+            return
+        rel, rot = self.cap_in_bottle(data)
+        start_z = float(self._thread_pos[2])
+        if (
+            rel[2] <= start_z
+            and rel[2] > self._seated_z - 0.002
+            and np.hypot(rel[0], rel[1]) <= c.engage_radius_m
+            and rot[2, 2] >= np.cos(c.engage_tilt_rad)
+        ):
+            data.qpos[[self._hinge_qadr, self._slide_qadr]] = 0.0
+            data.qvel[[self._hinge_dofadr, self._slide_dofadr]] = 0.0
+            self._set_weld(model, data, active=True, yaw=_yaw_of(rot))
+            mujoco.mj_forward(model, data)
+
+    def turns(self, data: mujoco.MjData) -> float:
+        """Clockwise turns on the thread since engagement (0 while not engaged)."""
+        if not self._engaged:
+            return 0.0
+        return float(-data.qpos[self._hinge_qadr] / (2 * np.pi))
+
+    def seat_gap(self, data: mujoco.MjData) -> float:
+        """Height of the cap's inner top above the neck's rim (m), from the cap's actual pose."""
+        rel, _ = self.cap_in_bottle(data)
+        return float(rel[2] + CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS - NECK_TOP_Z)
+
+    def tight(self, data: mujoco.MjData) -> bool:
+        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        return (
+            self._engaged
+            and self.turns(data) >= c.turns_to_tighten - c.turn_tolerance
+            and self.seat_gap(data) <= c.seat_tolerance_m
+        )
+
+    def assembly_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[bool, bool, bool]:
+        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        return self._engaged, self._engaged and self.turns(data) >= c.screw_start_turns, self.tight(data)
+
+    # ----- observations, metrics -----
+    @property
+    def environment_state_names(self) -> list[str]:
+        return ["bottle_x", "bottle_y", "cap_x", "cap_y", "cap_z", "cap_angle_rad", "cap_depth_m", "stage"]
+
+    def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        b, p = self._held_qadr, self._part_qadr
+        angle = 2 * np.pi * self.turns(data)
+        depth = -float(data.qpos[self._slide_qadr]) if self._engaged else 0.0
+        return np.array(
+            [*data.qpos[b : b + 2], *data.qpos[p : p + 3], angle, depth, self._reached], dtype=np.float32
+        )
+
+    def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        return {
+            "turns": self.turns(data),
+            "seat_gap_m": self.seat_gap(data),
+            "engaged": self._engaged,
+            "tight": self.tight(data),
+        }
+
+    def neck_top(self, data: mujoco.MjData) -> np.ndarray:
+        """World position of the centre of the neck's rim."""
+        bm = data.xmat[self._held_bid].reshape(3, 3)
+        return data.xpos[self._held_bid] + bm @ np.array([0.0, 0.0, NECK_TOP_Z])
+
+    def thread_start(self, data: mujoco.MjData) -> np.ndarray:
+        """World position where the cap's centre is when the thread engages."""
+        bm = data.xmat[self._held_bid].reshape(3, 3)
+        return data.xpos[self._held_bid] + bm @ self._thread_pos
+
+    def get_parts_state(self) -> dict[str, Any]:
+        return {"engaged": self._engaged, "weld_yaw": self._weld_yaw}
+
+    def set_parts_state(self, state: dict[str, Any]) -> None:
+        # eq_active came back with the physics state; the weld's relative pose is model data
+        self._set_weld(self._model, None, active=bool(state["engaged"]), yaw=float(state["weld_yaw"]))
+
+
+# =====================================================================================================
+# Peg in hole
+# =====================================================================================================
+
+
+@dataclass(frozen=True)
+class PegInHoleConfig(AssemblyConfig):
+    """Placement ranges, hole geometry and insertion thresholds (m, rad)."""
+
+    episode_steps: int = 450
+    base_x_range_m: tuple[float, float] = (-0.08, -0.03)
+    base_y_range_m: tuple[float, float] = (-0.06, 0.06)
+    base_yaw_range_rad: tuple[float, float] = (-0.3, 0.3)
+    peg_x_range_m: tuple[float, float] = (0.06, 0.14)
+    peg_y_range_m: tuple[float, float] = (-0.08, 0.08)
+    peg_radius_m: float = 0.01
+    #: hole side minus peg diameter (m): the peg's play in the hole
+    hole_clearance_m: float = 0.003
+    hole_depth_m: float = 0.03
+    #: inserted when the peg's tip is at least this deep in the hole (m)
+    depth_threshold_m: float = 0.025
+    #: the insertion stage starts when the tip is this deep (m)
+    enter_depth_m: float = 0.005
+    align_radius_m: float = 0.003
+    align_height_m: float = 0.015
+    align_tilt_rad: float = 0.1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in (
+            "base_x_range_m",
+            "base_y_range_m",
+            "base_yaw_range_rad",
+            "peg_x_range_m",
+            "peg_y_range_m",
+        ):
+            _check_range(name, getattr(self, name))
+        if not 0.005 <= self.peg_radius_m <= 0.015:
+            raise ValueError(f"peg_radius_m must be in [0.005, 0.015], got {self.peg_radius_m}")
+        if not 0.0005 <= self.hole_clearance_m <= 0.008:
+            raise ValueError(f"hole_clearance_m must be in [0.0005, 0.008], got {self.hole_clearance_m}")
+        if not 0.01 <= self.hole_depth_m <= 0.04:
+            raise ValueError(f"hole_depth_m must be in [0.01, 0.04], got {self.hole_depth_m}")
+        if not 0 < self.enter_depth_m < self.depth_threshold_m <= self.hole_depth_m:
+            raise ValueError("need 0 < enter_depth_m < depth_threshold_m <= hole_depth_m")
+        if self.align_radius_m <= 0 or self.align_height_m <= 0 or self.align_tilt_rad <= 0:
+            raise ValueError("align_radius_m, align_height_m and align_tilt_rad must be positive")
+
+
+#: base block half width (m; the left's fingers open to 8 cm) and bottom plate thickness (m)
+BASE_HALF_WIDTH = 0.03
+BASE_PLATE = 0.01
+PEG_HALF_LENGTH = 0.04
+
+
+class PegInHoleTask(StagedAssemblyTask):
+    """Left holds the base, right inserts the peg into its hole (see the module docstring)."""
+
+    name = "peg_in_hole"
+    gym_name = "PegInHole"
+    version = 0
+    description = "Hold the base with the left arm and insert the peg into its hole with the right arm."
+    scene_file = "peg_in_hole.xml"
+    config_cls = PegInHoleConfig
+    stages = PEG_IN_HOLE_STAGES
+    held_body = "base"
+    part_body = "peg"
+
+    def build(self, spec: mujoco.MjSpec) -> None:
+        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        side = 2 * c.peg_radius_m + c.hole_clearance_m
+        if side / 2 > BASE_HALF_WIDTH - 0.008:
+            raise ValueError("peg_radius_m + hole_clearance_m leave the base's walls under 8 mm thick")
+        base = spec.body("base")
+        dflt = spec.find_default("base_wall")
+        w, hd = BASE_HALF_WIDTH, c.hole_depth_m
+        wall = (w - side / 2) / 2
+        zc = BASE_PLATE + hd / 2
+        boxes = {
+            "base_plate": ([w, w, BASE_PLATE / 2], [0.0, 0.0, BASE_PLATE / 2]),
+            "base_wall_py": ([w, wall, hd / 2], [0.0, side / 2 + wall, zc]),
+            "base_wall_ny": ([w, wall, hd / 2], [0.0, -side / 2 - wall, zc]),
+            "base_wall_px": ([wall, side / 2, hd / 2], [side / 2 + wall, 0.0, zc]),
+            "base_wall_nx": ([wall, side / 2, hd / 2], [-side / 2 - wall, 0.0, zc]),
+        }
+        for name, (size, pos) in boxes.items():
+            base.add_geom(default=dflt, name=name, size=size, pos=pos)
+        spec.site("hole_top").pos = [0.0, 0.0, BASE_PLATE + hd]
+        spec.geom("peg").size = [c.peg_radius_m, PEG_HALF_LENGTH, 0.0]
+        spec.geom("peg_band").size = [c.peg_radius_m + 0.0002, 0.003, 0.0]
+
+    def bind_parts(self, model: mujoco.MjModel) -> None:
+        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        self._hole_top = np.array([0.0, 0.0, BASE_PLATE + c.hole_depth_m])
+        self._hole_half_side = c.peg_radius_m + c.hole_clearance_m / 2
+
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
+        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        base = np.array((rng.uniform(*c.base_x_range_m), rng.uniform(*c.base_y_range_m), 0.0))
+        peg = np.array((rng.uniform(*c.peg_x_range_m), rng.uniform(*c.peg_y_range_m), PEG_HALF_LENGTH))
+        self.place(data, self._held_qadr, self._held_dofadr, base, rng.uniform(*c.base_yaw_range_rad))
+        self.place(data, self._part_qadr, self._part_dofadr, peg, rng.uniform(-np.pi, np.pi))
+        self._reset_episode_state()
+
+    # ----- geometry -----
+    def peg_in_base(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """The peg's lower tip (3,) and axis (3,, pointing up the peg) in the base's frame."""
+        bm = data.xmat[self._held_bid].reshape(3, 3)
+        pm = data.xmat[self._part_bid].reshape(3, 3)
+        axis = bm.T @ pm[:, 2]
+        if axis[2] < 0:
+            axis = -axis
+        centre = bm.T @ (data.xpos[self._part_bid] - data.xpos[self._held_bid])
+        return centre - PEG_HALF_LENGTH * axis, axis
+
+    def insertion(self, data: mujoco.MjData) -> tuple[float, float, float]:
+        """(depth of the tip below the hole's top, lateral offset of the tip (m), tilt (rad)).
+
+        The depth is 0 while the tip is above the mouth or outside the hole's footprint.
+        """
+        tip, axis = self.peg_in_base(data)
+        lateral = float(np.hypot(tip[0], tip[1]))
+        inside = max(abs(tip[0]), abs(tip[1])) <= self._hole_half_side
+        depth = max(0.0, float(self._hole_top[2] - tip[2])) if inside else 0.0
+        return depth, lateral, float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
+
+    def hole_top(self, data: mujoco.MjData) -> np.ndarray:
+        """World position of the centre of the hole's mouth."""
+        bm = data.xmat[self._held_bid].reshape(3, 3)
+        return data.xpos[self._held_bid] + bm @ self._hole_top
+
+    def assembly_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[bool, bool, bool]:
+        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        tip, _ = self.peg_in_base(data)
+        depth, lateral, tilt = self.insertion(data)
+        upright = tilt <= c.align_tilt_rad
+        in_hole = lateral <= c.align_radius_m
+        above = tip[2] - self._hole_top[2] <= c.align_height_m
+        return (
+            upright and in_hole and above,
+            upright and in_hole and depth >= c.enter_depth_m,
+            upright and in_hole and depth >= c.depth_threshold_m,
+        )
+
+    # ----- observations, metrics -----
+    @property
+    def environment_state_names(self) -> list[str]:
+        return ["base_x", "base_y", "base_yaw_rad", "peg_x", "peg_y", "peg_z", "peg_depth_m", "stage"]
+
+    def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        b, p = self._held_qadr, self._part_qadr
+        yaw = _yaw_of(data.xmat[self._held_bid].reshape(3, 3))
+        depth, _, _ = self.insertion(data)
+        return np.array(
+            [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached], dtype=np.float32
+        )
+
+    def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        depth, lateral, tilt = self.insertion(data)
+        return {
+            "depth_m": depth,
+            "lateral_offset_m": lateral,
+            "tilt_rad": tilt,
+            "inserted": bool(depth >= c.depth_threshold_m and lateral <= c.align_radius_m),
+        }
