@@ -34,7 +34,7 @@
       <body name="thread" pos="0 0 0.1235" gravcomp="1">
         <joint name="thread_slide" type="slide" axis="0 0 1" damping="0.01"/>
         <joint name="thread_hinge" type="hinge" axis="0 0 1" armature="0.001" damping="0.002"
-               frictionloss="0.02"/>
+               frictionloss="0.01"/>
         <geom name="thread_marker" type="sphere" size="0.002" mass="0.002" contype="0" conaffinity="0"
               group="3"/>
       </body>
