@@ -418,15 +418,23 @@ class TowelFoldTask(Task):
         cy = rng.uniform(*c.center_y_range_m)
         yaw = BASE_YAW[c.fold_type] + rng.uniform(*c.yaw_range_rad)
         self._frame = (np.array([cx, cy]), float(yaw))
-        world = self.to_world(self._local)
-        target = np.column_stack([world, np.full(len(world), self._rest_z)])
-        for k in range(3):
-            data.qpos[self._vert_qadr + k] = target[:, k] - self._body_rest[:, k]
-            data.qvel[self._vert_dofadr + k] = 0.0
+        self.place_cloth(data, self.to_world(self._local))
         model.eq_obj1id[self._all_slots] = self._default_eq[0]
         model.eq_data[self._all_slots] = self._default_eq[1]
         data.eq_active[self._all_slots] = 0
         self._reset_episode_state()
+
+    def place_cloth(self, data: mujoco.MjData, xy: np.ndarray, z: np.ndarray | float | None = None) -> None:
+        """Put every vertex at world ``xy`` (N, 2), height ``z`` (default: resting on the table), at rest."""
+        height = np.broadcast_to(self._rest_z if z is None else z, (len(xy),))
+        target = np.column_stack([xy, height])
+        for k in range(3):
+            data.qpos[self._vert_qadr + k] = target[:, k] - self._body_rest[:, k]
+            data.qvel[self._vert_dofadr + k] = 0.0
+
+    def ideal_folded_xy(self) -> np.ndarray:
+        """World xy (N, 2) of every vertex in the ideal folded layout at this episode's towel pose."""
+        return self.to_world(self._ideal)
 
     def to_world(self, local: np.ndarray) -> np.ndarray:
         """Towel-frame points (N, 2) -> world xy under this episode's initial towel pose."""
