@@ -4,9 +4,8 @@
 
      Collision bits: fingers, palms, the table and the bottle body are contype 1 / conaffinity 1. The cap
      shell (what the fingers grip) is contype 0 / conaffinity 1, so it touches those but not the neck
-     (contype 2 / conaffinity 3); the hidden skirt and the cap's inner top face (contype 2 / conaffinity
-     2) touch only the neck. So the cap slides down over the neck only when it is centred within the
-     skirt clearance, and its top rests on the neck's rim. -->
+     (contype 2 / conaffinity 3); the hidden skirt (contype 2 / conaffinity 2) touches only the neck. So
+     the cap slides down over the neck only when it is centred within the skirt clearance. -->
 <mujoco model="screw_cap">
   <include file="table.xml"/>
   <default>
@@ -46,7 +45,6 @@
       <!-- a stripe on the top so that cameras see the cap turn -->
       <geom name="cap_stripe" type="box" size="0.016 0.003 0.0005" pos="0 0 0.0092" mass="0"
             contype="0" conaffinity="0" rgba="0.15 0.15 0.15 1"/>
-      <geom name="cap_roof" class="cap_inner" type="cylinder" size="0.0152 0.0015" pos="0 0 0.0075"/>
     </body>
   </worldbody>
   <equality>

@@ -384,7 +384,7 @@ class ScrewCapConfig(AssemblyConfig):
     #: how far short of ``turns_to_tighten`` still counts as tight (turns)
     turn_tolerance: float = 0.1
     #: cap's inner top within this of the neck's rim counts as seated (m)
-    seat_tolerance_m: float = 0.001
+    seat_tolerance_m: float = 0.0012
     #: turns after which the screwing stage is reached
     screw_start_turns: float = 0.25
     neck_radius_m: float = 0.014
@@ -426,8 +426,9 @@ CAP_HALF_HEIGHT = 0.009
 CAP_OUTER_RADIUS = 0.019
 CAP_ROOF_THICKNESS = 0.003
 #: the seated cap's inner top sits this far above the neck's rim: the hinge stop, not the rim, takes
-#: the tightening torque (a rim contact would fight the thread equality)
-SEAT_GAP = 0.0003
+#: the tightening torque (the cap has no inner top face that could touch the rim: a rim contact would
+#: fight the thread equality, which turns the torque into an axial force 2 pi / pitch times larger)
+SEAT_GAP = 0.0005
 SKIRT_SIDES = 8
 SKIRT_THICKNESS = 0.002
 
@@ -457,8 +458,6 @@ class ScrewCapTask(StagedAssemblyTask):
         inner = c.neck_radius_m + c.cap_clearance_m
         if inner + SKIRT_THICKNESS > CAP_OUTER_RADIUS:
             raise ValueError("neck_radius_m + cap_clearance_m leaves no room for the cap's skirt")
-        spec.geom("cap_roof").size = [inner, CAP_ROOF_THICKNESS / 2, 0.0]
-        spec.geom("cap_roof").pos = [0.0, 0.0, CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS / 2]
         cap = spec.body("cap")
         dflt = spec.find_default("cap_inner")
         skirt_half_h = CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS / 2
@@ -480,7 +479,6 @@ class ScrewCapTask(StagedAssemblyTask):
         self._travel = c.turns_to_tighten * c.thread_pitch_m
         spec.body("thread").pos = [0.0, 0.0, self._seated_z + self._travel]
         spec.joint("thread_hinge").range = [-2 * np.pi * c.turns_to_tighten, c.disengage_rad + 0.2]
-        spec.joint("thread_slide").range = [-self._travel - 0.002, 0.002]
         for eq in spec.equalities:
             if eq.name == "thread_pitch":
                 eq.data[1] = c.thread_pitch_m / (2 * np.pi)
