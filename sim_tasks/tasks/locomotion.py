@@ -1,0 +1,379 @@
+"""Humanoid locomotion tasks for the ``h1_2`` embodiment: walk, walk and reach, carry.
+
+Gymnasium ids ``sim_tasks/Walk-v0``, ``sim_tasks/WalkAndReach-v0``, ``sim_tasks/Carry-v0``; flat ground
+(``assets/locomotion.xml``); control at 50 Hz on a 2 ms physics step.
+
+Observation (``environment_state``), the 61 locomotion values in this order, all in the pelvis (base)
+frame unless said otherwise:
+
+| index  | values                                                                   |
+|--------|--------------------------------------------------------------------------|
+| 0-2    | base angular velocity (pelvis gyro, rad/s)                               |
+| 3-5    | projected gravity (unit gravity direction in the pelvis frame)           |
+| 6-8    | velocity command (vx, vy in m/s in the heading frame, yaw rate in rad/s) |
+| 9-18   | leg joint positions minus the start pose, left then right: hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch |
+| 19-28  | the same joints' velocities (rad/s)                                      |
+| 29-38  | previous leg actions (the joint targets in force, minus the start pose)  |
+| 39-46  | arm joint positions, left then right: shoulder_pitch, shoulder_roll, shoulder_yaw, elbow |
+| 47-54  | the same joints' velocities x 0.05                                       |
+| 55-60  | wrist forces x 0.1 (N, left then right, in each wrist sensor's frame)    |
+
+The robot's ankle roll joints are not among the ten leg values (the issue's layout has five per leg); they
+are in ``agent_pos`` like every other joint. Task extras follow the 61 values: ``walk`` with
+``arm_task="reach"`` adds the left and right hand targets (6, heading frame, relative to the pelvis);
+``walk_and_reach`` adds the walk target (2, heading frame, relative to the pelvis) and the reach point (3,
+same frame); ``carry`` adds the payload position relative to the pelvis (3, heading frame).
+
+Randomization: the command (vx, vy, yaw rate) is drawn uniformly from the config ranges, and, with
+``command_change``, once more at a random time in ``command_change_s``; the base starts with a random
+horizontal velocity of up to ``push_mps``. walk_and_reach draws the walk target 2-5 m ahead and the reach
+point's lateral offset (+-0.3 m); the table stands behind the point with its top 2 cm below it.
+
+Reward (terms returned as a dict and summed): ``lin_vel_tracking`` 1.5 exp(-|v_xy - c_xy|^2 / 0.25),
+``yaw_tracking`` 0.8 exp(-(w_z - c_yaw)^2 / 0.25), ``base_height`` -0.8 (h - 0.96)^2, ``upright``
+-2.0 |g_xy|^2, ``arm_disturbance`` -0.005 |arm joint accel|^2, ``com_stability`` -0.2 |v_com,z|,
+``action_rate`` -0.01 |a_t - a_t-1|^2 (joint targets), ``torque`` -3e-5 |tau|^2, ``termination`` -200 on a
+fall. walk_and_reach adds ``walk_progress`` (speed towards the walk target, m/s), ``reach``
+exp(-|hand - point| / 0.1) while within 0.5 m of the walk target, and ``arm_phase`` -0.01 |arm qvel|^2
+while farther away.
+
+Falls: the pelvis below ``fall_height_m`` or tilted more than ``fall_tilt_rad`` ends the episode
+(``episode_failed``) and is reported as ``fallen``.
+
+Metrics (``evaluate``): ``fallen``; ``tracking_error_mps``: running mean, after ``warmup_s``, of
+|mean base velocity - mean command| over a sliding ``tracking_window_s`` window (heading frame): one
+window spans two steps, so the lateral sway of a walking gait averages out as in a treadmill or
+motion-capture measurement; ``inst_tracking_error_mps``: the same without the window;
+``yaw_rate_error``. Success: walk / carry — the episode ran to its end without a fall and with
+``tracking_error_mps`` <= ``success_tracking_mps`` (carry: and the payload still in the hands);
+walk_and_reach — a hand within 5 cm of the reach point, not fallen.
+
+Version history: v0 — first release.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.embodiments.h1_2 import OBS_ARM_JOINTS, OBS_LEG_JOINTS, SIDES, H12Embodiment
+from sim_tasks.tasks.base import Task, TaskConfig
+
+NOMINAL_HEIGHT_M = 0.96
+ARM_TASKS = ("idle", "reach")
+
+
+@dataclass(frozen=True)
+class WalkConfig(TaskConfig):
+    """Velocity-command ranges (m/s, rad/s), perturbations, fall thresholds and metric windows."""
+
+    episode_steps: int = 500
+    vx_range: tuple[float, float] = (0.0, 0.5)
+    vy_range: tuple[float, float] = (-0.15, 0.15)
+    yaw_rate_range: tuple[float, float] = (-0.3, 0.3)
+    #: draw a second command at a random time in ``command_change_s``
+    command_change: bool = True
+    command_change_s: tuple[float, float] = (4.0, 7.0)
+    push_mps: float = 0.05
+    #: "idle" (arms hang) or "reach" (the task asks for a new hand target every ``reach_period_s``)
+    arm_task: str = "idle"
+    reach_period_s: float = 2.0
+    fall_height_m: float = 0.6
+    fall_tilt_rad: float = 0.8
+    warmup_s: float = 2.0
+    tracking_window_s: float = 1.0
+    success_tracking_mps: float = 0.15
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("vx_range", "vy_range", "yaw_rate_range", "command_change_s"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        if self.arm_task not in ARM_TASKS:
+            raise ValueError(f"arm_task must be one of {', '.join(ARM_TASKS)}, got {self.arm_task!r}")
+        if self.push_mps < 0 or self.tracking_window_s <= 0 or self.warmup_s < 0:
+            raise ValueError("push_mps and warmup_s must be >= 0 and tracking_window_s > 0")
+        if not 0.2 < self.fall_height_m < NOMINAL_HEIGHT_M:
+            raise ValueError(f"fall_height_m must be in (0.2, {NOMINAL_HEIGHT_M}), got {self.fall_height_m}")
+
+
+def yaw_of(mat: np.ndarray) -> float:
+    """Heading (rad) of a rotation matrix's x axis in the world xy plane."""
+    return float(np.arctan2(mat[1, 0], mat[0, 0]))
+
+
+def to_heading(vec_xy: np.ndarray, yaw: float) -> np.ndarray:
+    """A world xy vector in the heading frame of ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * vec_xy[0] + s * vec_xy[1], -s * vec_xy[0] + c * vec_xy[1]])
+
+
+class WalkTask(Task):
+    """Track a commanded base velocity (vx, vy, yaw rate) on flat ground without falling."""
+
+    name = "walk"
+    gym_name = "Walk"
+    version = 0
+    description = "Walk on flat ground following the commanded forward, sideways and turning velocity."
+    supported_embodiments = ("h1_2",)
+    scene_file = "locomotion.xml"
+    config_cls = WalkConfig
+
+    #: scene bodies this task keeps (the others are deleted in build)
+    scene_bodies: tuple[str, ...] = ()
+
+    def build(self, spec: mujoco.MjSpec) -> None:
+        for body in ("table", "reach_target", "payload"):
+            if body not in self.scene_bodies:
+                spec.delete(spec.body(body))
+
+    def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
+        if not isinstance(embodiment, H12Embodiment):
+            raise TypeError(f"{self.name} needs the h1_2 embodiment, got {type(embodiment).__name__}")
+        self.emb = embodiment
+        self.model = model
+        self.dt = 1.0 / self.config.control_hz
+        home = embodiment.home_action
+        names = embodiment.action_names
+        leg = [f"{s}_{j}" for s in SIDES for j in OBS_LEG_JOINTS]
+        arm = [f"{s}_{j}" for s in SIDES for j in OBS_ARM_JOINTS]
+        self._leg_q = np.array([embodiment.joint_qadr(n) for n in leg])
+        self._leg_v = np.array([embodiment.joint_dofadr(n) for n in leg])
+        self._leg_act = np.array([model.actuator(n).id for n in leg])
+        self._leg_default = np.array([home[names.index(n)] for n in leg], dtype=np.float64)
+        self._arm_q = np.array([embodiment.joint_qadr(n) for n in arm])
+        self._arm_v = np.array([embodiment.joint_dofadr(n) for n in arm])
+        all_arm = [n for n in names if n.split("_", 1)[-1] in _ALL_ARM_JOINTS]
+        self._all_arm_v = np.array([embodiment.joint_dofadr(n) for n in all_arm])
+        self._joint_act = np.array([model.actuator(n).id for n in names if not n.endswith("_hand")])
+        self._window = max(1, round(self.config.tracking_window_s / self.dt))
+        self._reset_episode_state(np.zeros(3), np.zeros(3), np.inf, np.zeros(len(self._joint_act)))
+
+    # ----- episode -----
+    def _reset_episode_state(
+        self, cmd0: np.ndarray, cmd1: np.ndarray, t_change: float, ctrl: np.ndarray
+    ) -> None:
+        self._cmd0, self._cmd1, self._t_change = cmd0.copy(), cmd1.copy(), float(t_change)
+        self._steps = 0
+        self._fallen = False
+        self._prev_ctrl = ctrl.copy()
+        self._cur_ctrl = ctrl.copy()
+        self._vel_buf = np.zeros((self._window, 3))
+        self._cmd_buf = np.zeros((self._window, 3))
+        self._err_sum = self._inst_sum = self._yaw_sum = 0.0
+        self._err_n = 0
+        self._hand_targets = np.zeros((0, 2, 3))
+        self._extra_episode_state: dict[str, Any] = {}
+
+    def _draw_command(self, rng: np.random.Generator) -> np.ndarray:
+        c = self.config
+        return np.array([rng.uniform(*c.vx_range), rng.uniform(*c.vy_range), rng.uniform(*c.yaw_rate_range)])
+
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
+        c = self.config
+        cmd0 = self._draw_command(rng)
+        cmd1 = self._draw_command(rng)
+        t_change = rng.uniform(*c.command_change_s) if c.command_change else np.inf
+        push = rng.normal(size=2)
+        push *= c.push_mps * rng.uniform() / max(np.linalg.norm(push), 1e-9)
+        data.qvel[self.emb.base_dofadr : self.emb.base_dofadr + 2] = push
+        self._reset_episode_state(cmd0, cmd1, t_change, data.ctrl[self._joint_act])
+        if c.arm_task == "reach":
+            n = int(np.ceil(c.episode_steps * self.dt / c.reach_period_s)) + 1
+            self._hand_targets = self._draw_hand_targets(rng, n)
+
+    @staticmethod
+    def _draw_hand_targets(rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, 2, 3) hand targets relative to the pelvis in the heading frame; one hand moves per period."""
+        rest = np.array([[0.12, 0.24, -0.28], [0.12, -0.24, -0.28]])
+        out = np.empty((n, 2, 3))
+        for i in range(n):
+            out[i] = rest
+            if i == 0:
+                continue
+            side = (i - 1) % 2
+            sign = 1.0 if side == 0 else -1.0
+            out[i, side] = (rng.uniform(0.25, 0.45), sign * rng.uniform(0.1, 0.35), rng.uniform(-0.15, 0.25))
+        return out
+
+    def command(self, data: mujoco.MjData) -> np.ndarray:
+        """The velocity command in force now: (vx, vy) m/s in the heading frame and yaw rate rad/s."""
+        return (self._cmd1 if data.time >= self._t_change else self._cmd0).copy()
+
+    def hand_targets(self, data: mujoco.MjData) -> np.ndarray | None:
+        """(2, 3) left/right hand targets (pelvis-relative, heading frame) for arm_task="reach"."""
+        if self.config.arm_task != "reach":
+            return None
+        i = min(int(data.time / self.config.reach_period_s), len(self._hand_targets) - 1)
+        return self._hand_targets[i].copy()
+
+    # ----- measurements -----
+    def base_state(self, data: mujoco.MjData) -> dict[str, Any]:
+        pos, mat = self.emb.base_pose(data)
+        yaw = yaw_of(mat)
+        d = self.emb.base_dofadr
+        v_world = data.qvel[d : d + 3]
+        return {
+            "pos": pos,
+            "mat": mat,
+            "yaw": yaw,
+            "vel_heading": to_heading(v_world[:2], yaw),
+            "yaw_rate": float(data.qvel[d + 5]),
+            "gravity": mat.T @ np.array([0.0, 0.0, -1.0]),
+        }
+
+    def is_fallen(self, data: mujoco.MjData) -> bool:
+        pos, mat = self.emb.base_pose(data)
+        tilt = float(np.arccos(np.clip(mat[2, 2], -1.0, 1.0)))
+        return bool(pos[2] < self.config.fall_height_m or tilt > self.config.fall_tilt_rad)
+
+    def episode_failed(self) -> bool:
+        """True once the robot has fallen (the env ends the episode)."""
+        return self._fallen
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self._steps += 1
+        self._prev_ctrl = self._cur_ctrl
+        self._cur_ctrl = data.ctrl[self._joint_act].copy()
+        if self.is_fallen(data):
+            self._fallen = True
+        b = self.base_state(data)
+        cmd = self.command(data)
+        i = self._steps % self._window
+        self._vel_buf[i] = (*b["vel_heading"], b["yaw_rate"])
+        self._cmd_buf[i] = cmd
+        if data.time >= self.config.warmup_s and self._steps >= self._window:
+            mean_err = self._vel_buf.mean(axis=0) - self._cmd_buf.mean(axis=0)
+            self._err_sum += float(np.linalg.norm(mean_err[:2]))
+            self._yaw_sum += abs(float(mean_err[2]))
+            self._inst_sum += float(np.linalg.norm(b["vel_heading"] - cmd[:2]))
+            self._err_n += 1
+
+    # ----- observations -----
+    @property
+    def environment_state_names(self) -> list[str]:
+        leg = [f"{s}_{j}" for s in SIDES for j in OBS_LEG_JOINTS]
+        arm = [f"{s}_{j}" for s in SIDES for j in OBS_ARM_JOINTS]
+        names = [f"base_ang_vel_{a}" for a in "xyz"] + [f"projected_gravity_{a}" for a in "xyz"]
+        names += ["command_vx", "command_vy", "command_yaw_rate"]
+        names += [f"{n}_pos" for n in leg] + [f"{n}_vel" for n in leg] + [f"prev_action_{n}" for n in leg]
+        names += [f"{n}_pos" for n in arm] + [f"{n}_vel_x0.05" for n in arm]
+        names += [f"{s}_wrist_force_{a}_x0.1" for s in SIDES for a in "xyz"]
+        return names + self.extra_state_names()
+
+    def extra_state_names(self) -> list[str]:
+        if self.config.arm_task == "reach":
+            return [f"{s}_hand_target_{a}" for s in SIDES for a in "xyz"]
+        return []
+
+    def locomotion_observation(self, data: mujoco.MjData) -> np.ndarray:
+        """The 61 locomotion values (see the module docstring)."""
+        emb = self.emb
+        b = self.base_state(data)
+        forces = np.concatenate([emb.sensor(data, f"{s}_wrist_force") for s in SIDES])
+        return np.concatenate(
+            [
+                emb.sensor(data, "imu_gyro"),
+                b["gravity"],
+                self.command(data),
+                data.qpos[self._leg_q] - self._leg_default,
+                data.qvel[self._leg_v],
+                data.ctrl[self._leg_act] - self._leg_default,
+                data.qpos[self._arm_q],
+                0.05 * data.qvel[self._arm_v],
+                0.1 * forces,
+            ]
+        )
+
+    def extra_state(self, data: mujoco.MjData) -> np.ndarray:
+        t = self.hand_targets(data)
+        return np.zeros(0) if t is None else t.reshape(-1)
+
+    def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        return np.concatenate([self.locomotion_observation(data), self.extra_state(data)]).astype(np.float32)
+
+    # ----- reward, metrics -----
+    def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        b = self.base_state(data)
+        cmd = self.command(data)
+        lin_err = float(np.sum((b["vel_heading"] - cmd[:2]) ** 2))
+        yaw_err = (b["yaw_rate"] - cmd[2]) ** 2
+        com_vz = float(self.emb.sensor(data, "com_vel")[2])
+        arm_acc = data.qacc[self._all_arm_v]
+        fallen = self._fallen or self.is_fallen(data)
+        return {
+            "lin_vel_tracking": 1.5 * float(np.exp(-lin_err / 0.25)),
+            "yaw_tracking": 0.8 * float(np.exp(-yaw_err / 0.25)),
+            "base_height": -0.8 * float(b["pos"][2] - NOMINAL_HEIGHT_M) ** 2,
+            "upright": -2.0 * float(np.sum(b["gravity"][:2] ** 2)),
+            "arm_disturbance": -0.005 * float(np.sum(arm_acc**2)),
+            "com_stability": -0.2 * abs(com_vz),
+            "action_rate": -0.01 * float(np.sum((self._cur_ctrl - self._prev_ctrl) ** 2)),
+            "torque": -3e-5 * float(np.sum(data.actuator_force[self._joint_act] ** 2)),
+            "termination": -200.0 if fallen else 0.0,
+        }
+
+    def tracking_metrics(self) -> dict[str, float]:
+        n = max(self._err_n, 1)
+        return {
+            "tracking_error_mps": self._err_sum / n,
+            "inst_tracking_error_mps": self._inst_sum / n,
+            "yaw_rate_error": self._yaw_sum / n,
+        }
+
+    def completed(self) -> bool:
+        """True at the last step of an episode that did not fall."""
+        return self._steps >= self.config.episode_steps and not self._fallen
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        m = self.tracking_metrics()
+        fallen = self._fallen
+        success = self.completed() and m["tracking_error_mps"] <= self.config.success_tracking_mps
+        return {
+            "success": bool(success),
+            "fallen": bool(fallen),
+            **m,
+            "base_height_m": float(data.xpos[self.emb.pelvis_body][2]),
+        }
+
+    # ----- state save / restore -----
+    def get_state(self) -> dict[str, Any]:
+        return {
+            "cmd0": self._cmd0.tolist(),
+            "cmd1": self._cmd1.tolist(),
+            "t_change": self._t_change,
+            "steps": self._steps,
+            "fallen": self._fallen,
+            "prev_ctrl": self._prev_ctrl.tolist(),
+            "cur_ctrl": self._cur_ctrl.tolist(),
+            "vel_buf": self._vel_buf.tolist(),
+            "cmd_buf": self._cmd_buf.tolist(),
+            "sums": [self._err_sum, self._inst_sum, self._yaw_sum, self._err_n],
+            "hand_targets": self._hand_targets.tolist(),
+            "extra": dict(self._extra_episode_state),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self._cmd0 = np.array(state["cmd0"])
+        self._cmd1 = np.array(state["cmd1"])
+        self._t_change = float(state["t_change"])
+        self._steps = int(state["steps"])
+        self._fallen = bool(state["fallen"])
+        self._prev_ctrl = np.array(state["prev_ctrl"])
+        self._cur_ctrl = np.array(state["cur_ctrl"])
+        self._vel_buf = np.array(state["vel_buf"])
+        self._cmd_buf = np.array(state["cmd_buf"])
+        self._err_sum, self._inst_sum, self._yaw_sum, n = state["sums"]
+        self._err_n = int(n)
+        self._hand_targets = np.array(state["hand_targets"]).reshape(-1, 2, 3)
+        self._extra_episode_state = dict(state["extra"])
+
+
+_ALL_ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch")
