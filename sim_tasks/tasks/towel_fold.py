@@ -126,8 +126,9 @@ class TowelFoldConfig(TaskConfig):
     edge_damping: float = 0.01
     #: damping of every vertex slide joint (N s/m): air drag that keeps a hanging towel from swinging
     vertex_damping: float = 0.005
-    #: physics timestep; the env runs control_dt / timestep substeps
-    timestep_s: float = 0.002
+    #: physics timestep; the env runs control_dt / timestep substeps. 0 picks ``auto_timestep``: 2 ms up
+    #: to 11 x 11 vertices, shorter above (a finer grid has lighter vertices on equally stiff edges)
+    timestep_s: float = 0.0
     center_x_range_m: tuple[float, float] = (-0.03, 0.03)
     center_y_range_m: tuple[float, float] = (-0.04, 0.04)
     #: added to the fold type's base yaw
@@ -160,7 +161,9 @@ class TowelFoldConfig(TaskConfig):
             raise ValueError(
                 f"towel_size_m must be in [0.1, 0.4] (reach of both arms), got {self.towel_size_m}"
             )
-        for name in ("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m", "timestep_s"):
+        if self.timestep_s < 0:
+            raise ValueError(f"timestep_s must be >= 0 (0: automatic), got {self.timestep_s}")
+        for name in ("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         for name in ("center_x_range_m", "center_y_range_m", "yaw_range_rad"):
@@ -173,6 +176,14 @@ class TowelFoldConfig(TaskConfig):
             raise ValueError(f"grasp_vertices must be >= 1, got {self.grasp_vertices}")
         if not 0.0 < self.success_score <= 1.0:
             raise ValueError(f"success_score must be in (0, 1], got {self.success_score}")
+
+
+def auto_timestep(c: TowelFoldConfig) -> float:
+    """A physics step that keeps the cloth stable: the highest stretch mode's frequency grows with the
+    resolution (vertex mass ~ 1/n^2 on edges of the same stiffness), so the step shrinks ~ 1/n. Measured
+    at the default cloth: 12 x 12 is stable at 2 ms, 14 x 14 diverges at 2 ms, 16 x 16 is stable at 1.5 ms."""
+    substeps = max(10, int(np.ceil(10 * c.resolution / 11)))
+    return 1.0 / c.control_hz / substeps
 
 
 def towel_mjcf(c: TowelFoldConfig) -> str:
@@ -301,7 +312,7 @@ class TowelFoldTask(Task):
     # ----- scene -----
     def build(self, spec: mujoco.MjSpec) -> None:
         c = self.config
-        spec.option.timestep = c.timestep_s
+        spec.option.timestep = c.timestep_s or auto_timestep(c)
         towel = mujoco.MjSpec.from_string(towel_mjcf(c))
         spec.attach(towel, frame=spec.worldbody.add_frame(), prefix="")
         n = c.resolution
