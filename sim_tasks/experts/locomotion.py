@@ -55,9 +55,15 @@ class WalkingParams:
     preview_s: float = 1.6
     #: seconds between deciding to walk and the first step starting (the preview sees the shift coming)
     start_lead_s: float = 0.6
-    zmp_gain_pos: float = 2.0
-    zmp_gain_vel: float = 0.6
+    zmp_gain_pos: float = 1.5
+    zmp_gain_vel: float = 0.4
     step_gain: float = 0.0
+    #: pelvis roll/pitch feedback through the stance hips (N m / rad, N m s / rad)
+    posture_kp: float = 200.0
+    posture_kd: float = 15.0
+    #: solve the swing leg's IK from the measured pelvis orientation (so a tilted pelvis does not
+    #: swing the foot off its path)
+    swing_from_measured: bool = False
     #: ZMP kept this far inside the sole edges (m)
     zmp_margin_m: float = 0.015
 
@@ -357,6 +363,19 @@ class WalkingController:
         pd.qacc[b : b + 2] = self.omega**2 * (com_ref - zmp_cmd)
         self.qd_prev = qd
         tau = self._feedforward(zmp_cmd, swing)
+        # pelvis posture feedback: a tilted pelvis is turned back by the stance hips
+        _, pmat_m = emb.base_pose(self.env.data)
+        rel = pmat.T @ pmat_m
+        roll, pitch = np.arctan2(rel[2, 1], rel[2, 2]), -np.arcsin(np.clip(rel[2, 0], -1.0, 1.0))
+        gyro = emb.sensor(self.env.data, "imu_gyro")
+        for s in stance_sides:
+            leg = self._leg_idx[s]
+            tau[leg[1]] += (p.posture_kp * roll + p.posture_kd * gyro[0]) / len(stance_sides)
+            tau[leg[2]] += (p.posture_kp * pitch + p.posture_kd * gyro[1]) / len(stance_sides)
+        if swing is not None and p.swing_from_measured:
+            fx, fy, fyaw = feet_now[swing][:3]
+            sole = np.array([fx, fy, self.sole_z[swing] + feet_now[swing][3]])
+            q[self._leg_idx[swing]] = leg_ik(swing, pelvis, pmat_m, sole, rot_z(fyaw))
         if swing is not None and p.step_gain > 0:
             self.adjust = p.step_gain * (e_pos + e_vel / self.omega)
 

@@ -72,9 +72,9 @@ class WalkConfig(TaskConfig):
     """Velocity-command ranges (m/s, rad/s), perturbations, fall thresholds and metric windows."""
 
     episode_steps: int = 500
-    vx_range: tuple[float, float] = (0.0, 0.5)
-    vy_range: tuple[float, float] = (-0.15, 0.15)
-    yaw_rate_range: tuple[float, float] = (-0.3, 0.3)
+    vx_range: tuple[float, float] = (0.0, 0.4)
+    vy_range: tuple[float, float] = (-0.1, 0.1)
+    yaw_rate_range: tuple[float, float] = (-0.25, 0.25)
     #: draw a second command at a random time in ``command_change_s``
     command_change: bool = True
     command_change_s: tuple[float, float] = (4.0, 7.0)
