@@ -129,10 +129,10 @@ class TowelFoldConfig(TaskConfig):
     #: physics timestep; the env runs control_dt / timestep substeps. 0 picks ``auto_timestep``: 2 ms up
     #: to 11 x 11 vertices, shorter above (a finer grid has lighter vertices on equally stiff edges)
     timestep_s: float = 0.0
-    center_x_range_m: tuple[float, float] = (-0.03, 0.03)
-    center_y_range_m: tuple[float, float] = (-0.04, 0.04)
+    center_x_range_m: tuple[float, float] = (-0.04, 0.04)
+    center_y_range_m: tuple[float, float] = (-0.05, 0.05)
     #: added to the fold type's base yaw
-    yaw_range_rad: tuple[float, float] = (-0.2, 0.2)
+    yaw_range_rad: tuple[float, float] = (-0.3, 0.3)
     #: grasp model: tie when a gripper closes below this finger slide, untie when it opens above the other
     pinch_opening_m: float = 0.012
     release_opening_m: float = 0.016
@@ -404,6 +404,7 @@ class TowelFoldTask(Task):
         )
         self._control_dt = 1.0 / c.control_hz
         self._model = model
+        self._frame = (np.zeros(2), float(BASE_YAW[c.fold_type]))
         self._reset_episode_state()
 
     def _index(self, ix: int, iy: int) -> int:
@@ -434,6 +435,8 @@ class TowelFoldTask(Task):
         model.eq_data[self._all_slots] = self._default_eq[1]
         data.eq_active[self._all_slots] = 0
         self._reset_episode_state()
+        # a gripper that starts closed must open and close again before it can grasp
+        self._prev_opening = {s: self._opening(data, s) for s in SIDES}
 
     def place_cloth(self, data: mujoco.MjData, xy: np.ndarray, z: np.ndarray | float | None = None) -> None:
         """Put every vertex at world ``xy`` (N, 2), height ``z`` (default: resting on the table), at rest."""
