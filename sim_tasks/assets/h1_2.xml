@@ -100,8 +100,8 @@
               <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.22" size="0.04" mass="1.2"/>
               <body name="left_elbow_link" pos="0 0 -0.25">
                 <joint name="left_elbow" class="arm" axis="0 -1 0" range="-0.3 2.6"/>
-                <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.2" size="0.035" mass="0.8"/>
-                <body name="left_wrist_roll_link" pos="0 0 -0.22">
+                <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.24" size="0.035" mass="0.8"/>
+                <body name="left_wrist_roll_link" pos="0 0 -0.26">
                   <joint name="left_wrist_roll" class="arm" axis="0 0 1" range="-2.9 2.9"/>
                   <geom class="visual" type="cylinder" size="0.03 0.015" mass="0.3"/>
                   <body name="left_wrist_pitch_link" pos="0 0 -0.03">
@@ -151,8 +151,8 @@
               <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.22" size="0.04" mass="1.2"/>
               <body name="right_elbow_link" pos="0 0 -0.25">
                 <joint name="right_elbow" class="arm" axis="0 -1 0" range="-0.3 2.6"/>
-                <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.2" size="0.035" mass="0.8"/>
-                <body name="right_wrist_roll_link" pos="0 0 -0.22">
+                <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.24" size="0.035" mass="0.8"/>
+                <body name="right_wrist_roll_link" pos="0 0 -0.26">
                   <joint name="right_wrist_roll" class="arm" axis="0 0 1" range="-2.9 2.9"/>
                   <geom class="visual" type="cylinder" size="0.03 0.015" mass="0.3"/>
                   <body name="right_wrist_pitch_link" pos="0 0 -0.03">

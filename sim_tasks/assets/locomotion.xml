@@ -1,5 +1,5 @@
 <!-- Flat-ground scene for the humanoid tasks: a 60 m x 60 m floor, lights, a fixed wide `top` camera over
-     the walking area, a 0.78 m table (mocap, placed per episode) and a visual reach marker for
+     the walking area, a 0.70 m table (mocap, placed per episode) and a visual reach marker for
      walk_and_reach, and the carry payload (a free box). Each task deletes what it does not use in
      build(). World frame: the robot starts at the origin facing +x. -->
 <mujoco model="locomotion">
@@ -22,8 +22,12 @@
     <geom name="floor" type="plane" size="30 30 0.1" material="floor" contype="1" conaffinity="1" condim="3"
           friction="1 0.005 0.0001"/>
     <camera name="top" pos="2.5 -6.5 3.2" xyaxes="1 0 0 0 0.45 0.893" fovy="60"/>
+    <!-- table: origin at the middle of the top's front edge, floor level; a slab top (0.66-0.70 m, so the reach point at 0.8 m leaves room for the fingers) on a
+         pedestal at the back, so a crouching robot's knees fit under the top -->
     <body name="table" mocap="true" pos="3.5 0 0">
-      <geom name="table" type="box" size="0.3 0.6 0.39" pos="0 0 0.39" material="table" contype="1"
+      <geom name="table" type="box" size="0.3 0.6 0.02" pos="0.3 0 0.68" material="table" contype="1"
+            conaffinity="1" condim="3"/>
+      <geom name="table_pedestal" type="box" size="0.06 0.4 0.33" pos="0.5 0 0.33" material="table" contype="1"
             conaffinity="1" condim="3"/>
     </body>
     <body name="reach_target" mocap="true" pos="3.3 0 0.8">

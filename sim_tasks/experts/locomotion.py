@@ -166,6 +166,16 @@ class WalkingController:
         self.q_prev: np.ndarray | None = None
         self.arm_q = {s: emb.home_action[self._arm_idx[s]].astype(np.float64) for s in SIDES}
         self.hand_close = {s: 0.0 for s in SIDES}
+        self.height_goal = self.p.pelvis_height_m
+        self.z_plan = self.z0
+
+    @property
+    def standing(self) -> bool:
+        """True when no step is planned or under way (before the gait or after its final step)."""
+        if self.t0 is None:
+            return True
+        j, _ = self.step_of(self.tick)
+        return j < 0 or (self.stop_step is not None and j > self.stop_step + 1)
 
     # ----- footstep plan -----
     def swing_side(self, j: int) -> str:
@@ -325,7 +335,12 @@ class WalkingController:
         yaws = [feet_now[s][2] for s in SIDES]
         yaw = float(np.angle(np.exp(1j * yaws[0]) + np.exp(1j * yaws[1])))
         s_crouch = min_jerk(min(1.0, (t + self.dt) / p.crouch_s))
-        z = self.z0 + s_crouch * (p.pelvis_height_m - self.z0)
+        if s_crouch < 1.0:
+            z = self.z0 + s_crouch * (p.pelvis_height_m - self.z0)
+        else:
+            # later height changes (crouching to reach low) at up to 0.1 m/s
+            z = self.z_plan + float(np.clip(self.height_goal - self.z_plan, -0.1 * self.dt, 0.1 * self.dt))
+        self.z_plan = z
         q = emb.home_action.astype(np.float64)
         q[self._torso_idx] = 0.0
         for s in SIDES:
@@ -499,5 +514,45 @@ class WalkExpert(Expert):
     def act(self, obs: dict) -> np.ndarray:
         cmd, walk = self.command()
         action = self.controller.act(cmd, walk)
+        self._steps += 1
+        return action.astype(np.float32)
+
+
+class WalkAndReachExpert(WalkExpert):
+    """Walks to the task's walk target, stops, crouches and brings the nearer hand to the reach point."""
+
+    name = "walk_and_reach"
+
+    #: pelvis height while reaching down to table height (m)
+    reach_height_m = 0.96
+    reach_s = 2.0
+    #: wait this long after the last step before reaching (the CoM settles over the feet)
+    settle_s = 1.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        super().reset(rng)
+        self._reach_start: int | None = None
+        self._stood: int | None = None
+        point = self.env.task.reach_point
+        self.side = "left" if point[1] >= 0 else "right"
+
+    def act(self, obs: dict) -> np.ndarray:
+        env, ctl = self.env, self.controller
+        cmd = env.task.command(env.data)
+        walk = not env.task.arrived
+        if not walk and ctl.standing:
+            ctl.height_goal = self.reach_height_m
+            if self._stood is None:
+                self._stood = self._steps
+        if self._stood is not None and (self._steps - self._stood) * env.control_dt >= self.settle_s:
+            if self._reach_start is None:
+                self._reach_start = self._steps
+                self._hand0, _ = env.embodiment.effector_pose(env.data, f"{self.side}_hand")
+            s = min_jerk((self._steps - self._reach_start) * env.control_dt / self.reach_s)
+            target = self._hand0 + s * (env.task.reach_point - self._hand0)
+            eff = f"{self.side}_hand"
+            res = env.embodiment.solve_ik(env.model, env.data, eff, target, None, q_init=ctl.arm_q[self.side])
+            ctl.arm_q[self.side] = res.qpos
+        action = ctl.act(cmd, walk)
         self._steps += 1
         return action.astype(np.float32)

@@ -377,3 +377,154 @@ class WalkTask(Task):
 
 
 _ALL_ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch")
+
+
+@dataclass(frozen=True)
+class WalkAndReachConfig(WalkConfig):
+    """Walk-target distance, reach-point offsets (m) and success radius."""
+
+    episode_steps: int = 900
+    command_change: bool = False
+    push_mps: float = 0.03
+    target_distance_range_m: tuple[float, float] = (2.0, 5.0)
+    lateral_offset_range_m: tuple[float, float] = (-0.3, 0.3)
+    #: reach point ahead of the walk target (m) and its height
+    stand_off_m: float = 0.3
+    reach_height_m: float = 0.8
+    approach_speed_mps: float = 0.4
+    #: the walk target counts as reached (the command drops to zero) within this distance
+    arrive_radius_m: float = 0.06
+    success_radius_m: float = 0.05
+    reach_gate_m: float = 0.5
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("target_distance_range_m", "lateral_offset_range_m"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        if self.success_radius_m <= 0 or self.approach_speed_mps <= 0:
+            raise ValueError("success_radius_m and approach_speed_mps must be positive")
+
+
+class WalkAndReachTask(WalkTask):
+    """Walk to a target 2-5 m ahead, then bring a hand within 5 cm of a point at table height."""
+
+    name = "walk_and_reach"
+    gym_name = "WalkAndReach"
+    version = 0
+    description = "Walk to the table ahead and touch the green marker on it with the nearer hand."
+    config_cls = WalkAndReachConfig
+    scene_bodies = ("table", "reach_target")
+
+    def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
+        self._table_mocap = int(model.body_mocapid[model.body("table").id])
+        self._marker_mocap = int(model.body_mocapid[model.body("reach_target").id])
+        self.walk_target = np.zeros(2)
+        self.reach_point = np.zeros(3)
+        self.arrived = False
+        self._prev_dist = 0.0
+        self._pose_f = np.zeros(3)
+        super().bind(model, embodiment)
+
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
+        super().initialize_episode(model, data, rng)
+        c = self.config
+        dist = rng.uniform(*c.target_distance_range_m)
+        lateral = rng.uniform(*c.lateral_offset_range_m)
+        self.walk_target = np.array([dist, 0.0])
+        self.reach_point = np.array([dist + c.stand_off_m, lateral, c.reach_height_m])
+        data.mocap_pos[self._table_mocap] = (self.reach_point[0] - 0.04, 0.0, 0.0)
+        data.mocap_pos[self._marker_mocap] = self.reach_point
+        self.arrived = False
+        self._prev_dist = self.walk_distance(data)
+        self._pose_f = self._pose(data)
+
+    def command(self, data: mujoco.MjData) -> np.ndarray:
+        """Walk towards the target (proportional, capped), facing +x; zero once arrived.
+
+        The command follows the base pose low-passed over about a step (``_pose_f``), so the gait's own
+        sway does not make it flicker from tick to tick.
+        """
+        if self.arrived:
+            return np.zeros(3)
+        x, y, yaw = self._pose_f
+        rel = to_heading(self.walk_target - np.array([x, y]), yaw)
+        c = self.config
+        return np.array(
+            [
+                float(np.clip(1.0 * rel[0], 0.0, c.approach_speed_mps)),
+                float(np.clip(0.5 * rel[1], *c.vy_range)),
+                float(np.clip(-0.5 * yaw, *c.yaw_rate_range)),
+            ]
+        )
+
+    def _pose(self, data: mujoco.MjData) -> np.ndarray:
+        b = self.base_state(data)
+        return np.array([b["pos"][0], b["pos"][1], b["yaw"]])
+
+    def walk_distance(self, data: mujoco.MjData) -> float:
+        pos, _ = self.emb.base_pose(data)
+        return float(np.linalg.norm(self.walk_target - pos[:2]))
+
+    def hand_distance(self, data: mujoco.MjData) -> float:
+        return min(
+            float(np.linalg.norm(self.emb.effector_pose(data, e)[0] - self.reach_point)) for e in self.emb.effectors
+        )
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self._prev_dist = self.walk_distance(data)
+        super().after_step(model, data)
+        self._pose_f += (self._pose(data) - self._pose_f) * min(1.0, self.dt / 0.5)
+        if self.walk_distance(data) < self.config.arrive_radius_m:
+            self.arrived = True
+
+    def extra_state_names(self) -> list[str]:
+        return ["walk_target_x", "walk_target_y"] + [f"reach_point_{a}" for a in "xyz"]
+
+    def extra_state(self, data: mujoco.MjData) -> np.ndarray:
+        b = self.base_state(data)
+        walk = to_heading(self.walk_target - b["pos"][:2], b["yaw"])
+        rel = self.reach_point - b["pos"]
+        reach = np.array([*to_heading(rel[:2], b["yaw"]), rel[2]])
+        return np.concatenate([walk, reach])
+
+    def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        terms = super().reward_terms(model, data)
+        dist = self.walk_distance(data)
+        near = dist < self.config.reach_gate_m
+        arm_vel = data.qvel[self._all_arm_v]
+        terms["walk_progress"] = (self._prev_dist - dist) / self.dt
+        terms["reach"] = float(np.exp(-self.hand_distance(data) / 0.1)) if near else 0.0
+        terms["arm_phase"] = 0.0 if near else -0.01 * float(np.sum(arm_vel**2))
+        return terms
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        metrics = super().evaluate(model, data)
+        hand = self.hand_distance(data)
+        metrics["success"] = bool(hand <= self.config.success_radius_m and not self._fallen)
+        metrics["hand_distance_m"] = hand
+        metrics["walk_target_distance_m"] = self.walk_distance(data)
+        return metrics
+
+    def get_state(self) -> dict[str, Any]:
+        state = super().get_state()
+        state["walk"] = {
+            "walk_target": self.walk_target.tolist(),
+            "reach_point": self.reach_point.tolist(),
+            "arrived": self.arrived,
+            "prev_dist": self._prev_dist,
+            "pose_f": self._pose_f.tolist(),
+        }
+        return state
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        super().set_state(state)
+        w = state["walk"]
+        self.walk_target = np.array(w["walk_target"])
+        self.reach_point = np.array(w["reach_point"])
+        self.arrived = bool(w["arrived"])
+        self._prev_dist = float(w["prev_dist"])
+        self._pose_f = np.array(w["pose_f"])
