@@ -15,9 +15,9 @@ The schedule, the tilt speed and the pauses come from ``env.task.config`` (``Pou
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass
+
+import numpy as np
 
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Segment, Target, WaypointExpert, min_jerk

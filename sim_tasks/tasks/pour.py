@@ -14,15 +14,17 @@ container when its centre lies inside the container's inner box, tested in the c
 
 Observation (``environment_state``, 15 values):
 
-| names                                           | meaning                                                   |
-|-------------------------------------------------|-----------------------------------------------------------|
-| ``pitcher_x, pitcher_y, pitcher_z``             | pitcher origin (centre of its outer bottom face), m, world |
-| ``pitcher_tilt``                                | angle between the pitcher's axis and world up, rad         |
-| ``pitcher_yaw``                                 | heading of the pitcher's x axis (it tilts about it), rad   |
-| ``cup_x, cup_y, cup_z``                         | cup origin (centre of its outer bottom face), m, world     |
-| ``cup_yaw``                                     | heading of the cup's x axis, rad                           |
-| ``water_in_pitcher, water_in_cup, water_spilled`` | fractions of all particles (they sum to 1)              |
-| ``water_x, water_y, water_z``                   | centroid of all particles, m, world                        |
+| names                                             | meaning                                              |
+|---------------------------------------------------|------------------------------------------------------|
+| ``pitcher_x, pitcher_y, pitcher_z``               | pitcher origin (centre of its outer bottom), m       |
+| ``pitcher_tilt``                                  | angle between the pitcher's axis and world up, rad   |
+| ``pitcher_yaw``                                   | heading of the pitcher's x axis (its tilt axis), rad |
+| ``cup_x, cup_y, cup_z``                           | cup origin (centre of its outer bottom), m           |
+| ``cup_yaw``                                       | heading of the cup's x axis, rad                     |
+| ``water_in_pitcher, water_in_cup, water_spilled`` | fractions of all particles (sum 1)                   |
+| ``water_x, water_y, water_z``                     | centroid of all particles, m                         |
+
+Positions are in the world frame.
 
 The cup's tilt is left out on purpose: the demos keep the cup upright, so it would be a near-constant
 feature that per-feature normalization blows up (the lesson of CubeTransfer-v1).
@@ -496,7 +498,7 @@ class PourTask(Task):
         finished = tilt_of(pmat) < c.upright_tilt_rad and cpos[2] < 0.01 and tilt_of(cmat) < 0.2
         success = (
             m["accuracy"] > c.min_accuracy
-            and m["in_cup_ml"] >= c.min_poured_ml
+            and m["in_cup_ml"] >= c.min_poured_ml - 1e-9  # counts times ml per particle: float round-off
             and not self._dropped["cup"]
             and finished
         )
