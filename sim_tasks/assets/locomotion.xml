@@ -35,7 +35,7 @@
     </body>
     <body name="payload" pos="0.4 0 1.0">
       <freejoint name="payload_joint"/>
-      <geom name="payload" type="box" size="0.11 0.19 0.07" mass="2.0" rgba="0.8 0.55 0.2 1" contype="1"
+      <geom name="payload" type="box" size="0.1 0.21 0.08" mass="2.0" rgba="0.8 0.55 0.2 1" contype="1"
             conaffinity="1" condim="4" friction="1.2 0.02 0.002"/>
     </body>
   </worldbody>

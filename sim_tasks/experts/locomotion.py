@@ -80,7 +80,7 @@ class PreviewController:
         q = np.zeros((4, 4))
         q[0, 0] = q_e
         p = scipy.linalg.solve_discrete_are(at, bt, q, np.array([[r]]))
-        s = float(r + bt.T @ p @ bt)
+        s = float(r + (bt.T @ p @ bt)[0, 0])
         k = (bt.T @ p @ at) / s
         self.gi = float(k[0, 0])
         self.gx = k[0, 1:].copy()
@@ -88,7 +88,7 @@ class PreviewController:
         x = -ac.T @ p @ np.array([[1.0], [0.0], [0.0], [0.0]])
         gd = [-self.gi]
         for _ in range(horizon - 1):
-            gd.append(float(bt.T @ x) / s)
+            gd.append(float((bt.T @ x)[0, 0]) / s)
             x = ac.T @ x
         self.gd = np.array(gd)
         self.a, self.b, self.c = a, b[:, 0], c[0]
@@ -317,10 +317,10 @@ class WalkingController:
             self.stop_step = max(0, j_now + (1 if i_now >= self.n_ds else 0))
         # commit the current step's landing at the start of its swing
         placed = self.placements(j_now + 4 + self.n_preview // self.n_step, cmd)
-        if j_now >= 0 and len(self.placed) <= j_now and i_now >= self.n_ds - 1:
-            if self.stop_step is None or j_now <= self.stop_step:
-                self.placed.append(placed[j_now])
-                self.adjust = np.zeros(2)
+        swing_begins = j_now >= 0 and len(self.placed) <= j_now and i_now >= self.n_ds - 1
+        if swing_begins and (self.stop_step is None or j_now <= self.stop_step):
+            self.placed.append(placed[j_now])
+            self.adjust = np.zeros(2)
         # CoM plan (preview control on both axes)
         zx = np.array([self.zmp_ref(k + n, placed) for n in range(self.n_preview + 1)])
         self.cx, self.ex = self.preview.step(self.cx, self.ex, zx[0, 0], zx[1:, 0])
@@ -556,3 +556,26 @@ class WalkAndReachExpert(WalkExpert):
         action = ctl.act(cmd, walk)
         self._steps += 1
         return action.astype(np.float32)
+
+
+class CarryExpert(WalkExpert):
+    """Walks like ``WalkExpert`` holding the box: arms in the carry pose, palms squeezed inwards."""
+
+    name = "carry"
+
+    #: shoulder roll towards the box beyond the carry pose (rad): the PD turns it into the palms' squeeze
+    squeeze_rad = 0.3
+
+    def reset(self, rng: np.random.Generator) -> None:
+        super().reset(rng)
+        env, ctl = self.env, self.controller
+        task = env.task
+        if task.has_payload:
+            ctl.payload_body = task.payload_body
+            ctl.payload_mass = task.config.payload_mass_kg
+        for s in SIDES:
+            q = task.carry_arm_qpos(s)
+            if task.has_payload:
+                q[1] += -self.squeeze_rad if s == "left" else self.squeeze_rad
+            ctl.arm_q[s] = q
+            ctl.hand_close[s] = 0.0

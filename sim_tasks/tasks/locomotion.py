@@ -11,7 +11,8 @@ frame unless said otherwise:
 | 0-2    | base angular velocity (pelvis gyro, rad/s)                               |
 | 3-5    | projected gravity (unit gravity direction in the pelvis frame)           |
 | 6-8    | velocity command (vx, vy in m/s in the heading frame, yaw rate in rad/s) |
-| 9-18   | leg joint positions minus the start pose, left then right: hip_yaw, hip_roll, hip_pitch, knee, ankle_pitch |
+| 9-18   | leg joint positions minus the start pose, left then right (hip_yaw, hip_roll, hip_pitch, |
+|        | knee, ankle_pitch)                                                       |
 | 19-28  | the same joints' velocities (rad/s)                                      |
 | 29-38  | previous leg actions (the joint targets in force, minus the start pose)  |
 | 39-46  | arm joint positions, left then right: shoulder_pitch, shoulder_roll, shoulder_yaw, elbow |
@@ -471,7 +472,8 @@ class WalkAndReachTask(WalkTask):
 
     def hand_distance(self, data: mujoco.MjData) -> float:
         return min(
-            float(np.linalg.norm(self.emb.effector_pose(data, e)[0] - self.reach_point)) for e in self.emb.effectors
+            float(np.linalg.norm(self.emb.effector_pose(data, e)[0] - self.reach_point))
+            for e in self.emb.effectors
         )
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -528,3 +530,115 @@ class WalkAndReachTask(WalkTask):
         self.arrived = bool(w["arrived"])
         self._prev_dist = float(w["prev_dist"])
         self._pose_f = np.array(w["pose_f"])
+
+
+#: arm pose (left side; the right mirrors roll and yaw) in which a carry episode starts, palms facing in
+CARRY_ARM_QPOS = (-0.4, 0.0, 0.0, 1.4, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class CarryConfig(WalkConfig):
+    """Payload mass (kg; 0 removes the box) and the drop threshold (m)."""
+
+    payload_mass_kg: float = 2.0
+    #: the payload counts as dropped once its centre is this far from the hands' midpoint
+    drop_distance_m: float = 0.25
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0.0 <= self.payload_mass_kg <= 10.0:
+            raise ValueError(f"payload_mass_kg must be in [0, 10], got {self.payload_mass_kg}")
+
+
+class CarryTask(WalkTask):
+    """Walk following the velocity command while holding a box (0-10 kg) between the palms.
+
+    The episode starts with the arms in ``CARRY_ARM_QPOS`` and the box resting between the palms; the
+    grip is friction only (the expert squeezes the palms inwards), so a box that is not held falls.
+    """
+
+    name = "carry"
+    gym_name = "Carry"
+    version = 0
+    description = "Walk following the commanded velocity while carrying the box in both hands."
+    config_cls = CarryConfig
+    scene_bodies = ("payload",)
+
+    def build(self, spec: mujoco.MjSpec) -> None:
+        if self.config.payload_mass_kg <= 0:
+            self.scene_bodies = ()
+        super().build(spec)
+        if self.config.payload_mass_kg > 0:
+            spec.geom("payload").mass = self.config.payload_mass_kg
+
+    def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
+        super().bind(model, embodiment)
+        self.has_payload = self.config.payload_mass_kg > 0
+        if self.has_payload:
+            self.payload_body = model.body("payload").id
+            jnt = model.joint("payload_joint")
+            self._payload_qadr = int(jnt.qposadr[0])
+            self._payload_dofadr = int(jnt.dofadr[0])
+        self._dropped = False
+
+    def carry_arm_qpos(self, side: str) -> np.ndarray:
+        from sim_tasks.embodiments.h1_2 import ARM_JOINTS, mirror
+
+        return np.array(CARRY_ARM_QPOS) if side == "left" else mirror(ARM_JOINTS, CARRY_ARM_QPOS)
+
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
+        from sim_tasks.embodiments.h1_2 import ARM_JOINTS
+
+        super().initialize_episode(model, data, rng)
+        for s in SIDES:
+            for j, v in zip(ARM_JOINTS, self.carry_arm_qpos(s), strict=True):
+                data.qpos[self.emb.joint_qadr(f"{s}_{j}")] = v
+        self._dropped = False
+        if self.has_payload:
+            mujoco.mj_kinematics(model, data)
+            q = self._payload_qadr
+            data.qpos[q : q + 3] = self.hands_midpoint(data)
+            data.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)
+            data.qvel[self._payload_dofadr : self._payload_dofadr + 6] = 0.0
+
+    def hands_midpoint(self, data: mujoco.MjData) -> np.ndarray:
+        return 0.5 * sum(self.emb.effector_pose(data, e)[0] for e in self.emb.effectors)
+
+    def payload_offset(self, data: mujoco.MjData) -> np.ndarray:
+        """Payload centre minus the hands' midpoint (world frame); zeros without a payload."""
+        if not self.has_payload:
+            return np.zeros(3)
+        return data.xpos[self.payload_body] - self.hands_midpoint(data)
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        super().after_step(model, data)
+        if self.has_payload and np.linalg.norm(self.payload_offset(data)) > self.config.drop_distance_m:
+            self._dropped = True
+
+    def extra_state_names(self) -> list[str]:
+        return [f"payload_rel_{a}" for a in "xyz"]
+
+    def extra_state(self, data: mujoco.MjData) -> np.ndarray:
+        if not self.has_payload:
+            return np.zeros(3)
+        b = self.base_state(data)
+        rel = data.xpos[self.payload_body] - b["pos"]
+        return np.array([*to_heading(rel[:2], b["yaw"]), rel[2]])
+
+    def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        metrics = super().evaluate(model, data)
+        metrics["payload_dropped"] = bool(self._dropped)
+        metrics["success"] = bool(metrics["success"] and not self._dropped)
+        return metrics
+
+    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
+        return ["grasp_slip"] if self._dropped else []
+
+    def get_state(self) -> dict[str, Any]:
+        return {**super().get_state(), "dropped": self._dropped}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        super().set_state(state)
+        self._dropped = bool(state["dropped"])

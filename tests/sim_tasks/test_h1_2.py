@@ -1,0 +1,204 @@
+"""The h1_2 humanoid embodiment and the locomotion tasks: model, IK, observation layout, falls, standing."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim_tasks.embodiments.h1_2 import (
+    ARM_JOINTS,
+    HAND_JOINTS,
+    LEG_JOINTS,
+    SIDES,
+    H12Embodiment,
+    leg_ik,
+    rot_x,
+    rot_y,
+    rot_z,
+)
+from sim_tasks.env import BimanualEnv
+from sim_tasks.experts.locomotion import PreviewController, WalkExpert
+
+STAND = {"vx_range": [0, 0], "vy_range": [0, 0], "yaw_rate_range": [0, 0], "push_mps": 0.0}
+
+#: (stiffness, damping, effort) as published for H1-2 (the issue's table)
+GAINS = {
+    "hip_yaw": (170, 7, 138),
+    "hip_roll": (210, 7, 138),
+    "hip_pitch": (230, 7, 138),
+    "knee": (290, 12, 230),
+    "ankle_pitch": (46, 3, 46),
+    "ankle_roll": (46, 3, 46),
+    **{j: (120, 6, 80) for j in ARM_JOINTS},
+    **{j: (5, 0.5, 5) for j in HAND_JOINTS},
+}
+
+
+@pytest.fixture(scope="module")
+def env() -> BimanualEnv:
+    return BimanualEnv("walk")
+
+
+def test_model_has_the_joint_set_gains_sensors_and_cameras(env):
+    m = env.model
+    emb = env.embodiment
+    assert emb.floating_base and len(emb.action_names) == 27
+    for side in SIDES:
+        for j, (kp, kd, effort) in GAINS.items():
+            act = m.actuator(f"{side}_{j}")
+            assert act.gainprm[0] == pytest.approx(kp) and -act.biasprm[2] == pytest.approx(kd)
+            assert act.forcerange[1] == pytest.approx(effort)
+    assert m.nu == 2 * (len(LEG_JOINTS) + len(ARM_JOINTS) + len(HAND_JOINTS)) + 1
+    for name in ("imu_gyro", "imu_acc", "imu_quat", "left_wrist_force", "right_wrist_torque"):
+        assert m.sensor(name).dim[0] in (3, 4)
+    assert set(emb.cameras) <= set(env.available_cameras)
+    env.reset(seed=0)
+    assert emb.robot_mass == pytest.approx(52.0, abs=1.0)
+    assert env.data.xpos[emb.pelvis_body][2] == pytest.approx(1.05)
+    head_top = env.data.geom_xpos[m.geom("head").id][2] + m.geom("head").size[0]
+    assert head_top == pytest.approx(1.8, abs=0.03)
+    for side in SIDES:  # the feet start on the floor
+        assert abs(emb.sole_pose(env.data, side)[0][2]) < 2e-3
+
+
+def test_leg_ik_reaches_random_foot_poses(env):
+    m, emb = env.model, env.embodiment
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        ppos = np.array([0.0, 0.0, 0.95])
+        pmat = rot_z(rng.uniform(-0.3, 0.3)) @ rot_x(rng.uniform(-0.1, 0.1))
+        b = emb.base_qadr
+        d.qpos[b : b + 3] = ppos
+        mujoco.mju_mat2Quat(d.qpos[b + 3 : b + 7], pmat.reshape(9))
+        for side in SIDES:
+            y = 0.1 if side == "left" else -0.1
+            spos = np.array([rng.uniform(-0.2, 0.2), y + rng.uniform(-0.05, 0.05), rng.uniform(0.0, 0.1)])
+            smat = rot_z(rng.uniform(-0.3, 0.3)) @ rot_y(rng.uniform(-0.2, 0.2))
+            q = leg_ik(side, ppos, pmat, spos, smat)
+            for j, name in enumerate(LEG_JOINTS):
+                d.qpos[emb.joint_qadr(f"{side}_{name}")] = q[j]
+            mujoco.mj_kinematics(m, d)
+            pos, mat = emb.sole_pose(d, side)
+            np.testing.assert_allclose(pos, spos, atol=1e-9)
+            np.testing.assert_allclose(mat, smat, atol=1e-9)
+
+
+def test_observation_layout_matches_constructed_state(env):
+    env.reset(seed=3)
+    emb, d = env.embodiment, env.data
+    rng = np.random.default_rng(1)
+    legs = [f"{s}_{j}" for s in SIDES for j in ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch")]
+    arms = [f"{s}_{j}" for s in SIDES for j in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")]
+    home = dict(zip(emb.action_names, emb.home_action, strict=True))
+    q_leg, v_leg, a_leg = rng.normal(0, 0.1, 10), rng.normal(0, 1, 10), rng.normal(0, 0.1, 10)
+    q_arm, v_arm = rng.normal(0, 0.3, 8), rng.normal(0, 2, 8)
+    for i, n in enumerate(legs):
+        d.qpos[emb.joint_qadr(n)] = home[n] + q_leg[i]
+        d.qvel[emb.joint_dofadr(n)] = v_leg[i]
+        d.ctrl[env.model.actuator(n).id] = home[n] + a_leg[i]
+    for i, n in enumerate(arms):
+        d.qpos[emb.joint_qadr(n)] = q_arm[i]
+        d.qvel[emb.joint_dofadr(n)] = v_arm[i]
+    b = emb.base_qadr
+    yaw, tilt = 0.4, 0.2  # turned and rolled base
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, (rot_z(yaw) @ rot_x(tilt)).reshape(9))
+    d.qpos[b + 3 : b + 7] = quat
+    d.qvel[emb.base_dofadr + 3 : emb.base_dofadr + 6] = (0.1, -0.2, 0.3)
+    mujoco.mj_forward(env.model, d)
+    obs = env.task.environment_state(env.model, d)
+    assert obs.shape == (61,) and len(env.task.environment_state_names) == 61
+    np.testing.assert_allclose(obs[0:3], emb.sensor(d, "imu_gyro"), atol=1e-6)
+    np.testing.assert_allclose(obs[3:6], rot_x(tilt).T @ [0, 0, -1], atol=1e-6)  # yaw does not show
+    np.testing.assert_allclose(obs[6:9], env.task.command(d), atol=1e-6)
+    np.testing.assert_allclose(obs[9:19], q_leg, atol=1e-6)
+    np.testing.assert_allclose(obs[19:29], v_leg, atol=1e-5)
+    np.testing.assert_allclose(obs[29:39], a_leg, atol=1e-6)
+    np.testing.assert_allclose(obs[39:47], q_arm, atol=1e-6)
+    np.testing.assert_allclose(obs[47:55], 0.05 * v_arm, atol=1e-6)
+    forces = np.concatenate([emb.sensor(d, f"{s}_wrist_force") for s in SIDES])
+    np.testing.assert_allclose(obs[55:61], 0.1 * forces, atol=1e-5)
+    assert env.task.environment_state_names[9] == "left_hip_yaw_pos"
+    assert env.task.environment_state_names[55] == "left_wrist_force_x_x0.1"
+
+
+def test_dropped_base_is_a_fall_that_ends_the_episode(env):
+    obs, info = env.reset(seed=0)
+    assert not info["fallen"]
+    b = env.embodiment.base_qadr
+    env.data.qpos[b + 2] = 0.45
+    obs, reward, terminated, _, info = env.step(env.embodiment.action_from_state(obs["agent_pos"]))
+    assert terminated and info["fallen"] and not info["is_success"]
+    assert info["reward_terms"]["termination"] == -200.0
+    assert reward == pytest.approx(sum(info["reward_terms"].values()))
+
+
+def test_preview_controller_tracks_a_zmp_step():
+    pc = PreviewController(0.02, 0.85, 80)
+    ref = np.where(np.arange(400) < 100, 0.0, 0.1)
+    x, e = np.zeros(3), 0.0
+    zmp = []
+    for k in range(300):
+        x, e = pc.step(x, e, ref[k], ref[k + 1 : k + 81])
+        zmp.append(float(pc.c @ x))
+    assert abs(zmp[80]) < 0.01 and abs(zmp[200] - 0.1) < 0.005 and abs(x[0] - 0.1) < 0.01
+
+
+def test_expert_stands_for_five_seconds():
+    env = BimanualEnv("walk", task_options={**STAND, "episode_steps": 250})
+    expert = WalkExpert(env)
+    obs, _ = env.reset(seed=0)
+    expert.reset(env.np_random)
+    for _ in range(250):
+        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        assert not terminated
+    assert not info["fallen"] and truncated
+    assert env.data.xpos[env.embodiment.pelvis_body][2] == pytest.approx(0.96, abs=0.02)
+    assert info["success"]
+
+
+def test_expert_walks_forward():
+    env = BimanualEnv(
+        "walk",
+        task_options={
+            "vx_range": [0.3, 0.3],
+            "vy_range": [0, 0],
+            "yaw_rate_range": [0, 0],
+            "episode_steps": 300,
+        },
+    )
+    expert = WalkExpert(env)
+    obs, _ = env.reset(seed=1)
+    expert.reset(env.np_random)
+    for _ in range(300):
+        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        assert not terminated
+    assert env.data.xpos[env.embodiment.pelvis_body][0] > 1.0  # 6 s at 0.3 m/s, after the start
+    assert info["tracking_error_mps"] < 0.08
+
+
+@pytest.mark.slow
+def test_walk_expert_fall_rate_over_seeds():
+    env = BimanualEnv("walk")
+    expert = WalkExpert(env)
+    falls = 0
+    for seed in range(20):
+        obs, _ = env.reset(seed=seed)
+        expert.reset(env.np_random)
+        for _ in range(env.task.config.episode_steps):
+            obs, _, terminated, _, info = env.step(expert.act(obs))
+            if terminated:
+                break
+        falls += info["fallen"]
+    assert falls <= 1
+
+
+def test_embodiment_rejects_unknown_effector():
+    emb = H12Embodiment()
+    assert (
+        emb.limb_action_slice("right_hand") == slice(20, 26) and emb.gripper_action_index("left_hand") == 19
+    )
+    with pytest.raises(ValueError, match="unknown effector"):
+        emb.limb_action_slice("left")
