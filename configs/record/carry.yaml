@@ -1,0 +1,11 @@
+# bimanual-record preset: carry demos from the scripted whole-body walking expert (h1_2 humanoid), state only
+# by default (the policy learns from proprioception + the locomotion observation); add --cameras head for images.
+# Use with `bimanual-record --config configs/record/carry.yaml`; command-line flags override keys.
+task: carry
+episodes: 50
+workers: 2
+repo_id: local/carry
+cameras: none
+image_size: 240x320
+noise: 0.0
+vcodec: h264

@@ -1,0 +1,11 @@
+# bimanual-record preset: walk demos from the scripted whole-body walking expert (h1_2 humanoid), state only
+# by default (the policy learns from proprioception + the locomotion observation); add --cameras head for images.
+# Use with `bimanual-record --config configs/record/walk.yaml`; command-line flags override keys.
+task: walk
+episodes: 50
+workers: 2
+repo_id: local/walk
+cameras: none
+image_size: 240x320
+noise: 0.0
+vcodec: h264
