@@ -3,8 +3,8 @@
      its config) and sets the thread pitch, travel and clearances.
 
      Collision bits: fingers, palms, the table and the bottle body are contype 1 / conaffinity 1. The cap
-     shell (what the fingers grip) is contype 0 / conaffinity 1, so it touches those but not the neck
-     (contype 2 / conaffinity 3); the hidden skirt (contype 2 / conaffinity 2) touches only the neck. So
+     shell (what the fingers grip) is contype 0 / conaffinity 1, so it touches those but not the neck's
+     collision capsule (contype 2 / conaffinity 3); the hidden skirt (contype 2 / conaffinity 2) touches only the neck. So
      the cap slides down over the neck only when it is centred within the skirt clearance. -->
 <mujoco model="screw_cap">
   <include file="table.xml"/>
@@ -21,12 +21,18 @@
   <worldbody>
     <body name="bottle" pos="-0.05 0 0" childclass="object">
       <freejoint name="bottle_joint"/>
-      <geom name="bottle_body" type="cylinder" size="0.03 0.045" pos="0 0 0.045" mass="0.3"
+      <!-- a square bottle: its box-box contacts with the table and the fingers are MuJoCo's native ones,
+           several times cheaper than a cylinder's -->
+      <geom name="bottle_body" type="box" size="0.028 0.028 0.045" pos="0 0 0.045" mass="0.3"
             rgba="0.3 0.65 0.4 1"/>
       <geom name="bottle_shoulder" type="cylinder" size="0.02 0.004" pos="0 0 0.094" mass="0.005"
-            rgba="0.3 0.65 0.4 1"/>
+            contype="0" conaffinity="0" rgba="0.3 0.65 0.4 1"/>
+      <!-- the neck: drawn as a cylinder, collides as a capsule (native capsule-box contacts with the cap's
+           skirt and the fingers); its round top is the thread's lead-in -->
       <geom name="bottle_neck" type="cylinder" size="0.014 0.0175" pos="0 0 0.1075" mass="0.01"
-            contype="2" conaffinity="3" friction="0.1 0.005 0.0001" rgba="0.85 0.9 0.85 1"/>
+            contype="0" conaffinity="0" rgba="0.85 0.9 0.85 1"/>
+      <geom name="bottle_neck_collision" type="capsule" size="0.014 0.0035" pos="0 0 0.1075" mass="0"
+            contype="2" conaffinity="3" friction="0.1 0.005 0.0001" group="3"/>
       <!-- Thread follower: its slide and hinge (about the neck axis) are tied by the pitch equality; the
            cap is welded to it once seated on the neck (see sim_tasks/tasks/assembly.py). Its frame is
            where the cap's centre sits when the thread engages; build() places it. -->

@@ -67,6 +67,10 @@ class AssemblyExpert(WaypointExpert):
         q = self.env.task._held_qadr
         return self.env.data.qpos[q : q + 3].copy()
 
+    def held_yaw(self) -> float:
+        mat = self.env.data.xmat[self.env.task._held_bid].reshape(3, 3)
+        return float(np.arctan2(mat[1, 0], mat[0, 0]))
+
     def part_pos(self) -> np.ndarray:
         return self.env.data.xpos[self.env.task._part_bid].copy()
 
@@ -75,7 +79,8 @@ class AssemblyExpert(WaypointExpert):
         held = self.held_pos()
         part = self.part_pos()
         left_at = np.array([held[0], held[1], self.left_grasp_z])
-        left_mat = facing(env, "left", left_at, LEFT_FORWARD)
+        # fingers parallel to the held part's side faces
+        left_mat = yaw_matrix(self.held_yaw()) @ LEFT_FORWARD
         left_pre = left_at - self.left_standoff_m * left_mat[:, 0]
         right_above = part + (0.0, 0.0, self.right_grasp_dz + self.right_hover_m)
         right_mat = facing(env, "right", right_above, RIGHT_DOWN)

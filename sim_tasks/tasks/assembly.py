@@ -372,7 +372,7 @@ def _ancestors(model: mujoco.MjModel, body: int) -> set[int]:
 class ScrewCapConfig(AssemblyConfig):
     """Placement ranges, thread and tightness settings (m, rad, turns)."""
 
-    episode_steps: int = 800
+    episode_steps: int = 850
     bottle_x_range_m: tuple[float, float] = (-0.05, 0.0)
     bottle_y_range_m: tuple[float, float] = (-0.05, 0.05)
     cap_x_range_m: tuple[float, float] = (0.07, 0.15)
@@ -453,8 +453,10 @@ class ScrewCapTask(StagedAssemblyTask):
     def build(self, spec: mujoco.MjSpec) -> None:
         c: ScrewCapConfig = self.config  # type: ignore[assignment]
         neck = spec.geom("bottle_neck")
-        neck_half = float(neck.size[1])
-        neck.size = [c.neck_radius_m, neck_half, 0.0]
+        neck.size = [c.neck_radius_m, float(neck.size[1]), 0.0]
+        # the collision capsule spans the same height: its round top is the lead-in
+        capsule = spec.geom("bottle_neck_collision")
+        capsule.size = [c.neck_radius_m, float(neck.size[1]) - c.neck_radius_m, 0.0]
         inner = c.neck_radius_m + c.cap_clearance_m
         if inner + SKIRT_THICKNESS > CAP_OUTER_RADIUS:
             raise ValueError("neck_radius_m + cap_clearance_m leaves no room for the cap's skirt")
