@@ -110,28 +110,28 @@
                     <geom name="left_palm" class="collision" type="box" size="0.045 0.018 0.05" pos="0 0 -0.055" mass="0.45"/>
                     <site name="left_hand" pos="0 -0.020 -0.06" size="0.01"/>
                     <camera name="left_wrist" pos="0 0.030 -0.02" xyaxes="-1 0 0 0 0.500 0.866" fovy="75"/>
-                    <body name="left_thumb_yaw_link" pos="0.045 -0.010 -0.03">
-                      <joint name="left_thumb_yaw" class="finger" axis="0 0 1" range="0 1.3"/>
+                    <body name="left_thumb_yaw_link" pos="0.045 -0.006 -0.03">
+                      <joint name="left_thumb_yaw" class="finger" axis="0 0 -1" range="0 1.3"/>
                       <geom class="visual" type="sphere" size="0.012" mass="0.02"/>
                       <body name="left_thumb_pitch_link">
-                        <joint name="left_thumb_pitch" class="finger" axis="0 1 0" range="0 0.8"/>
-                        <geom name="left_thumb" class="fingertip" type="capsule" fromto="0 0 0 0.015 -0.025 -0.045" size="0.01" mass="0.03"/>
+                        <joint name="left_thumb_pitch" class="finger" axis="-1 0 0" range="0 0.8"/>
+                        <geom name="left_thumb" class="fingertip" type="capsule" fromto="0 0 0 0.025 0 -0.04" size="0.01" mass="0.03"/>
                       </body>
                     </body>
-                  <body name="left_index_link" pos="0.030 -0.012 -0.105">
-                    <joint name="left_index" class="finger" axis="1 0 0" range="0 1.6"/>
+                  <body name="left_index_link" pos="0.030 -0.009 -0.105">
+                    <joint name="left_index" class="finger" axis="-1 0 0" range="0 1.6"/>
                     <geom name="left_index" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
-                  <body name="left_middle_link" pos="0.010 -0.012 -0.105">
-                    <joint name="left_middle" class="finger" axis="1 0 0" range="0 1.6"/>
+                  <body name="left_middle_link" pos="0.010 -0.009 -0.105">
+                    <joint name="left_middle" class="finger" axis="-1 0 0" range="0 1.6"/>
                     <geom name="left_middle" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
-                  <body name="left_ring_link" pos="-0.010 -0.012 -0.105">
-                    <joint name="left_ring" class="finger" axis="1 0 0" range="0 1.6"/>
+                  <body name="left_ring_link" pos="-0.010 -0.009 -0.105">
+                    <joint name="left_ring" class="finger" axis="-1 0 0" range="0 1.6"/>
                     <geom name="left_ring" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
-                  <body name="left_pinky_link" pos="-0.030 -0.012 -0.105">
-                    <joint name="left_pinky" class="finger" axis="1 0 0" range="0 1.6"/>
+                  <body name="left_pinky_link" pos="-0.030 -0.009 -0.105">
+                    <joint name="left_pinky" class="finger" axis="-1 0 0" range="0 1.6"/>
                     <geom name="left_pinky" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
                   </body>
@@ -161,28 +161,28 @@
                     <geom name="right_palm" class="collision" type="box" size="0.045 0.018 0.05" pos="0 0 -0.055" mass="0.45"/>
                     <site name="right_hand" pos="0 0.020 -0.06" size="0.01"/>
                     <camera name="right_wrist" pos="0 -0.030 -0.02" xyaxes="1 0 0 0 -0.500 0.866" fovy="75"/>
-                    <body name="right_thumb_yaw_link" pos="0.045 0.010 -0.03">
-                      <joint name="right_thumb_yaw" class="finger" axis="0 0 -1" range="0 1.3"/>
+                    <body name="right_thumb_yaw_link" pos="0.045 0.006 -0.03">
+                      <joint name="right_thumb_yaw" class="finger" axis="0 0 1" range="0 1.3"/>
                       <geom class="visual" type="sphere" size="0.012" mass="0.02"/>
                       <body name="right_thumb_pitch_link">
-                        <joint name="right_thumb_pitch" class="finger" axis="0 -1 0" range="0 0.8"/>
-                        <geom name="right_thumb" class="fingertip" type="capsule" fromto="0 0 0 0.015 0.025 -0.045" size="0.01" mass="0.03"/>
+                        <joint name="right_thumb_pitch" class="finger" axis="1 0 0" range="0 0.8"/>
+                        <geom name="right_thumb" class="fingertip" type="capsule" fromto="0 0 0 0.025 0 -0.04" size="0.01" mass="0.03"/>
                       </body>
                     </body>
-                  <body name="right_index_link" pos="0.030 0.012 -0.105">
-                    <joint name="right_index" class="finger" axis="-1 0 0" range="0 1.6"/>
+                  <body name="right_index_link" pos="0.030 0.009 -0.105">
+                    <joint name="right_index" class="finger" axis="1 0 0" range="0 1.6"/>
                     <geom name="right_index" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
-                  <body name="right_middle_link" pos="0.010 0.012 -0.105">
-                    <joint name="right_middle" class="finger" axis="-1 0 0" range="0 1.6"/>
+                  <body name="right_middle_link" pos="0.010 0.009 -0.105">
+                    <joint name="right_middle" class="finger" axis="1 0 0" range="0 1.6"/>
                     <geom name="right_middle" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
-                  <body name="right_ring_link" pos="-0.010 0.012 -0.105">
-                    <joint name="right_ring" class="finger" axis="-1 0 0" range="0 1.6"/>
+                  <body name="right_ring_link" pos="-0.010 0.009 -0.105">
+                    <joint name="right_ring" class="finger" axis="1 0 0" range="0 1.6"/>
                     <geom name="right_ring" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
-                  <body name="right_pinky_link" pos="-0.030 0.012 -0.105">
-                    <joint name="right_pinky" class="finger" axis="-1 0 0" range="0 1.6"/>
+                  <body name="right_pinky_link" pos="-0.030 0.009 -0.105">
+                    <joint name="right_pinky" class="finger" axis="1 0 0" range="0 1.6"/>
                     <geom name="right_pinky" class="fingertip" type="capsule" fromto="0 0 0 0 0 -0.065" size="0.009" mass="0.03"/>
                   </body>
                   </body>

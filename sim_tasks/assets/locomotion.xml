@@ -33,9 +33,11 @@
     <body name="reach_target" mocap="true" pos="3.3 0 0.8">
       <geom name="reach_target" type="sphere" size="0.025" rgba="0.1 0.8 0.2 0.6" contype="0" conaffinity="0"/>
     </body>
+    <!-- carry payload: a 0.12 x 0.32 x 0.12 m box (about a box of books at 5 kg) carried on the upturned
+         palms; its mass is set per task config -->
     <body name="payload" pos="0.4 0 1.0">
       <freejoint name="payload_joint"/>
-      <geom name="payload" type="box" size="0.1 0.21 0.08" mass="2.0" rgba="0.8 0.55 0.2 1" contype="1"
+      <geom name="payload" type="box" size="0.06 0.16 0.06" mass="2.0" rgba="0.8 0.55 0.2 1" contype="1"
             conaffinity="1" condim="4" friction="1.2 0.02 0.002"/>
     </body>
   </worldbody>

@@ -133,8 +133,11 @@ class WalkingController:
         self._bias = np.zeros(self.model.nv)
         self._jacp = np.zeros((3, self.model.nv))
         self._hand_sites = {s: self.model.site(f"{s}_hand").id for s in SIDES}
+        self._hand_bodies = {s: int(self.model.site_bodyid[self._hand_sites[s]]) for s in SIDES}
         self.payload_body: int | None = None
         self.payload_mass = 0.0
+        #: payload centre relative to the hands' midpoint (heading frame) while carried
+        self.payload_offset = np.zeros(3)
         # LIPM height: the CoM height of the nominal walking pose
         home = emb.home_action.astype(np.float64)
         self._set_plan_pose(np.array([0.0, 0.0, self.p.pelvis_height_m]), 0.0, home, nominal=True)
@@ -286,13 +289,18 @@ class WalkingController:
         mujoco.mj_kinematics(self.model, pd)
         mujoco.mj_comPos(self.model, pd)
 
+    def _payload_shift(self) -> np.ndarray:
+        """``payload_offset`` in the world frame of the planned pelvis heading."""
+        yaw = yaw_of(self.plan.xmat[self.emb.pelvis_body].reshape(3, 3))
+        return np.array([*rot_z(yaw)[:2, :2] @ self.payload_offset[:2], self.payload_offset[2]])
+
     def plan_com(self) -> np.ndarray:
-        """Planned whole-body CoM on the planning data (payload assumed at the hands' midpoint)."""
+        """Planned whole-body CoM on the planning data (payload carried at ``payload_offset``)."""
         c = self.plan.subtree_com[self.emb.pelvis_body].copy()
         if self.payload_mass > 0:
             hands = 0.5 * sum(self.plan.site_xpos[self._hand_sites[s]] for s in SIDES)
             m_r, m_p = self.emb.robot_mass, self.payload_mass
-            c = (m_r * c + m_p * (hands + np.array([0.0, 0.0, 0.08]))) / (m_r + m_p)
+            c = (m_r * c + m_p * (hands + self._payload_shift())) / (m_r + m_p)
         return c
 
     # ----- the tick -----
@@ -458,9 +466,14 @@ class WalkingController:
         mujoco.mj_rne(model, pd, 1, gen)
         jacr = np.zeros((3, nv))
         if self.payload_mass > 0:
+            # half the payload's weight on each palm, below the payload's centre (so the wrists and
+            # shoulders also get the moment of a payload carried ahead of the palm centres)
             force = np.array([0.0, 0.0, -0.5 * self.payload_mass * GRAVITY])
+            shift = self._payload_shift()
+            shift[2] = 0.0
             for s in SIDES:
-                mujoco.mj_jacSite(model, pd, self._jacp, None, self._hand_sites[s])
+                point = pd.site_xpos[self._hand_sites[s]] + shift
+                mujoco.mj_jac(model, pd, self._jacp, None, point, self._hand_bodies[s])
                 gen -= self._jacp.T @ force
         fb = slice(emb.base_dofadr, emb.base_dofadr + 6)
         point = np.array([zmp[0], zmp[1], 0.5 * sum(pd.site_xpos[emb.sole_site[s]][2] for s in SIDES)])
@@ -559,12 +572,19 @@ class WalkAndReachExpert(WalkExpert):
 
 
 class CarryExpert(WalkExpert):
-    """Walks like ``WalkExpert`` holding the box: arms in the carry pose, palms squeezed inwards."""
+    """Walks like ``WalkExpert`` carrying the box on the upturned palms (the task's carry arm pose).
+
+    The grip is a support grasp: the box's weight rests on both palms, the fingers close half-way so they
+    stand up in front of the box and the thumbs come up against its sides; the controller knows the
+    payload's mass (from the task config) and where it is carried, so the planned whole-body CoM, the
+    arms' feed-forward torques and the ground-reaction split all include it.
+    """
 
     name = "carry"
 
-    #: shoulder roll towards the box beyond the carry pose (rad): the PD turns it into the palms' squeeze
-    squeeze_rad = 0.3
+    #: hand closure while carrying (fingers curled up in front of the box, thumbs at its sides)
+    grip_close = 0.6
+    grip_s = 0.5
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
@@ -573,9 +593,13 @@ class CarryExpert(WalkExpert):
         if task.has_payload:
             ctl.payload_body = task.payload_body
             ctl.payload_mass = task.config.payload_mass_kg
+            ctl.payload_offset = task.hold_offset()
         for s in SIDES:
-            q = task.carry_arm_qpos(s)
-            if task.has_payload:
-                q[1] += -self.squeeze_rad if s == "left" else self.squeeze_rad
-            ctl.arm_q[s] = q
-            ctl.hand_close[s] = 0.0
+            ctl.arm_q[s] = task.carry_arm_qpos(s)
+
+    def act(self, obs: dict) -> np.ndarray:
+        close = self.grip_close if self.env.task.has_payload else 0.0
+        ramp = min(1.0, self._steps * self.env.control_dt / self.grip_s)
+        for s in SIDES:
+            self.controller.hand_close[s] = close * ramp
+        return super().act(obs)

@@ -532,8 +532,14 @@ class WalkAndReachTask(WalkTask):
         self._pose_f = np.array(w["pose_f"])
 
 
-#: arm pose (left side; the right mirrors roll and yaw) in which a carry episode starts, palms facing in
-CARRY_ARM_QPOS = (-0.4, 0.0, 0.0, 1.4, 0.0, 0.0)
+#: arm pose (left side; the right mirrors roll and yaw) in which a carry episode starts and the box is held:
+#: upper arm hanging, elbow at 90 degrees, wrist rolled so the palm faces up with the fingers forward; the
+#: palm centre (hand site) is then 0.32 m ahead of, 0.12 m beside and 0.18 m above the pelvis (arm IK,
+#: rounded)
+CARRY_ARM_QPOS = (0.031, -0.006, -0.383, 1.597, 1.554, -0.383)
+#: payload centre relative to the hands' midpoint in the carry pose (heading frame, m): resting on the palm
+#: faces (2 mm below the hand sites), 2.5 cm behind the palm centres so that the curled fingers fit in front
+PAYLOAD_HOLD_OFFSET = (-0.025, 0.0, -0.002)
 
 
 @dataclass(frozen=True)
@@ -541,26 +547,30 @@ class CarryConfig(WalkConfig):
     """Payload mass (kg; 0 removes the box) and the drop threshold (m)."""
 
     payload_mass_kg: float = 2.0
-    #: the payload counts as dropped once its centre is this far from the hands' midpoint
-    drop_distance_m: float = 0.25
+    #: the payload counts as dropped once its centre is this far from where the hands hold it
+    drop_distance_m: float = 0.12
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not 0.0 <= self.payload_mass_kg <= 10.0:
             raise ValueError(f"payload_mass_kg must be in [0, 10], got {self.payload_mass_kg}")
+        if self.drop_distance_m <= 0:
+            raise ValueError(f"drop_distance_m must be positive, got {self.drop_distance_m}")
 
 
 class CarryTask(WalkTask):
-    """Walk following the velocity command while holding a box (0-10 kg) between the palms.
+    """Walk following the velocity command while carrying a box (0-10 kg) on the upturned palms.
 
-    The episode starts with the arms in ``CARRY_ARM_QPOS`` and the box resting between the palms; the
-    grip is friction only (the expert squeezes the palms inwards), so a box that is not held falls.
+    The episode starts with the arms in ``CARRY_ARM_QPOS`` (palms up, fingers forward) and the box resting
+    on both palms. Nothing attaches the box: it is held by contact and friction only (the box's weight on
+    the palms, the curled fingers in front of it and the thumbs at its sides), so a box that is not
+    carried steadily slides or tips off and falls.
     """
 
     name = "carry"
     gym_name = "Carry"
-    version = 0
-    description = "Walk following the commanded velocity while carrying the box in both hands."
+    version = 1
+    description = "Walk following the commanded velocity while carrying the box on both upturned palms."
     config_cls = CarryConfig
     scene_bodies = ("payload",)
 
@@ -579,12 +589,26 @@ class CarryTask(WalkTask):
             jnt = model.joint("payload_joint")
             self._payload_qadr = int(jnt.qposadr[0])
             self._payload_dofadr = int(jnt.dofadr[0])
+            self.payload_half_size = model.geom("payload").size.copy()
         self._dropped = False
 
     def carry_arm_qpos(self, side: str) -> np.ndarray:
         from sim_tasks.embodiments.h1_2 import ARM_JOINTS, mirror
 
         return np.array(CARRY_ARM_QPOS) if side == "left" else mirror(ARM_JOINTS, CARRY_ARM_QPOS)
+
+    def hold_offset(self) -> np.ndarray:
+        """Payload centre relative to the hands' midpoint when held (heading frame, m)."""
+        if not self.has_payload:
+            return np.zeros(3)
+        return np.array(PAYLOAD_HOLD_OFFSET) + np.array([0.0, 0.0, self.payload_half_size[2]])
+
+    def hold_position(self, data: mujoco.MjData) -> np.ndarray:
+        """Where the payload centre sits when held, in the world."""
+        yaw = yaw_of(self.emb.base_pose(data)[1])
+        off = self.hold_offset()
+        c, s = np.cos(yaw), np.sin(yaw)
+        return self.hands_midpoint(data) + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1], off[2]])
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
@@ -599,7 +623,8 @@ class CarryTask(WalkTask):
         if self.has_payload:
             mujoco.mj_kinematics(model, data)
             q = self._payload_qadr
-            data.qpos[q : q + 3] = self.hands_midpoint(data)
+            # 1 mm above the palms, so the box settles onto them in the first substeps
+            data.qpos[q : q + 3] = self.hold_position(data) + np.array([0.0, 0.0, 0.001])
             data.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)
             data.qvel[self._payload_dofadr : self._payload_dofadr + 6] = 0.0
 
@@ -607,10 +632,10 @@ class CarryTask(WalkTask):
         return 0.5 * sum(self.emb.effector_pose(data, e)[0] for e in self.emb.effectors)
 
     def payload_offset(self, data: mujoco.MjData) -> np.ndarray:
-        """Payload centre minus the hands' midpoint (world frame); zeros without a payload."""
+        """Payload centre minus its held position (world frame); zeros without a payload."""
         if not self.has_payload:
             return np.zeros(3)
-        return data.xpos[self.payload_body] - self.hands_midpoint(data)
+        return data.xpos[self.payload_body] - self.hold_position(data)
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         super().after_step(model, data)
