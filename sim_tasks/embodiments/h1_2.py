@@ -352,10 +352,15 @@ class H12Embodiment(Embodiment):
         max_iters: int = 40,
         damping: float = 3e-2,
         rot_weight: float = 0.5,
+        q_rest: np.ndarray | None = None,
+        rest_gain: float = 0.3,
     ) -> IKResult:
         """Damped least squares on the hand site over the six arm joints; the body stays as ``data`` has it.
 
         ``mat=None`` solves for position only (reaching a point); the rotation error is then reported as 0.
+        ``q_rest`` (6 arm joints) pulls the redundant directions (elbow swivel, wrist) towards that posture
+        in the task's null space, at ``rest_gain`` per iteration: without it a position-only solve can drift
+        into awkward arms (straight, hyperextended elbow) from which later targets are out of reach.
         """
         self._side(effector)
         d = self._ik_data
@@ -388,7 +393,10 @@ class H12Embodiment(Embodiment):
                 err = np.concatenate([err_p, rot_weight * err_r])
             if pos_err < 1e-4 and rot_err < 1e-3:
                 break
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(len(err)), err)
+            pinv = jac.T @ np.linalg.inv(jac @ jac.T + damping**2 * np.eye(len(err)))
+            dq = pinv @ err
+            if q_rest is not None:
+                dq += (np.eye(len(q)) - pinv @ jac) @ (rest_gain * (np.asarray(q_rest) - q))
             step = np.linalg.norm(dq)
             if step > 0.4:
                 dq *= 0.4 / step

@@ -503,9 +503,21 @@ class WalkingController:
 
 
 class WalkExpert(Expert):
-    """Follows the walk task's velocity command with the walking controller; arms idle or reaching."""
+    """Follows the walk task's velocity command with the walking controller; arms idle or reaching.
+
+    With the task's ``arm_task="reach"`` the hands follow the task's pelvis-relative hand targets: each new
+    target is approached on a min-jerk path over ``reach_move_s`` (pelvis-relative, heading frame), solved
+    every tick by arm IK on the measured body. The walking controller plans with those arm joints, so the
+    whole-body CoM it places over the ZMP plan, and its inverse-dynamics feed-forward, include the arms'
+    mass and motion.
+    """
 
     name = "walk"
+
+    #: seconds to move a hand to a new reach target
+    reach_move_s: float = 0.8
+    #: arm joint speed limit of the reach (rad/s): keeps an IK jump from kicking the body
+    arm_speed_rad_s: float = 3.0
 
     def __init__(self, env: BimanualEnv, noise_m: float = 0.0, params: WalkingParams | None = None) -> None:
         super().__init__(env, noise_m)
@@ -515,6 +527,10 @@ class WalkExpert(Expert):
         self._rng = rng
         self.controller.reset()
         self._steps = 0
+        self._hand_goal: np.ndarray | None = None
+        self._hand_from = np.array([self._hand_rel(s) for s in SIDES])
+        self._move_start = 0
+        self._arm_rest = {s: self.controller.arm_q[s].copy() for s in SIDES}
 
     @property
     def done(self) -> bool:
@@ -524,8 +540,43 @@ class WalkExpert(Expert):
         cmd = self.env.task.command(self.env.data)
         return cmd, bool(np.any(np.abs(cmd) > 1e-3))
 
+    def _hand_rel(self, side: str) -> np.ndarray:
+        """A hand's position relative to the pelvis, in the heading frame."""
+        emb, d = self.env.embodiment, self.env.data
+        pos, mat = emb.base_pose(d)
+        return rot_z(yaw_of(mat)).T @ (emb.effector_pose(d, f"{side}_hand")[0] - pos)
+
+    def track_hand_targets(self, targets: np.ndarray) -> None:
+        """Move the controller's arm joints along min-jerk paths to ``targets`` (2, 3), pelvis-relative."""
+        env, ctl = self.env, self.controller
+        if self._hand_goal is None or not np.allclose(targets, self._hand_goal):
+            if self._hand_goal is not None:
+                self._hand_from = np.array([self._hand_rel(s) for s in SIDES])
+            self._hand_goal = targets.copy()
+            self._move_start = self._steps
+        s = min_jerk(min(1.0, (self._steps - self._move_start) * env.control_dt / self.reach_move_s))
+        pos, mat = env.embodiment.base_pose(env.data)
+        rot = rot_z(yaw_of(mat))
+        max_dq = self.arm_speed_rad_s * env.control_dt
+        for i, side in enumerate(SIDES):
+            rel = self._hand_from[i] + s * (self._hand_goal[i] - self._hand_from[i])
+            res = env.embodiment.solve_ik(
+                env.model,
+                env.data,
+                f"{side}_hand",
+                pos + rot @ rel,
+                None,
+                q_init=ctl.arm_q[side],
+                max_iters=8,
+                q_rest=self._arm_rest[side],
+            )
+            ctl.arm_q[side] = ctl.arm_q[side] + np.clip(res.qpos - ctl.arm_q[side], -max_dq, max_dq)
+
     def act(self, obs: dict) -> np.ndarray:
         cmd, walk = self.command()
+        targets = self.env.task.hand_targets(self.env.data)
+        if targets is not None:
+            self.track_hand_targets(targets)
         action = self.controller.act(cmd, walk)
         self._steps += 1
         return action.astype(np.float32)

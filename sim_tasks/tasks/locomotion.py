@@ -61,11 +61,13 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
-from sim_tasks.embodiments.h1_2 import OBS_ARM_JOINTS, OBS_LEG_JOINTS, SIDES, H12Embodiment
+from sim_tasks.embodiments.h1_2 import OBS_ARM_JOINTS, OBS_LEG_JOINTS, SIDES, H12Embodiment, rot_z
 from sim_tasks.tasks.base import Task, TaskConfig
 
 NOMINAL_HEIGHT_M = 0.96
 ARM_TASKS = ("idle", "reach")
+#: left hand's rest target for arm_task="reach" (pelvis-relative, heading frame): where the start pose has it
+REST_HAND_OFFSET = np.array([0.11, 0.28, -0.16])
 
 
 @dataclass(frozen=True)
@@ -119,7 +121,7 @@ class WalkTask(Task):
 
     name = "walk"
     gym_name = "Walk"
-    version = 0
+    version = 1
     description = "Walk on flat ground following the commanded forward, sideways and turning velocity."
     supported_embodiments = ("h1_2",)
     scene_file = "locomotion.xml"
@@ -166,7 +168,7 @@ class WalkTask(Task):
         self._cur_ctrl = ctrl.copy()
         self._vel_buf = np.zeros((self._window, 3))
         self._cmd_buf = np.zeros((self._window, 3))
-        self._err_sum = self._inst_sum = self._yaw_sum = 0.0
+        self._err_sum = self._inst_sum = self._yaw_sum = self._hand_sum = 0.0
         self._err_n = 0
         self._hand_targets = np.zeros((0, 2, 3))
         self._extra_episode_state: dict[str, Any] = {}
@@ -193,7 +195,7 @@ class WalkTask(Task):
     @staticmethod
     def _draw_hand_targets(rng: np.random.Generator, n: int) -> np.ndarray:
         """(n, 2, 3) hand targets relative to the pelvis in the heading frame; one hand moves per period."""
-        rest = np.array([[0.12, 0.24, -0.28], [0.12, -0.24, -0.28]])
+        rest = np.array([REST_HAND_OFFSET, REST_HAND_OFFSET * np.array([1.0, -1.0, 1.0])])
         out = np.empty((n, 2, 3))
         for i in range(n):
             out[i] = rest
@@ -230,6 +232,19 @@ class WalkTask(Task):
             "gravity": mat.T @ np.array([0.0, 0.0, -1.0]),
         }
 
+    def hand_target_error(self, data: mujoco.MjData) -> float:
+        """Mean distance (m) of the two hands from their targets (arm_task="reach"; 0 otherwise)."""
+        targets = self.hand_targets(data)
+        if targets is None:
+            return 0.0
+        pos, mat = self.emb.base_pose(data)
+        rot = rot_z(yaw_of(mat))
+        errs = [
+            np.linalg.norm(self.emb.effector_pose(data, f"{s}_hand")[0] - (pos + rot @ t))
+            for s, t in zip(SIDES, targets, strict=True)
+        ]
+        return float(np.mean(errs))
+
     def is_fallen(self, data: mujoco.MjData) -> bool:
         pos, mat = self.emb.base_pose(data)
         tilt = float(np.arccos(np.clip(mat[2, 2], -1.0, 1.0)))
@@ -255,6 +270,7 @@ class WalkTask(Task):
             self._err_sum += float(np.linalg.norm(mean_err[:2]))
             self._yaw_sum += abs(float(mean_err[2]))
             self._inst_sum += float(np.linalg.norm(b["vel_heading"] - cmd[:2]))
+            self._hand_sum += self.hand_target_error(data)
             self._err_n += 1
 
     # ----- observations -----
@@ -327,6 +343,7 @@ class WalkTask(Task):
             "tracking_error_mps": self._err_sum / n,
             "inst_tracking_error_mps": self._inst_sum / n,
             "yaw_rate_error": self._yaw_sum / n,
+            "hand_target_error_m": self._hand_sum / n,
         }
 
     def completed(self) -> bool:
@@ -356,7 +373,7 @@ class WalkTask(Task):
             "cur_ctrl": self._cur_ctrl.tolist(),
             "vel_buf": self._vel_buf.tolist(),
             "cmd_buf": self._cmd_buf.tolist(),
-            "sums": [self._err_sum, self._inst_sum, self._yaw_sum, self._err_n],
+            "sums": [self._err_sum, self._inst_sum, self._yaw_sum, self._hand_sum, self._err_n],
             "hand_targets": self._hand_targets.tolist(),
             "extra": dict(self._extra_episode_state),
         }
@@ -371,7 +388,7 @@ class WalkTask(Task):
         self._cur_ctrl = np.array(state["cur_ctrl"])
         self._vel_buf = np.array(state["vel_buf"])
         self._cmd_buf = np.array(state["cmd_buf"])
-        self._err_sum, self._inst_sum, self._yaw_sum, n = state["sums"]
+        self._err_sum, self._inst_sum, self._yaw_sum, self._hand_sum, n = state["sums"]
         self._err_n = int(n)
         self._hand_targets = np.array(state["hand_targets"]).reshape(-1, 2, 3)
         self._extra_episode_state = dict(state["extra"])
