@@ -583,15 +583,25 @@ class WalkExpert(Expert):
 
 
 class WalkAndReachExpert(WalkExpert):
-    """Walks to the task's walk target, stops, crouches and brings the nearer hand to the reach point."""
+    """Walks to the task's walk target, stops, crouches and brings the nearer hand to the reach point.
+
+    After the last step the pelvis lowers to ``reach_height_m`` (the controller keeps the whole-body CoM
+    over the feet while it does), then, once settled, the hand on the reach point's side moves on a
+    min-jerk path to it (null-space-regularised arm IK every tick); the controller plans with the
+    reaching arm, so its CoM matching shifts the pelvis back as the arm goes forward.
+    """
 
     name = "walk_and_reach"
 
     #: pelvis height while reaching down to table height (m)
-    reach_height_m = 0.96
-    reach_s = 2.0
-    #: wait this long after the last step before reaching (the CoM settles over the feet)
-    settle_s = 1.0
+    reach_height_m = 0.88
+    #: the hand first goes to a point ``above_m`` behind and above the reach point (clearing the table
+    #: edge), closing into a fist so the fingers do not hang into the table top, then down onto the point
+    above_m = (-0.08, 0.0, 0.1)
+    lift_s = 1.2
+    reach_s = 1.0
+    #: wait this long after the last step before reaching (the CoM settles over the feet, the crouch ends)
+    settle_s = 1.2
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
@@ -609,14 +619,31 @@ class WalkAndReachExpert(WalkExpert):
             if self._stood is None:
                 self._stood = self._steps
         if self._stood is not None and (self._steps - self._stood) * env.control_dt >= self.settle_s:
+            eff = f"{self.side}_hand"
             if self._reach_start is None:
                 self._reach_start = self._steps
-                self._hand0, _ = env.embodiment.effector_pose(env.data, f"{self.side}_hand")
-            s = min_jerk((self._steps - self._reach_start) * env.control_dt / self.reach_s)
-            target = self._hand0 + s * (env.task.reach_point - self._hand0)
-            eff = f"{self.side}_hand"
-            res = env.embodiment.solve_ik(env.model, env.data, eff, target, None, q_init=ctl.arm_q[self.side])
-            ctl.arm_q[self.side] = res.qpos
+                self._hand0, _ = env.embodiment.effector_pose(env.data, eff)
+            t = (self._steps - self._reach_start) * env.control_dt
+            point = env.task.reach_point
+            above = point + np.array(self.above_m)
+            if t < self.lift_s:
+                target = self._hand0 + min_jerk(t / self.lift_s) * (above - self._hand0)
+            else:
+                target = above + min_jerk(min(1.0, (t - self.lift_s) / self.reach_s)) * (point - above)
+            ctl.hand_close[self.side] = min(1.0, t / self.lift_s)
+            res = env.embodiment.solve_ik(
+                env.model,
+                env.data,
+                eff,
+                target,
+                None,
+                q_init=ctl.arm_q[self.side],
+                q_rest=self._arm_rest[self.side],
+            )
+            max_dq = self.arm_speed_rad_s * env.control_dt
+            ctl.arm_q[self.side] = ctl.arm_q[self.side] + np.clip(
+                res.qpos - ctl.arm_q[self.side], -max_dq, max_dq
+            )
         action = ctl.act(cmd, walk)
         self._steps += 1
         return action.astype(np.float32)

@@ -410,6 +410,9 @@ class WalkAndReachConfig(WalkConfig):
     stand_off_m: float = 0.3
     reach_height_m: float = 0.8
     approach_speed_mps: float = 0.4
+    #: forward command per metre of remaining distance (1/s): the approach slows down exponentially, so
+    #: the walk ends from a slow step
+    approach_gain: float = 0.8
     #: the walk target counts as reached (the command drops to zero) within this distance
     arrive_radius_m: float = 0.06
     success_radius_m: float = 0.05
@@ -421,8 +424,8 @@ class WalkAndReachConfig(WalkConfig):
             lo, hi = getattr(self, name)
             if lo > hi:
                 raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
-        if self.success_radius_m <= 0 or self.approach_speed_mps <= 0:
-            raise ValueError("success_radius_m and approach_speed_mps must be positive")
+        if self.success_radius_m <= 0 or self.approach_speed_mps <= 0 or self.approach_gain <= 0:
+            raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
 
 
 class WalkAndReachTask(WalkTask):
@@ -430,7 +433,7 @@ class WalkAndReachTask(WalkTask):
 
     name = "walk_and_reach"
     gym_name = "WalkAndReach"
-    version = 0
+    version = 1
     description = "Walk to the table ahead and touch the green marker on it with the nearer hand."
     config_cls = WalkAndReachConfig
     scene_bodies = ("table", "reach_target")
@@ -463,17 +466,21 @@ class WalkAndReachTask(WalkTask):
     def command(self, data: mujoco.MjData) -> np.ndarray:
         """Walk towards the target (proportional, capped), facing +x; zero once arrived.
 
-        The command follows the base pose low-passed over about a step (``_pose_f``), so the gait's own
-        sway does not make it flicker from tick to tick.
+        The lateral and turning parts follow the base pose low-passed over about a step (``_pose_f``), so
+        the gait's sideways sway and yaw wobble do not make them flicker from tick to tick; the forward part
+        follows the measured pelvis (a low-passed x would lag by speed x 0.5 s and keep the command high
+        until the last moment).
         """
         if self.arrived:
             return np.zeros(3)
         x, y, yaw = self._pose_f
         rel = to_heading(self.walk_target - np.array([x, y]), yaw)
+        pos, _ = self.emb.base_pose(data)
+        rel_x = to_heading(self.walk_target - pos[:2], yaw)[0]
         c = self.config
         return np.array(
             [
-                float(np.clip(1.0 * rel[0], 0.0, c.approach_speed_mps)),
+                float(np.clip(c.approach_gain * rel_x, 0.0, c.approach_speed_mps)),
                 float(np.clip(0.5 * rel[1], *c.vy_range)),
                 float(np.clip(-0.5 * yaw, *c.yaw_rate_range)),
             ]
