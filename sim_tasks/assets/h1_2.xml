@@ -5,7 +5,9 @@
      the issue; the torso (not given there) uses the hip figures. Position actuators' ctrlrange is wider than
      the joint range so that a controller can express a feed-forward torque tau_ff as the target
      q_des + tau_ff / kp (the actuator's forcerange still caps the torque). Robot geoms use contype 2 /
-     conaffinity 1: they touch the world (contype 1) but not each other. -->
+     conaffinity 1: they touch the world (contype 1) but not each other. Hands: the four fingers curl
+     towards the palm face; open, the thumb lies in the palm plane beside the palm's edge, and closing
+     swings it in front of the palm face (opposition). -->
 <mujoco model="h1_2">
   <compiler angle="radian" autolimits="true"/>
   <default>

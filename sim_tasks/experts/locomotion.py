@@ -11,16 +11,23 @@ Nothing holds the robot up: it acts only through the 27 joint targets of the ``h
    support, linear transfer in double support).
 3. **Whole-body kinematics**: pelvis upright at 0.96 m, its xy shifted until the model's whole-body CoM
    (arms and any payload included) sits on the planned CoM; closed-form leg IK for the feet (swing foot
-   on a 7 cm min-jerk arc); arms by damped least squares on the planned body.
+   on a 7 cm min-jerk arc); the arm joints come from the task layer (below) and enter the planned pose,
+   so a reaching arm or a carried payload moves the pelvis to keep the whole-body CoM on the plan.
 4. **Balance feedback** (ankle strategy): the measured CoM position and velocity error relative to the
    stance foot moves the commanded ZMP (``zmp_gain_pos`` / ``zmp_gain_vel``), clamped to the support
    area; the same error also nudges the swing foot's landing point (``step_gain``), as a capture-point
    step adjustment.
 5. **Joint torques through the PD targets**: feed-forward torques are gravity (recursive Newton-Euler on
    the planned pose) minus the Jacobian-transpose of the foot force at the commanded ZMP (split between
-   the feet in double support) plus the payload's weight at the hands, and the actuators' damping on the
-   planned joint velocity; each is sent as ``q_des + (tau_ff + kd qd_des) / kp``, which the position servo
-   turns back into that torque (capped at the effort limit).
+   the feet in double support) plus the payload's weight on the palms (mass from the task config), and
+   the actuators' damping on the planned joint velocity; each is sent as
+   ``q_des + (tau_ff + kd qd_des) / kp``, which the position servo turns back into that torque (capped at
+   the effort limit).
+
+Task layer: ``WalkExpert`` (arms idle, or tracking the task's hand targets by min-jerk paths and
+null-space-regularised arm IK), ``WalkAndReachExpert`` (walk, stop, crouch, reach over the table edge with
+the nearer hand), ``CarryExpert`` (support grasp: the box on the upturned palms, fingers curled up in front
+of it, thumbs at its sides; nothing attaches it).
 
 Randomness: none beyond the env's (commands, pushes and targets come from the task).
 """

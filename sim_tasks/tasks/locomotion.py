@@ -27,8 +27,15 @@ same frame); ``carry`` adds the payload position relative to the pelvis (3, head
 
 Randomization: the command (vx, vy, yaw rate) is drawn uniformly from the config ranges, and, with
 ``command_change``, once more at a random time in ``command_change_s``; the base starts with a random
-horizontal velocity of up to ``push_mps``. walk_and_reach draws the walk target 2-5 m ahead and the reach
-point's lateral offset (+-0.3 m); the table stands behind the point with its top 2 cm below it.
+horizontal velocity of up to ``push_mps``. ``walk`` with ``arm_task="reach"`` draws a new target for one
+hand (alternating) every ``reach_period_s``: 0.25-0.45 m ahead of the pelvis, 0.1-0.35 m to its side,
+-0.15..0.25 m above it; the other hand's target is its rest point (where the start pose has it).
+walk_and_reach draws the walk target 2-5 m ahead and the reach point's lateral offset (+-0.3 m); the reach
+point is 0.3 m beyond the walk target at 0.8 m, above a table whose top is at 0.70 m (10 cm below the point,
+so a hand at the point has room for its fingers) and whose front edge is 4 cm before the point. Its forward
+command is ``approach_gain`` x the remaining distance, capped at ``approach_speed_mps``, so the walk ends
+slowly; it drops to zero once the pelvis is within ``arrive_radius_m`` of the walk target.
+carry starts with the arms in the carry pose (palms up, fingers forward) and the box resting on both palms.
 
 Reward (terms returned as a dict and summed): ``lin_vel_tracking`` 1.5 exp(-|v_xy - c_xy|^2 / 0.25),
 ``yaw_tracking`` 0.8 exp(-(w_z - c_yaw)^2 / 0.25), ``base_height`` -0.8 (h - 0.96)^2, ``upright``
@@ -45,11 +52,18 @@ Metrics (``evaluate``): ``fallen``; ``tracking_error_mps``: running mean, after 
 |mean base velocity - mean command| over a sliding ``tracking_window_s`` window (heading frame): one
 window spans two steps, so the lateral sway of a walking gait averages out as in a treadmill or
 motion-capture measurement; ``inst_tracking_error_mps``: the same without the window;
-``yaw_rate_error``. Success: walk / carry — the episode ran to its end without a fall and with
-``tracking_error_mps`` <= ``success_tracking_mps`` (carry: and the payload still in the hands);
-walk_and_reach — a hand within 5 cm of the reach point, not fallen.
+``yaw_rate_error``; ``hand_target_error_m`` (arm_task="reach": mean hand-to-target distance over the same
+ticks, the moves to new targets included; 0 otherwise); carry: ``payload_dropped`` (the box centre once
+more than ``drop_distance_m`` from where the palms hold it). Success: walk / carry — the episode ran to
+its end without a fall and with ``tracking_error_mps`` <= ``success_tracking_mps`` (carry: and the payload
+never dropped); walk_and_reach — a hand within 5 cm of the reach point, not fallen.
 
-Version history: v0 — first release.
+Version history: v0 — first release. v1 — walk: reachable rest targets for arm_task="reach" (the start
+pose's hand positions) and the ``hand_target_error_m`` metric; walk_and_reach: forward command from the
+measured pelvis with ``approach_gain`` (was 1.0 x a low-passed position, which kept the command high up to
+the target); carry: the box (0.12 x 0.32 x 0.12 m) is carried on the upturned palms (was squeezed between
+inward-facing palms, which did not hold it), drops measured from the held position (``drop_distance_m``
+0.12 m, was 0.25 m from the hands' midpoint).
 """
 
 from __future__ import annotations
@@ -630,9 +644,7 @@ class CarryTask(WalkTask):
     def hold_position(self, data: mujoco.MjData) -> np.ndarray:
         """Where the payload centre sits when held, in the world."""
         yaw = yaw_of(self.emb.base_pose(data)[1])
-        off = self.hold_offset()
-        c, s = np.cos(yaw), np.sin(yaw)
-        return self.hands_midpoint(data) + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1], off[2]])
+        return self.hands_midpoint(data) + rot_z(yaw) @ self.hold_offset()
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator

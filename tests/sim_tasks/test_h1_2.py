@@ -19,6 +19,8 @@ from sim_tasks.embodiments.h1_2 import (
 )
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.locomotion import PreviewController, WalkExpert
+from sim_tasks.registry import EXPERTS
+from sim_tasks.tasks.locomotion import REST_HAND_OFFSET
 
 STAND = {"vx_range": [0, 0], "vy_range": [0, 0], "yaw_rate_range": [0, 0], "push_mps": 0.0}
 
@@ -202,3 +204,84 @@ def test_embodiment_rejects_unknown_effector():
     )
     with pytest.raises(ValueError, match="unknown effector"):
         emb.limb_action_slice("left")
+
+
+def _run(env: BimanualEnv, expert, seed: int, steps: int | None = None) -> dict:
+    obs, _ = env.reset(seed=seed)
+    expert.reset(env.np_random)
+    info: dict = {}
+    for _ in range(steps or env.task.config.episode_steps):
+        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        if terminated or truncated:
+            break
+    return info
+
+
+def test_carry_expert_holds_the_box_on_its_palms_while_walking():
+    env = BimanualEnv(
+        "carry",
+        task_options={
+            "payload_mass_kg": 2.0,
+            "vx_range": [0.3, 0.3],
+            "vy_range": [0, 0],
+            "yaw_rate_range": [0, 0],
+            "episode_steps": 250,
+        },
+    )
+    expert = EXPERTS.get("carry")(env)
+    info = _run(env, expert, seed=2)
+    assert expert.controller.payload_mass == pytest.approx(2.0)  # the controller balances the known mass
+    assert not info["fallen"] and not info["payload_dropped"] and info["success"]
+    assert env.data.xpos[env.embodiment.pelvis_body][0] > 0.8  # it walked, box in hand
+    assert np.linalg.norm(env.task.payload_offset(env.data)) < 0.03  # still where the palms hold it
+    # the box's weight rests on the palms: each wrist sensor carries about half of it
+    forces = [np.linalg.norm(env.embodiment.sensor(env.data, f"{s}_wrist_force")) for s in SIDES]
+    assert sum(forces) > 0.8 * 2.0 * 9.81
+
+
+def test_carry_box_is_held_by_contact_only():
+    """Lowering the arms (the start pose's hanging arms) lets the box fall: nothing attaches it."""
+    env = BimanualEnv("carry", task_options={**STAND, "payload_mass_kg": 2.0, "episode_steps": 100})
+    obs, _ = env.reset(seed=0)
+    hang = env.embodiment.home_action
+    for _ in range(50):
+        obs, _, terminated, _, info = env.step(hang)
+        if terminated:
+            break
+    assert info["payload_dropped"] and not info["success"]
+
+
+def test_walk_expert_brings_the_hands_to_the_reach_targets():
+    env = BimanualEnv("walk", task_options={**STAND, "arm_task": "reach", "episode_steps": 150})
+    expert = WalkExpert(env)
+    info = _run(env, expert, seed=4)
+    assert not info["fallen"]
+    targets = env.task.hand_targets(env.data)
+    assert not np.allclose(targets[0], REST_HAND_OFFSET)  # the left hand has a new target since t = 2 s
+    assert env.task.hand_target_error(env.data) < 0.03  # 1 s after the new target: both hands on theirs
+
+
+def test_walk_and_reach_expert_touches_the_point():
+    env = BimanualEnv(
+        "walk_and_reach", task_options={"target_distance_range_m": [2.0, 2.0], "episode_steps": 600}
+    )
+    info = _run(env, EXPERTS.get("walk_and_reach")(env), seed=1)
+    assert not info["fallen"] and info["success"] and info["hand_distance_m"] < 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("task", "options", "max_falls"),
+    [
+        ("walk", {"arm_task": "reach"}, 1),
+        ("carry", {"payload_mass_kg": 2.0}, 1),
+        ("carry", {"payload_mass_kg": 5.0}, 2),
+        ("walk_and_reach", {}, 2),
+    ],
+)
+def test_expert_conditions_over_seeds(task, options, max_falls):
+    env = BimanualEnv(task, task_options=options)
+    expert = EXPERTS.get(task)(env)
+    results = [_run(env, expert, seed) for seed in range(10)]
+    assert sum(r["fallen"] for r in results) <= max_falls
+    assert sum(r["success"] for r in results) >= 10 - max_falls
