@@ -1,17 +1,22 @@
 """Scripted experts for the assembly tasks: the left grasps the held part, the right brings its part to it.
 
-Both experts first send the left gripper in horizontally (from -x, facing the part) and close it on the
-held part; the right gripper, pointing down, waits open around its part until the left has closed, then
-grasps and lifts it. The right plans where the part goes from the part's measured pose, not from its
-own tool point: right after lifting, the offset between the tool point and the part is read off and
-kept, so a part that sits off-centre between the fingers still lands on the axis.
+Both experts first send the left gripper in horizontally (from -x, fingers square to the held part's
+sides) and close it on the held part; the right gripper, pointing down, waits open around its part
+until the left has closed, then grasps and lifts it. The right plans where the part goes from the
+part's measured pose, not from its own tool point: when a carrying segment starts, the offset between
+the tool point and the part is read off and kept, so a part that sits off-centre between the fingers
+still lands on the axis. Goals are computed from the held part's pose when each segment starts (the
+left's grasp may shift it). The last approach above the neck / hole is closed-loop: short segments
+that each correct the commanded tool point by the part's remaining error, which also takes out the
+arm's steady tracking error (about the size of the clearances).
 
 Screw cap: the cap is carried over the neck and lowered onto the thread's start (the thread engages).
 Then ``turn`` / regrasp cycles: the wrist turns the closed gripper clockwise (seen from above) by at
 most ``turn_per_cycle_rad`` (120 degrees: a wrist turn is limited, so 1.5 turns take five cycles),
 descending by the thread's advance; the gripper opens, turns back to its start orientation, centres on
 the cap and closes again. Each turn is planned when it starts from the turns still missing (read from
-the task's thread angle) plus ``overdrive_rad``, so the last one ends against the seated stop. Then the
+the task's thread angle) plus ``overdrive_rad``, so the last one ends against the seated stop; another
+cycle is added after a turn while the cap is not tight (a grip slips ~10 degrees per turn). Then the
 right opens and rises, the left opens and backs off.
 
 Peg in hole: the peg is lifted, carried over the hole with its tip ``hover_m`` above the mouth, lowered
@@ -150,7 +155,7 @@ class ScrewCapExpert(AssemblyExpert):
     turn_per_cycle_rad = np.deg2rad(120.0)
     overdrive_rad = np.deg2rad(12.0)
     #: the cap is turned counterclockwise by this before the first turn, so the wrist's clockwise
-    #: turns span about +-60 degrees around its neutral (m, rad)
+    #: turns span about +-60 degrees around its neutral (rad)
     pre_turn_rad = np.deg2rad(60.0)
     #: gripper opening while it turns back (0..1; 0.6 leaves ~5 mm beside the cap)
     regrasp_open = 0.6

@@ -20,7 +20,7 @@ having been grasped); ``grasp_slip`` — the right's part touched the table afte
 before it was aligned, or the left gripper lost the held part for ``slip_steps`` control steps before
 stage 5; ``contact_collision`` — the two grippers touched, the right gripper touched the held part, the
 left gripper touched the right's part, or the two parts met with a normal force above
-``impact_force_n`` (e.g. the peg rammed into the base's top face, the cap into the bottle's shoulder).
+``impact_force_n`` (e.g. the peg rammed into the base's top face, the cap into the bottle's top).
 
 Cap screwing — ``sim_tasks/ScrewCap-v0``
     Stages: ``grasp_bottle_left``, ``grasp_cap_right``, ``align_cap_to_bottle`` (thread engaged),
@@ -28,12 +28,21 @@ Cap screwing — ``sim_tasks/ScrewCap-v0``
     ``turns_to_tighten - turn_tolerance`` turns and the cap's inner top within ``seat_tolerance_m`` of
     the neck's rim), ``release_both``.
 
+    Scene: a square bottle (5.6 cm, 9 cm tall, on the table, yaw 0) with a round neck (2.8 cm,
+    3.5 cm long; it collides as a capsule, whose round top is the thread's lead-in) and a round cap
+    (3.8 cm across, 1.8 cm tall, open side down on the table). The left grips the bottle's sides and
+    keeps it from turning with the cap; the right grips the cap's rim from above and turns it with
+    ``wrist_rotate``. ``turns_to_tighten`` (1.5) turns are more than the wrist's whole range (2 pi),
+    so tightening takes at least two grasps; the scripted expert turns 120 degrees per grasp (five
+    turn-and-regrasp cycles).
+
     Thread model: the cap is a free body. The bottle carries a small "thread follower" body with a
     slide and a hinge about the neck axis, tied by a joint equality ``slide = pitch / (2 pi) * hinge``
     (clockwise seen from above is a negative hinge angle and moves the follower down). The hinge has
     armature (1e-3) and the equality a stiff solimp so that the coupling does not sag; the hinge's
-    frictionloss is the thread friction, so a released cap holds still; its range ends at
-    ``turns_to_tighten`` turns, the seated stop. Before seating, the cap's hidden inner skirt (a ring
+    frictionloss (0.01 N m) is the thread friction, so a released cap holds still; its range ends at
+    ``turns_to_tighten`` turns, the seated stop (the cap has no inner top face touching the rim: a rim
+    contact would fight the equality). Before seating, the cap's hidden inner skirt (a ring
     of boxes, ``cap_clearance_m`` radial clearance) lets it slide down over the neck only when it is
     centred on it. When its centre comes down to the thread's start (``turns_to_tighten * pitch``
     above the seated height) within ``engage_radius_m`` of the axis and within ``engage_tilt_rad`` of
@@ -47,8 +56,9 @@ Cap screwing — ``sim_tasks/ScrewCap-v0``
 
     ``environment_state`` (8): bottle x, y; cap x, y, z (world, m); cap angle (rad, clockwise turned on
     the thread, 0 while not engaged); cap depth (m, advance along the thread); stage index. Object
-    quaternions are left out: both parts are round and stay upright, so their tilt components are
-    near-constant and per-feature normalization would blow small knocks up.
+    quaternions are left out: both parts stay upright and the bottle's yaw is fixed, the cap is round,
+    so those components are near-constant and per-feature normalization would blow small knocks up;
+    the bottle's z is 0 throughout.
 
     Randomization: bottle uniform in ``bottle_x_range_m`` x ``bottle_y_range_m`` (upright), cap uniform
     in ``cap_x_range_m`` x ``cap_y_range_m``, open side down, yaw uniform in [-pi, pi).
@@ -63,11 +73,14 @@ Peg in hole — ``sim_tasks/PegInHole-v0``
     ``verify_inserted`` (tip at least ``depth_threshold_m`` deep, peg within ``align_tilt_rad`` of the
     hole's axis), ``release_both``.
 
-    The base is a block with a square hole of side ``2 * peg_radius_m + hole_clearance_m`` and depth
-    ``hole_depth_m``, built from a bottom plate and four walls; the peg is a round cylinder.
+    Scene: the base is a 6 cm block with a square hole of side ``2 * peg_radius_m +
+    hole_clearance_m`` (2.3 cm by default: 1.5 mm of play a side) and depth ``hole_depth_m`` (3 cm),
+    built from a bottom plate and four walls; it stands on the table and the left grips its sides.
+    The peg is a round cylinder (2 cm, 8 cm long) standing upright; the right grips it near the top
+    from above.
 
     ``environment_state`` (8): base x, y, yaw (rad); peg x, y, z (world, m); peg depth (m, how far the
-    tip is below the hole's top, 0 above it); stage index.
+    tip is below the hole's top, 0 above it or outside the hole); stage index.
 
     Randomization: base uniform in ``base_x_range_m`` x ``base_y_range_m`` with yaw in
     ``base_yaw_range_rad``; peg upright, uniform in ``peg_x_range_m`` x ``peg_y_range_m``.
