@@ -353,7 +353,8 @@ class TowelFoldTask(Task):
         self._vert = slice(adr, adr + num)
         self._vert_body = model.flex_vertbodyid[adr : adr + num].copy()
         n = c.resolution
-        assert num == n * n
+        if num != n * n:
+            raise RuntimeError(f"towel flex has {num} vertices, expected {n * n} ({n} x {n})")
         bodies = [model.body(f"{TOWEL}_{i}") for i in range(num)]
         self._vert_qadr = np.array([model.jnt_qposadr[b.jntadr[0]] for b in bodies])
         self._vert_dofadr = np.array([model.jnt_dofadr[b.jntadr[0]] for b in bodies])
