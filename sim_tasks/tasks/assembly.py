@@ -8,8 +8,9 @@ brings the other part (cap / peg) to it.
 Stages, common form: (1) the left gripper grasps the held part (both fingers touch it); (2) the right
 gripper grasps its part and lifts it (both fingers touch it, it is off the table); (3) the parts are
 aligned; (4) the assembly motion is under way; (5) it is verified complete; (6) both grippers are off
-both parts while (5) still holds. ``info["stage"]`` is the number of stages reached (0..6),
-``info["stage_name"]`` the last one reached ("" at 0); ``info["stages"]`` lists the stage names.
+both parts while (5) still holds. ``info["stage"]`` is the number of stages reached (0..6), and
+``info["reached_<stage>"]`` (bools, in stage order) say which were (an evaluation averages them into
+the share of episodes that got that far).
 
 Reward: one term per stage, ``1.0`` once that stage has been reached in order (they sum to the stage
 index). Success: stage 6 reached and its condition (assembled, nothing touching) holds now.
@@ -333,8 +334,7 @@ class StagedAssemblyTask(Task):
         return {
             "success": success,
             "stage": self._reached,
-            "stage_name": self.stages[self._reached - 1] if self._reached else "",
-            "stages": list(self.stages),
+            **{f"reached_{name}": self._reached > i for i, name in enumerate(self.stages)},
             **self.metrics(model, data),
         }
 

@@ -152,7 +152,9 @@ def test_engaged_state_survives_save_restore_across_a_reset(screw):
 def test_screw_cap_success_false_at_reset_true_at_scripted_end_state(screw):
     env = screw
     _, info = env.reset(seed=0)
-    assert not info["is_success"] and info["stage"] == 0 and info["stages"] == list(SCREW_CAP_STAGES)
+    assert not info["is_success"] and info["stage"] == 0
+    assert [k for k in info if k.startswith("reached_")] == [f"reached_{s}" for s in SCREW_CAP_STAGES]
+    assert not any(info[f"reached_{s}"] for s in SCREW_CAP_STAGES)
     task, m, d = env.task, env.model, env.data
     seat_cap_on_thread(env)
     # a loosely screwed cap is not tight
@@ -167,7 +169,7 @@ def test_screw_cap_success_false_at_reset_true_at_scripted_end_state(screw):
         env.step(hold(env))
     d.xfrc_applied[:] = 0.0
     _, reward, _, _, info = env.step(hold(env))
-    assert info["stage"] == 6 and info["stage_name"] == "release_both"
+    assert info["stage"] == 6 and info["reached_release_both"]
     assert info["is_success"] and info["tight"] and reward == 6.0
 
 
@@ -185,7 +187,8 @@ def set_peg_inserted(env) -> None:
 def test_peg_success_false_at_reset_true_at_scripted_end_state(peg):
     env = peg
     _, info = env.reset(seed=0)
-    assert not info["is_success"] and info["stage"] == 0 and info["stages"] == list(PEG_IN_HOLE_STAGES)
+    assert not info["is_success"] and info["stage"] == 0
+    assert [k for k in info if k.startswith("reached_")] == [f"reached_{s}" for s in PEG_IN_HOLE_STAGES]
     set_peg_inserted(env)
     env.task.set_state({**env.task.get_state(), "reached": 5})
     _, reward, _, _, info = env.step(hold(env))
