@@ -46,13 +46,11 @@ def register_envs() -> None:
             continue
         kwargs = {"task": name}
         json.dumps(kwargs)  # registration kwargs must be serializable
-        cls = TASKS.get(name)
-        gym.register(
-            id=env_id,
-            entry_point="sim_tasks.env:BimanualEnv",
-            kwargs=kwargs,
-            max_episode_steps=cls.config_cls().episode_steps,
-        )
+        # No registered step limit: the env truncates at its task config's episode_steps itself, which
+        # task options may change (a quarter towel fold runs longer than a half fold); a TimeLimit with
+        # the default config's length would cut such variants short. gym.make(max_episode_steps=N) still
+        # adds one when asked.
+        gym.register(id=env_id, entry_point="sim_tasks.env:BimanualEnv", kwargs=kwargs)
 
 
 register_envs()

@@ -168,3 +168,17 @@ def test_only_requested_cameras_are_rendered(monkeypatch):
     state_env.reset(seed=0)
     state_env.step(hold_action(state_env, state_env._observation()))
     assert state_env._renderer is None  # state-only never creates a GL context
+
+
+def test_task_option_episode_length_is_not_cut_by_the_registration():
+    env = gym.make(gym_id("cube_transfer"), task_options={"episode_steps": 320})
+    obs, _ = env.reset(seed=0)
+    hold = hold_action(env.unwrapped, obs)
+    n = 0
+    while True:
+        obs, _, term, trunc, _ = env.step(hold)
+        n += 1
+        if term or trunc:
+            break
+    assert n == 320
+    env.close()
