@@ -14,8 +14,8 @@ clipped to the action space; NaN or inf raises ``ValueError``.
 ``info`` after every step: ``is_success``, the task's metrics (``task.evaluate``), ``reward_terms``,
 ``failure_tags``, ``physics_unstable`` and ``task_description``. A physics blow-up (non-finite state,
 runaway velocity, or MuJoCo's bad-acceleration warning) restores the last good state, ends the
-episode (``terminated=True``) and sets ``info["physics_unstable"] = True`` with a reason. A task may
-define ``episode_failed()`` (no arguments, bool); once it is True the episode ends too (a fallen humanoid).
+episode (``terminated=True``) and sets ``info["physics_unstable"] = True`` with a reason. Once the
+task's ``episode_failed()`` is True the episode ends too (``terminated=True``; a fallen humanoid).
 """
 
 from __future__ import annotations
@@ -195,9 +195,8 @@ class BimanualEnv(gym.Env):
         reward = float(sum(terms.values()))
         info = self._info(physics_unstable=False, terms=terms)
         terminated = bool(info["is_success"] and self.task.config.terminate_on_success)
-        # optional task hook: a task that can fail irrecoverably (a humanoid falling) ends the episode
-        failed = getattr(self.task, "episode_failed", None)
-        terminated = terminated or bool(failed is not None and failed())
+        # a task that can fail irrecoverably (a humanoid falling) ends the episode
+        terminated = terminated or bool(self.task.episode_failed())
         truncated = self._step_count >= self._max_episode_steps
         return self._observation(), reward, terminated, truncated, info
 

@@ -95,6 +95,13 @@ class Task(abc.ABC):
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
         """Task metrics; always contains ``success`` (bool)."""
 
+    def episode_failed(self) -> bool:
+        """True once the episode cannot succeed any more and should end (a fallen humanoid).
+
+        Read by the env after ``after_step``; default: never (manipulation tasks run to their length).
+        """
+        return False
+
     def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
         """Failure modes observed so far this episode (subset of FAILURE_TAGS). Default: none."""
         return []
