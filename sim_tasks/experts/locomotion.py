@@ -14,7 +14,9 @@ Nothing holds the robot up: it acts only through the 27 joint targets of the ``h
    on a 7 cm min-jerk arc); the arm joints come from the task layer (below) and enter the planned pose,
    so a reaching arm or a carried payload moves the pelvis to keep the whole-body CoM on the plan.
 4. **Balance feedback** (ankle strategy): the measured CoM position and velocity error relative to the
-   stance foot moves the commanded ZMP (``zmp_gain_pos`` / ``zmp_gain_vel``), clamped to the support
+   stance foot (measured CoM about the measured foot, turned by the foot's yaw slip into the plan's frame,
+   against the planned CoM about the planned foot, so that drift from the plan is no error) moves the
+   commanded ZMP (``zmp_gain_pos`` / ``zmp_gain_vel``), clamped to the support
    area; the same error also nudges the swing foot's landing point (``step_gain``), as a capture-point
    step adjustment.
 5. **Joint torques through the PD targets**: feed-forward torques are gravity (recursive Newton-Euler on
@@ -373,12 +375,19 @@ class WalkingController:
         # balance feedback: CoM error relative to the stance foot moves the ZMP
         c_m, v_m = self.measured_com()
         stance_sides = [s for s in SIDES if s != swing]
-        foot_err = np.zeros(2)
+        # The real robot drifts from the plan (feet slip, mostly in yaw, while turning), so the CoM is
+        # compared with the plan relative to the stance feet: measured CoM about the measured feet, turned
+        # by the feet's yaw error into the plan's frame, against the planned CoM about the planned feet.
+        anchor_m, anchor_p, dyaw = np.zeros(2), np.zeros(2), 0.0
         for s in stance_sides:
-            foot_err += emb.sole_pose(self.env.data, s)[0][:2] - self.plan.site_xpos[emb.sole_site[s]][:2]
-        foot_err /= len(stance_sides)
-        e_pos = (c_m[:2] - foot_err) - com_ref
-        e_vel = v_m[:2] - vel_ref
+            pos_m, mat_m = emb.sole_pose(self.env.data, s)
+            anchor_m += pos_m[:2] / len(stance_sides)
+            anchor_p += self.plan.site_xpos[emb.sole_site[s]][:2] / len(stance_sides)
+            mat_p = self.plan.site_xmat[emb.sole_site[s]].reshape(3, 3)
+            dyaw += float(np.angle(np.exp(1j * (yaw_of(mat_m) - yaw_of(mat_p))))) / len(stance_sides)
+        back = rot_z(-dyaw)[:2, :2]
+        e_pos = back @ (c_m[:2] - anchor_m) - (com_ref - anchor_p)
+        e_vel = back @ v_m[:2] - vel_ref
         zmp_cmd = self.support_clamp(zmp_plan + p.zmp_gain_pos * e_pos + p.zmp_gain_vel * e_vel, swing)
         # planned accelerations: joints by finite differences, base from the pendulum about the ZMP
         if self.q_prev is None:
