@@ -1,12 +1,17 @@
-"""Policy benchmark: record 50 cube-transfer demos, train ACT / Diffusion / ACT+sync with the presets,
-evaluate each on 200 episodes, measure CPU inference latency at batch 1, and write a report.
+"""Policy benchmark: record demos of a task, train ACT / Diffusion / ACT+sync with its presets,
+evaluate each (and the scripted expert) on the same seeds, measure CPU inference latency at batch 1,
+and write a report.
 
     MUJOCO_GL=egl .venv/bin/python scripts/bench_policies.py --out outputs/bench_policies
     MUJOCO_GL=egl .venv/bin/python scripts/bench_policies.py --policies act,diffusion --eval-episodes 200
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_policies.py --task towel_fold --fold-type half \
+        --policies act --out outputs/bench_towel_half
 
-Bars (issue "ACT and Diffusion Policy through one config layer"): state mode, 50 demos, this CPU:
-ACT >= 90% and Diffusion >= 80% success over 200 episodes, each trained in <= 45 min; ACT <= 10 ms and
-Diffusion (10 DDIM steps) <= 25 ms per chunk. Prints measured numbers next to the bars.
+Bars (issue "ACT and Diffusion Policy through one config layer", cube transfer): state mode, 50 demos,
+this CPU: ACT >= 90% and Diffusion >= 80% success over 200 episodes, each trained in <= 45 min; ACT
+<= 10 ms and Diffusion (10 DDIM steps) <= 25 ms per chunk. For the other tasks the reference column is
+the product's published "typical" success (ACT / DP: towel folding 65 / 72, pouring 78 / 75, cap
+assembly 55 / 68). Prints measured numbers next to them.
 """
 
 from __future__ import annotations
@@ -24,7 +29,13 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-BARS = {"act": (0.90, 10.0), "diffusion": (0.80, 25.0), "act_sync": (None, None)}
+#: (success bar, chunk-latency bar in ms) per task and policy; success references where no bar is set
+BARS = {
+    "cube_transfer": {"act": (0.90, 10.0), "diffusion": (0.80, 25.0), "act_sync": (None, None)},
+    "towel_fold": {"act": (0.65, 10.0), "diffusion": (0.72, 25.0)},
+    "pour": {"act": (0.78, 10.0), "diffusion": (0.75, 25.0)},
+    "screw_cap": {"act": (0.55, 10.0), "diffusion": (0.68, 25.0)},
+}
 
 
 def run(cmd: list[str], log: Path) -> float:
@@ -42,17 +53,21 @@ def main() -> None:
     p.add_argument("--policies", default="act,diffusion,act_sync")
     p.add_argument("--demos", type=int, default=50)
     p.add_argument("--eval-episodes", type=int, default=200)
-    p.add_argument("--dataset", type=Path, default=None, help="reuse a state-only cube_transfer dataset")
-    args = p.parse_args()
+    p.add_argument("--dataset", type=Path, default=None, help="reuse a state-only dataset of the task")
+    p.add_argument("--task", default="cube_transfer")
+    p.add_argument("--steps", type=int, default=None, help="override the presets' training steps")
+    args, task_flags = p.parse_known_args()  # the rest: task options for bimanual-record (--fold-type half)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    data = args.dataset or out / "data" / "cube_transfer_50"
+    task = args.task
+    data = args.dataset or out / "data" / f"{task}_{args.demos}"
     if args.dataset is None and not (data / "meta" / "info.json").is_file():
         run(
             [
                 str(BIN / "bimanual-record"),
                 "--task",
-                "cube_transfer",
+                task,
+                *task_flags,
                 "--episodes",
                 str(args.demos),
                 "--workers",
@@ -60,7 +75,7 @@ def main() -> None:
                 "--cameras",
                 "none",
                 "--repo-id",
-                "bench/cube_transfer",
+                f"bench/{task}",
                 "--root",
                 str(data),
                 "--seed",
@@ -70,16 +85,32 @@ def main() -> None:
             out / "record.log",
         )
     rows = []
+    expert_dir = out / "eval_expert"
+    if not (expert_dir / "eval_info.json").is_file():
+        options = json.loads((data / "meta" / "bimanual_record.json").read_text()).get("task_options", {})
+        run(
+            [
+                str(BIN / "bimanual-eval"),
+                "--expert",
+                f"--task={task}",
+                f"--task_options={json.dumps(options)}",
+                f"--n_episodes={args.eval_episodes}",
+                f"--output_dir={expert_dir}",
+                "--videos=1",
+            ],
+            out / "eval_expert.log",
+        )
     for policy in args.policies.split(","):
         run_dir = out / f"train_{policy}"
         if not (run_dir / "bimanual_train.json").is_file():
             run(
                 [
                     str(BIN / "bimanual-train"),
-                    f"--config={ROOT}/configs/train/cube_transfer_{policy}.yaml",
-                    "--dataset.repo_id=bench/cube_transfer",
+                    f"--config={ROOT}/configs/train/{task}_{policy}.yaml",
+                    f"--dataset.repo_id=bench/{task}",
                     f"--dataset.root={data}",
                     f"--output_dir={run_dir}",
+                    *([f"--steps={args.steps}"] if args.steps else []),
                 ],
                 out / f"train_{policy}.log",
             )
@@ -124,32 +155,42 @@ def main() -> None:
     subprocess.run(
         [
             str(BIN / "bimanual-report"),
+            str(expert_dir),
             *[str(out / f"eval_{p}") for p in args.policies.split(",")],
             "--output_dir",
             str(out / "report"),
             "--title",
-            "cube transfer, state mode, 50 demos",
+            f"{task}, state mode, {meta['demos']} demos",
         ],
         check=True,
     )
+    bars = BARS.get(task, {})
+    kind = "bar" if task == "cube_transfer" else "ref"
+    train_bar = "45" if task == "cube_transfer" else "-"
+    expert = json.loads((expert_dir / "eval_info.json").read_text())["overall"]
+    lo, hi = expert["success_ci95"]
+    print(f"{task}: scripted expert {expert['success_rate']:.1%} ({lo:.1%}-{hi:.1%}) on the same seeds")
     print(
-        f"{'policy':<10} {'success (95% CI)':>24} {'bar':>6} {'train min':>10} {'bar':>6} "
+        f"{'policy':<10} {'success (95% CI)':>24} {kind:>6} {'train min':>10} {'bar':>6} "
         f"{'chunk ms p50/p95 (batch 1)':>28} {'bar':>6}"
     )
     for policy, o, minutes, lat in rows:
-        sbar, lbar = BARS.get(policy, (None, None))
+        sbar, lbar = bars.get(policy, (None, None))
         lo, hi = o["success_ci95"]
         print(
-            f"{policy:<10} {o['success_rate']:>7.1%} ({lo:.1%}-{hi:.1%}) {_bar(sbar, '%'):>6} "
-            f"{minutes:>10.1f} {'45':>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} {_bar(lbar, 'ms'):>6}"
+            f"{policy:<10} {o['success_rate']:>7.1%} ({lo:.1%}-{hi:.1%}) {_bar(sbar, '%', kind):>6} "
+            f"{minutes:>10.1f} {train_bar:>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} "
+            f"{_bar(lbar, 'ms', kind):>6}"
         )
     print(f"report: {out / 'report' / 'report.md'}")
 
 
-def _bar(value, unit: str) -> str:
+def _bar(value, unit: str, kind: str = "bar") -> str:
     if value is None:
         return "-"
-    return f">={value:.0%}" if unit == "%" else f"<={value:.0f}"
+    if unit == "%":
+        return f">={value:.0%}" if kind == "bar" else f"{value:.0%}"
+    return f"<={value:.0f}"
 
 
 if __name__ == "__main__":
