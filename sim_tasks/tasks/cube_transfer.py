@@ -32,6 +32,7 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 STAGES = ("touch", "lift", "handover_contact", "held_left_only")
 
@@ -57,26 +58,6 @@ class CubeTransferConfig(TaskConfig):
 
 
 _CUBE, _TABLE, _LEFT, _RIGHT = 1, 2, 4, 8
-
-
-def geom_lut(model: mujoco.MjModel, groups: dict[int, np.ndarray | int]) -> np.ndarray:
-    """An array mapping geom id -> bit flag of the group it belongs to (0 for the rest)."""
-    lut = np.zeros(model.ngeom, dtype=np.int64)
-    for flag, ids in groups.items():
-        lut[np.atleast_1d(ids)] |= flag
-    return lut
-
-
-def contact_codes(data: mujoco.MjData, lut: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Group flags of both geoms of every active contact."""
-    n = data.ncon
-    return lut[data.contact.geom1[:n]], lut[data.contact.geom2[:n]]
-
-
-def touching(codes: tuple[np.ndarray, np.ndarray], a: int, b: int) -> bool:
-    """True if any active contact joins group flag ``a`` with group flag ``b``."""
-    c1, c2 = codes
-    return bool(np.any((((c1 & a) != 0) & ((c2 & b) != 0)) | (((c1 & b) != 0) & ((c2 & a) != 0))))
 
 
 class CubeTransferTask(Task):

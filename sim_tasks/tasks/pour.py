@@ -67,7 +67,7 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.tasks.base import Task, TaskConfig
-from sim_tasks.tasks.cube_transfer import contact_codes, geom_lut, touching
+from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 #: particle count and radius that the default pitcher fill was sized for
 REFERENCE_PARTICLES, REFERENCE_RADIUS_M = 60, 0.0065
