@@ -31,8 +31,8 @@ from collections.abc import Callable
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
+from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change, yaw_matrix
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
-from sim_tasks.experts.cube_transfer import LEFT_FORWARD, RIGHT_DOWN, heading_change, yaw_matrix
 
 #: where the part's centre should go, computed from the env when a segment starts (the held part may
 #: have shifted when the left closed on it)

@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
+from sim_tasks.experts.aloha_poses import yaw_matrix
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
-from sim_tasks.experts.cube_transfer import yaw_matrix
 
 #: tool pointing down (-z) for an arm whose heading is +x (left) / -x (right); fingers close along y
 DOWN = {

@@ -103,7 +103,7 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.tasks.base import Task, TaskConfig
-from sim_tasks.tasks.cube_transfer import contact_codes, geom_lut, touching
+from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 SCREW_CAP_STAGES = (
     "grasp_bottle_left",

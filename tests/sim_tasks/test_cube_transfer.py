@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sim_tasks import EXPERTS, gym_id
-from sim_tasks.experts.cube_transfer import LEFT_FORWARD, RIGHT_DOWN
+from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN
 
 
 @pytest.fixture
