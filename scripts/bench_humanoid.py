@@ -11,7 +11,7 @@ Rows, all measured in this run on this machine:
     5 kg (``carry``; also the payload drop rate);
   * walk_and_reach expert success (a hand within 5 cm of the point) and fall rate.
 
-Evaluation seeds are 10000 + episode index (disjoint from the recorder's seeds).
+Evaluation seeds are 1,000,000 + episode index: bimanual-eval's seeds, disjoint from the recorder's.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import numpy as np  # noqa: E402
 
+from bimanual.constants import EVAL_SEED_START  # noqa: E402
 from sim_tasks.env import BimanualEnv  # noqa: E402
 from sim_tasks.registry import EXPERTS  # noqa: E402
 
@@ -38,7 +39,7 @@ CONDITIONS = (
     ("carry 2 kg", "carry", {"payload_mass_kg": 2.0}, 0.08, 0.15),
     ("carry 5 kg", "carry", {"payload_mass_kg": 5.0}, 0.15, 0.22),
 )
-SEED0 = 10_000
+SEED0 = EVAL_SEED_START
 
 
 def steps_per_s(task: str, n: int, **kw) -> float:

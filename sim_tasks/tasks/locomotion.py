@@ -1,7 +1,7 @@
 """Humanoid locomotion tasks for the ``h1_2`` embodiment: walk, walk and reach, carry.
 
-Gymnasium ids ``sim_tasks/Walk-v0``, ``sim_tasks/WalkAndReach-v0``, ``sim_tasks/Carry-v0``; flat ground
-(``assets/locomotion.xml``); control at 50 Hz on a 2 ms physics step.
+Gymnasium ids ``sim_tasks/Walk-v1``, ``sim_tasks/WalkAndReach-v1``, ``sim_tasks/Carry-v1`` (history
+below); flat ground (``assets/locomotion.xml``); control at 50 Hz on a 2 ms physics step.
 
 Observation (``environment_state``), the 61 locomotion values in this order, all in the pelvis (base)
 frame unless said otherwise:
