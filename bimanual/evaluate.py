@@ -78,6 +78,8 @@ class EvalConfig:
             raise EvalError(f"--seed_start must be >= {EVAL_SEED_START} (lower seeds are for recording)")
         if self.videos < 0:
             raise EvalError("--videos must be >= 0")
+        if self.episode_length is not None and self.episode_length < 1:
+            raise EvalError(f"--episode_length must be at least 1, got {self.episode_length}")
         out = Path(self.output_dir)
         if out.exists() and not out.is_dir():
             raise EvalError(f"--output_dir {out} exists and is not a directory")
@@ -363,12 +365,13 @@ def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     if cfg.task is None:
         raise EvalError("--expert needs --task=NAME")
     options = _parse_options(cfg.task_options)
+    env_options = {**options, **({"episode_steps": cfg.episode_length} if cfg.episode_length else {})}
     try:
         expert_cls = EXPERTS.get(cfg.task)
-        env = BimanualEnv(cfg.task, obs_type="state", task_options=options)
+        env = BimanualEnv(cfg.task, obs_type="state", task_options=env_options)
     except (KeyError, ValueError) as exc:
         raise EvalError(str(exc).strip("'\"")) from None
-    max_steps = cfg.episode_length or env._max_episode_steps
+    max_steps = env._max_episode_steps
     fps = round(1.0 / env.control_dt)
     out_dir = Path(cfg.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

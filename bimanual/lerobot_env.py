@@ -113,7 +113,9 @@ class BimanualEnvConfig(EnvConfig):
             "cameras": self.cameras,
             "image_size": (self.image_height, self.image_width),
             "max_episode_steps": self.episode_length,
-            "task_options": self.task_options_dict,
+            # the task's own length too: the env truncates there, and tasks whose success needs a full
+            # episode (walking) judge it by that length
+            "task_options": {**self.task_options_dict, "episode_steps": self.episode_length},
         }
 
     def create_envs(

@@ -456,7 +456,12 @@ def _worker(cfg: dict[str, Any], shard_root: str, run_id: str, tasks: mp.Queue, 
 
 
 def probe_features(cfg: RecordConfig) -> dict[str, dict[str, Any]]:
-    """Features the run will write (builds the env once, renders nothing); RecordError on bad options."""
+    """Features the run will write (builds the env once, renders nothing); RecordError on bad options.
+
+    The expert is built once on it too, so that an option the expert refuses (``--noise`` for one that
+    takes none) fails here with one line, not in every worker.
+    """
+    from sim_tasks import EXPERTS
     from sim_tasks.env import BimanualEnv
 
     try:
@@ -467,9 +472,13 @@ def probe_features(cfg: RecordConfig) -> dict[str, dict[str, Any]]:
             image_size=cfg.image_size,
             task_options=cfg.task_options,
         )
+        EXPERTS.get(cfg.task)(env, noise_m=cfg.noise_m)
     except (ValueError, TypeError) as exc:
         raise RecordError(str(exc)) from None
-    return dataset_features(env)
+    try:
+        return dataset_features(env)
+    finally:
+        env.close()
 
 
 def check_compatible(root: Path, features: dict[str, dict[str, Any]]) -> None:

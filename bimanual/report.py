@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import json
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ class Run:
     @property
     def task(self) -> str:
         """The task name, with its non-default options (``towel_fold[fold_type=triangle]``)."""
-        opts = self.info.get("task_options") or {}
+        opts = _non_default_options(self.info["task"], self.info.get("task_options") or {})
         if not opts:
             return self.info["task"]
         return self.info["task"] + "[" + ",".join(f"{k}={v}" for k, v in sorted(opts.items())) + "]"
@@ -44,6 +45,17 @@ class Run:
         if p.get("obs_mode") == "pixels":
             label += " (pixels)"
         return label
+
+
+def _non_default_options(task: str, options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` without those equal to the task config's defaults (all of them for an unknown task)."""
+    try:
+        from sim_tasks import TASKS
+
+        defaults = json.loads(json.dumps(dataclasses.asdict(TASKS.get(task).config_cls())))
+    except Exception:  # noqa: BLE001 - a result from a task this install does not have
+        return dict(options)
+    return {k: v for k, v in options.items() if defaults.get(k, object()) != v}
 
 
 def find_runs(paths: list[Path]) -> list[Run]:

@@ -27,6 +27,8 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+from bimanual.recorder import read_record_meta  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 #: (success bar, chunk-latency bar in ms) per task and policy; success references where no bar is set
@@ -87,7 +89,7 @@ def main() -> None:
     rows = []
     expert_dir = out / "eval_expert"
     if not (expert_dir / "eval_info.json").is_file():
-        options = json.loads((data / "meta" / "bimanual_record.json").read_text()).get("task_options", {})
+        options = read_record_meta(data).get("task_options", {})
         run(
             [
                 str(BIN / "bimanual-eval"),

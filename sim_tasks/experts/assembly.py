@@ -159,8 +159,9 @@ class ScrewCapExpert(AssemblyExpert):
     pre_turn_rad = np.deg2rad(60.0)
     #: gripper opening while it turns back (0..1; 0.6 leaves ~5 mm beside the cap)
     regrasp_open = 0.6
-    #: at most this many turn cycles (five are needed for 1.5 turns at 120 degrees each)
-    max_cycles = 8
+    #: at most this many turn cycles (five are needed for 1.5 turns at ~108 degrees each); six is what
+    #: fits in the 850-step episode with the release and retreat after it (eight would run past its end)
+    max_cycles = 6
 
     def plan(self, rng: np.random.Generator) -> list[Segment]:
         env, task = self.env, self.env.task

@@ -537,6 +537,9 @@ class WalkExpert(Expert):
 
     def __init__(self, env: BimanualEnv, noise_m: float = 0.0, params: WalkingParams | None = None) -> None:
         super().__init__(env, noise_m)
+        if noise_m > 0:
+            # a balance controller has no waypoints to perturb; silently recording clean demos would mislead
+            raise ValueError("the humanoid experts take no waypoint noise (--noise must be 0)")
         self.controller = WalkingController(env, params)
 
     def reset(self, rng: np.random.Generator) -> None:

@@ -427,8 +427,11 @@ class ScrewCapConfig(AssemblyConfig):
             raise ValueError(f"cap_clearance_m must be in [0.0003, 0.003], got {self.cap_clearance_m}")
         if not 0.008 <= self.neck_radius_m <= 0.015:
             raise ValueError(f"neck_radius_m must be in [0.008, 0.015], got {self.neck_radius_m}")
-        if self.seat_tolerance_m <= 0 or self.engage_radius_m <= 0 or self.engage_tilt_rad <= 0:
-            raise ValueError("seat_tolerance_m, engage_radius_m and engage_tilt_rad must be positive")
+        if self.seat_tolerance_m <= SEAT_GAP or self.engage_radius_m <= 0 or self.engage_tilt_rad <= 0:
+            raise ValueError(
+                f"seat_tolerance_m must exceed the seated gap ({SEAT_GAP} m); engage_radius_m and "
+                "engage_tilt_rad must be positive"
+            )
         if self.disengage_rad <= 0:
             raise ValueError(f"disengage_rad must be positive, got {self.disengage_rad}")
 

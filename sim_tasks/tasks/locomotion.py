@@ -1,6 +1,6 @@
 """Humanoid locomotion tasks for the ``h1_2`` embodiment: walk, walk and reach, carry.
 
-Gymnasium ids ``sim_tasks/Walk-v1``, ``sim_tasks/WalkAndReach-v1``, ``sim_tasks/Carry-v1`` (history
+Gymnasium ids ``sim_tasks/Walk-v1``, ``sim_tasks/WalkAndReach-v2``, ``sim_tasks/Carry-v1`` (history
 below); flat ground (``assets/locomotion.xml``); control at 50 Hz on a 2 ms physics step.
 
 Observation (``environment_state``), the 61 locomotion values in this order, all in the pelvis (base)
@@ -63,7 +63,8 @@ pose's hand positions) and the ``hand_target_error_m`` metric; walk_and_reach: f
 measured pelvis with ``approach_gain`` (was 1.0 x a low-passed position, which kept the command high up to
 the target); carry: the box (0.12 x 0.32 x 0.12 m) is carried on the upturned palms (was squeezed between
 inward-facing palms, which did not hold it), drops measured from the held position (``drop_distance_m``
-0.12 m, was 0.25 m from the hands' midpoint).
+0.12 m, was 0.25 m from the hands' midpoint). v2 — walk_and_reach only: the ``walk_progress`` reward term is
+the walk-target distance covered over the step (it read the distance after the step twice and was always 0).
 """
 
 from __future__ import annotations
@@ -117,6 +118,10 @@ class WalkConfig(TaskConfig):
             raise ValueError("push_mps and warmup_s must be >= 0 and tracking_window_s > 0")
         if not 0.2 < self.fall_height_m < NOMINAL_HEIGHT_M:
             raise ValueError(f"fall_height_m must be in (0.2, {NOMINAL_HEIGHT_M}), got {self.fall_height_m}")
+        if not 0 < self.fall_tilt_rad < np.pi / 2:
+            raise ValueError(f"fall_tilt_rad must be in (0, pi/2), got {self.fall_tilt_rad}")
+        if self.reach_period_s <= 0:
+            raise ValueError(f"reach_period_s must be positive, got {self.reach_period_s}")
 
 
 def yaw_of(mat: np.ndarray) -> float:
@@ -447,7 +452,7 @@ class WalkAndReachTask(WalkTask):
 
     name = "walk_and_reach"
     gym_name = "WalkAndReach"
-    version = 1
+    version = 2
     description = "Walk to the table ahead and touch the green marker on it with the nearer hand."
     config_cls = WalkAndReachConfig
     scene_bodies = ("table", "reach_target")
@@ -458,7 +463,7 @@ class WalkAndReachTask(WalkTask):
         self.walk_target = np.zeros(2)
         self.reach_point = np.zeros(3)
         self.arrived = False
-        self._prev_dist = 0.0
+        self._prev_dist = self._dist = 0.0
         self._pose_f = np.zeros(3)
         super().bind(model, embodiment)
 
@@ -474,7 +479,7 @@ class WalkAndReachTask(WalkTask):
         data.mocap_pos[self._table_mocap] = (self.reach_point[0] - 0.04, 0.0, 0.0)
         data.mocap_pos[self._marker_mocap] = self.reach_point
         self.arrived = False
-        self._prev_dist = self.walk_distance(data)
+        self._prev_dist = self._dist = self.walk_distance(data)
         self._pose_f = self._pose(data)
 
     def command(self, data: mujoco.MjData) -> np.ndarray:
@@ -515,7 +520,8 @@ class WalkAndReachTask(WalkTask):
         )
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        self._prev_dist = self.walk_distance(data)
+        # distance before this step (kept from the last one) and after it, for the walk_progress term
+        self._prev_dist, self._dist = self._dist, self.walk_distance(data)
         super().after_step(model, data)
         self._pose_f += (self._pose(data) - self._pose_f) * min(1.0, self.dt / 0.5)
         if self.walk_distance(data) < self.config.arrive_radius_m:
@@ -536,7 +542,7 @@ class WalkAndReachTask(WalkTask):
         dist = self.walk_distance(data)
         near = dist < self.config.reach_gate_m
         arm_vel = data.qvel[self._all_arm_v]
-        terms["walk_progress"] = (self._prev_dist - dist) / self.dt
+        terms["walk_progress"] = (self._prev_dist - self._dist) / self.dt
         terms["reach"] = float(np.exp(-self.hand_distance(data) / 0.1)) if near else 0.0
         terms["arm_phase"] = 0.0 if near else -0.01 * float(np.sum(arm_vel**2))
         return terms
@@ -556,6 +562,7 @@ class WalkAndReachTask(WalkTask):
             "reach_point": self.reach_point.tolist(),
             "arrived": self.arrived,
             "prev_dist": self._prev_dist,
+            "dist": self._dist,
             "pose_f": self._pose_f.tolist(),
         }
         return state
@@ -567,6 +574,7 @@ class WalkAndReachTask(WalkTask):
         self.reach_point = np.array(w["reach_point"])
         self.arrived = bool(w["arrived"])
         self._prev_dist = float(w["prev_dist"])
+        self._dist = float(w["dist"])
         self._pose_f = np.array(w["pose_f"])
 
 

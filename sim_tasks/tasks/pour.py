@@ -146,6 +146,16 @@ class PourConfig(TaskConfig):
             raise ValueError("tilt_pause_s and pour_hold_s must be >= 0")
         if not 0 <= self.min_accuracy < 1:
             raise ValueError(f"min_accuracy must be in [0, 1), got {self.min_accuracy}")
+        if not 0 < self.min_poured_ml <= min(self.cup_capacity_ml, self.full_volume_ml):
+            raise ValueError(
+                "min_poured_ml must be positive and at most cup_capacity_ml and full_volume_ml, "
+                f"got {self.min_poured_ml}"
+            )
+        if self.spill_event_ml < 0:
+            raise ValueError(f"spill_event_ml must be >= 0, got {self.spill_event_ml}")
+        for name in ("upright_tilt_rad", "overshoot_tilt_rad", "desync_tilt_rad"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
 
     @property
     def radius_m(self) -> float:

@@ -176,14 +176,35 @@ class TowelFoldConfig(TaskConfig):
             raise ValueError(f"grasp_vertices must be >= 1, got {self.grasp_vertices}")
         if not 0.0 < self.success_score <= 1.0:
             raise ValueError(f"success_score must be in (0, 1], got {self.success_score}")
+        if not 0.0 < self.triangle_grasp_fraction < 0.5:
+            raise ValueError(
+                f"triangle_grasp_fraction must be in (0, 0.5) of an edge, got {self.triangle_grasp_fraction}"
+            )
+        if not 0.0 <= self.poisson < 0.5:
+            raise ValueError(f"poisson must be in [0, 0.5), got {self.poisson}")
+        for name in (
+            "lift_height_m",
+            "slip_distance_m",
+            "slip_height_m",
+            "desync_s",
+            "desync_height_m",
+            "overshoot_m",
+            "max_strain",
+        ):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
 
 
 def auto_timestep(c: TowelFoldConfig) -> float:
     """A physics step that keeps the cloth stable: the highest stretch mode's frequency grows with the
     resolution (vertex mass ~ 1/n^2 on edges of the same stiffness), so the step shrinks ~ 1/n. Measured
     at the default cloth: 12 x 12 is stable at 2 ms, 14 x 14 diverges at 2 ms, 16 x 16 is stable at 1.5 ms."""
-    substeps = max(10, int(np.ceil(10 * c.resolution / 11)))
-    return 1.0 / c.control_hz / substeps
+    # whole substeps per control step (so the control period stays exact), none longer than 2 ms, and
+    # shorter ~ 11 / resolution above 11 x 11
+    control_dt = 1.0 / c.control_hz
+    base = int(np.ceil(control_dt / 0.002 - 1e-9))
+    substeps = max(base, int(np.ceil(base * c.resolution / 11)))
+    return control_dt / substeps
 
 
 def towel_mjcf(c: TowelFoldConfig) -> str:

@@ -167,6 +167,7 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
         (["--task", "cube_transfer", "--episodes", "1", "--repo-id", "noslash"], "ORG/NAME"),
         (["--task", "cube_transfer", "--episodes", "1", "--seed", "2000000"], "--seed"),
         (["--task", "cube_transfer"], "required"),
+        (["--task", "walk", "--episodes", "1", "--noise", "0.003"], "no waypoint noise"),
     ],
 )
 def test_bad_input_one_line_error_nothing_written(tmp_path, args, message):

@@ -324,12 +324,14 @@ def test_eval_with_async_envs_matches_sync(trained, tmp_path):
 def test_expert_baseline_eval_and_report(tmp_path):
     from bimanual.evaluate import evaluate_expert
 
-    kw = dict(task="cube_transfer", n_episodes=2, batch_size=1, videos=1, episode_length=300)
+    # --episode_length may lengthen an episode past the task's default (300 steps) too
+    kw = dict(task="cube_transfer", n_episodes=2, batch_size=1, videos=1, episode_length=310)
     res = evaluate_expert(EvalConfig(policy_path=None, output_dir=tmp_path / "expert", **kw), progress=False)
     assert res["policy"]["type"] == "expert" and res["overall"]["n_episodes"] == 2
     assert res["overall"]["success_rate"] == 1.0  # the recording expert solves the eval seeds
     assert [e["seed"] for e in res["episodes"]] == [1_000_000, 1_000_001]
-    assert res["latency_ms"]["per_step"]["n"] == 600 and (tmp_path / "expert" / res["videos"][0]).is_file()
+    assert [e["steps"] for e in res["episodes"]] == [310, 310]
+    assert res["latency_ms"]["per_step"]["n"] == 620 and (tmp_path / "expert" / res["videos"][0]).is_file()
     md = write_report(find_runs([tmp_path / "expert"]), tmp_path / "rep")["md"].read_text()
     assert "| cube_transfer | expert | expert | 100.0% |" in md
     with pytest.raises(EvalError, match="needs --task"):
