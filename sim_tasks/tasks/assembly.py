@@ -128,12 +128,6 @@ _LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
 _LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
 
 
-def _check_range(name: str, value: tuple[float, float]) -> None:
-    lo, hi = value
-    if lo > hi:
-        raise ValueError(f"{name} must be (low, high) with low <= high, got {value}")
-
-
 def _yaw_quat(angle: float) -> np.ndarray:
     return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
 
@@ -410,8 +404,7 @@ class ScrewCapConfig(AssemblyConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("bottle_x_range_m", "bottle_y_range_m", "cap_x_range_m", "cap_y_range_m"):
-            _check_range(name, getattr(self, name))
+        self.check_ranges("bottle_x_range_m", "bottle_y_range_m", "cap_x_range_m", "cap_y_range_m")
         if not 0.0005 <= self.thread_pitch_m <= 0.006:
             raise ValueError(f"thread_pitch_m must be in [0.0005, 0.006], got {self.thread_pitch_m}")
         if not 0.5 <= self.turns_to_tighten <= 2.5:
@@ -656,14 +649,9 @@ class PegInHoleConfig(AssemblyConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in (
-            "base_x_range_m",
-            "base_y_range_m",
-            "base_yaw_range_rad",
-            "peg_x_range_m",
-            "peg_y_range_m",
-        ):
-            _check_range(name, getattr(self, name))
+        self.check_ranges(
+            "base_x_range_m", "base_y_range_m", "base_yaw_range_rad", "peg_x_range_m", "peg_y_range_m"
+        )
         if not 0.005 <= self.peg_radius_m <= 0.015:
             raise ValueError(f"peg_radius_m must be in [0.005, 0.015], got {self.peg_radius_m}")
         if not 0.0005 <= self.hole_clearance_m <= 0.008:

@@ -33,6 +33,13 @@ class TaskConfig:
         if self.control_hz <= 0:
             raise ValueError(f"control_hz must be positive, got {self.control_hz}")
 
+    def check_ranges(self, *names: str) -> None:
+        """ValueError unless each named field is a (low, high) pair with low <= high."""
+        for name in names:
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+
 
 class Task(abc.ABC):
     """One manipulation task. Subclasses set the class attributes and implement the hooks."""

@@ -49,10 +49,7 @@ class CubeTransferConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("cube_x_range_m", "cube_y_range_m", "cube_yaw_range_rad"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        self.check_ranges("cube_x_range_m", "cube_y_range_m", "cube_yaw_range_rad")
         if not 0.005 <= self.cube_half_size_m <= 0.035:
             raise ValueError(f"cube_half_size_m must be in [0.005, 0.035], got {self.cube_half_size_m}")
 

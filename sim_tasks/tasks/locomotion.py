@@ -108,10 +108,7 @@ class WalkConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("vx_range", "vy_range", "yaw_rate_range", "command_change_s"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        self.check_ranges("vx_range", "vy_range", "yaw_rate_range", "command_change_s")
         if self.arm_task not in ARM_TASKS:
             raise ValueError(f"arm_task must be one of {', '.join(ARM_TASKS)}, got {self.arm_task!r}")
         if self.push_mps < 0 or self.tracking_window_s <= 0 or self.warmup_s < 0:
@@ -439,10 +436,7 @@ class WalkAndReachConfig(WalkConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("target_distance_range_m", "lateral_offset_range_m"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        self.check_ranges("target_distance_range_m", "lateral_offset_range_m")
         if self.success_radius_m <= 0 or self.approach_speed_mps <= 0 or self.approach_gain <= 0:
             raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
 

@@ -118,17 +118,14 @@ class PourConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in (
+        self.check_ranges(
             "pitcher_x_range_m",
             "pitcher_y_range_m",
             "pitcher_yaw_range_rad",
             "cup_x_range_m",
             "cup_y_range_m",
             "cup_yaw_range_rad",
-        ):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        )
         if not 1 <= self.n_particles <= 400:
             raise ValueError(f"n_particles must be in [1, 400], got {self.n_particles}")
         if self.particle_radius_m is not None and not 0.002 <= self.particle_radius_m <= 0.012:

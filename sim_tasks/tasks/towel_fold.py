@@ -166,10 +166,7 @@ class TowelFoldConfig(TaskConfig):
         for name in ("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        for name in ("center_x_range_m", "center_y_range_m", "yaw_range_rad"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        self.check_ranges("center_x_range_m", "center_y_range_m", "yaw_range_rad")
         if not 0 < self.pinch_opening_m < self.release_opening_m <= 0.04:
             raise ValueError("need 0 < pinch_opening_m < release_opening_m <= 0.04 (the finger travel)")
         if self.grasp_vertices < 1:
