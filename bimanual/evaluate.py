@@ -371,7 +371,7 @@ def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         env = BimanualEnv(cfg.task, obs_type="state", task_options=env_options)
     except (KeyError, ValueError) as exc:
         raise EvalError(str(exc).strip("'\"")) from None
-    max_steps = env._max_episode_steps
+    max_steps = env.episode_steps
     fps = round(1.0 / env.control_dt)
     out_dir = Path(cfg.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -64,7 +64,7 @@ class BimanualEnvConfig(EnvConfig):
         )
         self.fps = round(1.0 / probe.control_dt)
         if self.episode_length is None:
-            self.episode_length = probe._max_episode_steps
+            self.episode_length = probe.episode_steps
         n_act = probe.action_space.shape[0]
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(n_act,)),

@@ -303,7 +303,7 @@ def expert_rollout(env, expert_cls, seed: int, noise_m: float) -> Rollout:
     actions: list[np.ndarray] = []
     ever_success = False
     unstable = None
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         action = expert.act(obs)
         actions.append(action)
         obs, _, terminated, truncated, info = env.step(action)

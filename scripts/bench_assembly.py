@@ -48,7 +48,7 @@ def expert_episode(env, seed: int) -> dict:
     expert = EXPERTS.get(env.task.name)(env)
     expert.reset(env.np_random)
     actions, plan_steps = [], None
-    for t in range(env._max_episode_steps):
+    for t in range(env.episode_steps):
         action = expert.act(obs)
         actions.append(action)
         obs, _, term, trunc, info = env.step(action)

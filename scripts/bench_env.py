@@ -69,7 +69,7 @@ def expert_success(n_seeds: int) -> tuple[float, float]:
         obs, info = env.reset(seed=seed)
         expert = EXPERTS.get("cube_transfer")(env)
         expert.reset(env.np_random)
-        for _ in range(env._max_episode_steps):
+        for _ in range(env.episode_steps):
             obs, _, term, trunc, info = env.step(expert.act(obs))
             steps += 1
             if term or trunc:

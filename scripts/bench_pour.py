@@ -43,7 +43,7 @@ def expert_episode(env, seed: int) -> tuple[list[np.ndarray], dict, float]:
     expert.reset(env.np_random)
     actions = []
     t = time.perf_counter()
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         action = expert.act(obs)
         actions.append(action)
         obs, _, term, trunc, info = env.step(action)

@@ -49,7 +49,7 @@ def expert_episode(env: BimanualEnv, seed: int) -> tuple[dict, float, int, bool]
     expert = EXPERTS.get("towel_fold")(env)
     expert.reset(env.np_random)
     step_time, steps, bad = 0.0, 0, False
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         action = expert.act(obs)
         t = time.perf_counter()
         obs, _, term, trunc, info = env.step(action)

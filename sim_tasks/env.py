@@ -156,6 +156,11 @@ class BimanualEnv(gym.Env):
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._last_good = np.empty(mujoco.mj_stateSize(self.model, self._state_spec))
 
+    @property
+    def episode_steps(self) -> int:
+        """Control steps after which an episode is truncated (the task config's ``episode_steps``)."""
+        return self._max_episode_steps
+
     # ----- gymnasium API -----
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)

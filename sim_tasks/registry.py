@@ -71,3 +71,23 @@ class Registry[T]:
 EMBODIMENTS: Registry = Registry("embodiment", "sim_tasks.embodiments")
 TASKS: Registry = Registry("task", "sim_tasks.tasks")
 EXPERTS: Registry = Registry("expert", "sim_tasks.experts")
+
+
+def expert_for(task: str, embodiment: str | None = None) -> type:
+    """The scripted expert of ``task`` performed by ``embodiment`` (default: the task's first embodiment).
+
+    Experts are registered under their task's name; an expert class may narrow the embodiments it
+    drives with an ``embodiments`` tuple (default: every embodiment the task supports). Raises
+    UnknownNameError when no expert drives that pair.
+    """
+    task_cls = TASKS.get(task)
+    emb = embodiment or task_cls.supported_embodiments[0]
+    if task not in EXPERTS:
+        raise UnknownNameError(f"no scripted expert for task {task!r} (experts: {', '.join(EXPERTS.names())})")
+    cls = EXPERTS.get(task)
+    drives = tuple(getattr(cls, "embodiments", ()) or task_cls.supported_embodiments)
+    if emb not in drives:
+        raise UnknownNameError(
+            f"the {task!r} expert does not drive embodiment {emb!r} (it drives: {', '.join(drives)})"
+        )
+    return cls

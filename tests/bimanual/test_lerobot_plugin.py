@@ -53,7 +53,7 @@ def test_make_env_sync_and_async_and_preprocess():
         )
         obs, reward, term, trunc, info = vec.step(np.asarray(obs["agent_pos"]))
         assert reward.shape == (2,) and "is_success" in info
-        assert vec.call("_max_episode_steps")[0] == 300
+        assert vec.get_attr("episode_steps")[0] == 300
         vec.close()
 
 

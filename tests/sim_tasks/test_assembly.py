@@ -39,7 +39,7 @@ def run_expert(env, seed: int, max_steps: int | None = None, left_frozen: bool =
     expert.reset(env.np_random)
     home = hold(env)
     stages = [info["stage"]]
-    for _ in range(max_steps or env._max_episode_steps):
+    for _ in range(max_steps or env.episode_steps):
         action = expert.act(obs)
         if left_frozen:
             action[:7] = home[:7]
@@ -220,7 +220,7 @@ def test_dropped_cap_is_grasp_slip(screw):
     obs, _ = env.reset(seed=2)
     expert = EXPERTS.get("screw_cap")(env)
     expert.reset(env.np_random)
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         obs, _, _, _, info = env.step(expert.act(obs))
         if info["stage"] == 2 and env.data.xpos[env.task._part_bid, 2] > 0.1:
             break

@@ -23,7 +23,7 @@ def run_expert(env, seed: int, noise_m: float = 0.0) -> dict:
     expert = EXPERTS.get("cube_transfer")(env, noise_m=noise_m)
     expert.reset(env.np_random)
     stages = []
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         obs, _, term, trunc, info = env.step(expert.act(obs))
         stages.append(info["stage"])
         if term or trunc:
@@ -105,7 +105,7 @@ def test_dropped_cube_is_tagged_grasp_slip(env):
     expert = EXPERTS.get("cube_transfer")(env)
     expert.reset(env.np_random)
     # follow the expert until the cube is lifted, then open the right gripper and let it fall
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         obs, _, _, _, info = env.step(expert.act(obs))
         if info["stage"] == 2 and info["cube_height_m"] > 0.1:
             break

@@ -23,7 +23,7 @@ def run_expert(env, seed: int, each_step=None) -> dict:
     obs, info = env.reset(seed=seed)
     expert = EXPERTS.get("pour")(env)
     expert.reset(env.np_random)
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         obs, _, term, trunc, info = env.step(expert.act(obs))
         if each_step is not None:
             each_step(env)

@@ -34,7 +34,7 @@ def run_expert(env: BimanualEnv, seed: int) -> tuple[dict, list[dict]]:
     expert = EXPERTS.get("towel_fold")(env)
     expert.reset(env.np_random)
     infos = []
-    for _ in range(env._max_episode_steps):
+    for _ in range(env.episode_steps):
         obs, _, term, trunc, info = env.step(expert.act(obs))
         infos.append(info)
         assert np.all(np.isfinite(obs["environment_state"]))
@@ -67,8 +67,8 @@ def test_config_validation_and_episode_length_per_fold_type():
     with pytest.raises(ValueError, match="release_opening_m"):
         TowelFoldConfig(pinch_opening_m=0.02, release_opening_m=0.01)
     for fold in FOLD_TYPES:
-        assert make(fold)._max_episode_steps == DEFAULT_EPISODE_STEPS[fold]
-    assert make("quarter", episode_steps=123)._max_episode_steps == 123
+        assert make(fold).episode_steps == DEFAULT_EPISODE_STEPS[fold]
+    assert make("quarter", episode_steps=123).episode_steps == 123
 
 
 def test_environment_state_size_does_not_depend_on_resolution():
