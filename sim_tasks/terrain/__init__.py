@@ -2,7 +2,8 @@
 
 - ``course``: ``TerrainConfig`` -> ``generate_course(config, rng)`` -> ``Course`` (grid, blocks, segments,
   ``heights_at`` / ``is_hole`` / ``edge_distance``), with the product's difficulty formulas.
-- ``geometry``: ``attach_course(spec, course, mode="hfield" | "boxes")``, ``update_hfield``.
+- ``geometry``: ``attach_course(spec, course, mode="hfield" | "boxes")``; ``update_hfield`` /
+  ``update_boxes`` put a new course into a compiled model (a new episode, a new difficulty).
 - ``scan``: ``HeightScanner`` (a pattern ahead of the robot read from the grid, with noise and delay).
 """
 
@@ -23,7 +24,7 @@ from sim_tasks.terrain.course import (
     stone_gap_m,
     stone_size_m,
 )
-from sim_tasks.terrain.geometry import MODES, attach_course, terrain_geom_ids, update_hfield
+from sim_tasks.terrain.geometry import MODES, attach_course, terrain_geom_ids, update_boxes, update_hfield
 from sim_tasks.terrain.scan import SCAN_PATTERNS, HeightScanConfig, HeightScanner
 
 __all__ = [
@@ -48,5 +49,6 @@ __all__ = [
     "stone_gap_m",
     "stone_size_m",
     "terrain_geom_ids",
+    "update_boxes",
     "update_hfield",
 ]

@@ -220,6 +220,12 @@ class TerrainConfig:
             total += count * (run_up + self.obstacle_length_m(kind))
         return total
 
+    def max_blocks(self) -> int:
+        """Most blocks a course of this config can have (before neighbours of one height merge)."""
+        per = {"gap": 2, "stones": 2 + self.stones_per_segment, "box": 2, "stairs": 2 * self.stairs_steps + 1,
+               "flat": 1}
+        return 2 + sum(count * per[kind] for kind, count in self.segment_counts().items())
+
     def height_bounds_m(self) -> tuple[float, float]:
         """(lowest, highest) terrain height any course of this config's types can have at any difficulty.
 

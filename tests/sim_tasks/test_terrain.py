@@ -24,6 +24,7 @@ from sim_tasks.terrain import (
     stone_gap_m,
     stone_size_m,
     terrain_geom_ids,
+    update_boxes,
     update_hfield,
 )
 
@@ -307,12 +308,7 @@ def test_boxes_mode_is_the_exact_block_geometry():
     lo, hi = course.x_limits
     pts = np.stack([rng.uniform(lo, hi, 1000), rng.uniform(-1.95, 1.95, 1000)], axis=1)
     ray = ray_heights(model, data, pts)
-    # exact block tops: the highest block over each point
-    tops = np.full(len(pts), -np.inf)
-    for b in course.blocks:
-        inside = (pts[:, 0] >= b.x0) & (pts[:, 0] <= b.x1) & (pts[:, 1] >= b.y0) & (pts[:, 1] <= b.y1)
-        tops[inside] = np.maximum(tops[inside], b.top_z)
-    assert np.abs(ray - tops).max() < 1e-6
+    assert np.abs(ray - block_tops(course, pts)).max() < 1e-6  # exact: the highest block over each point
     # the grid agrees away from edges
     away = course.edge_distance(pts[:, 0], pts[:, 1]) > 2 * CELL
     assert np.abs(ray[away] - course.heights_at(pts[away])).max() < 1e-9
@@ -336,6 +332,64 @@ def test_update_hfield_swaps_courses_in_a_compiled_model():
         update_hfield(model, generate_course(TerrainConfig(terrain="gaps"), 0))
     with pytest.raises(ValueError, match="unknown terrain mode"):
         attach_course(mujoco.MjSpec(), easy, "mesh")
+
+
+def block_tops(course, pts: np.ndarray) -> np.ndarray:
+    """The exact terrain height at points: the highest block over each."""
+    tops = np.full(len(pts), -np.inf)
+    for b in course.blocks:
+        inside = (pts[:, 0] >= b.x0) & (pts[:, 0] <= b.x1) & (pts[:, 1] >= b.y0) & (pts[:, 1] <= b.y1)
+        tops[inside] = np.maximum(tops[inside], b.top_z)
+    return tops
+
+
+def drop_probe(spec: mujoco.MjSpec, xy: tuple[float, float], z: float) -> tuple:
+    """Add a two-geom free body (its collisions go through the midphase) above ``xy``; compile."""
+    body = spec.worldbody.add_body(name="probe", pos=[xy[0], xy[1], z])
+    body.add_freejoint()
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.08, 0.06, 0.03], mass=1.0)
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.03, 0, 0], pos=[0, 0, 0.05], mass=0.1)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    return model, data
+
+
+def test_box_pool_takes_a_new_course_like_a_fresh_model():
+    hardest = TerrainConfig(terrain="mixed", difficulty=1.0)
+    easy = generate_course(TerrainConfig(terrain="mixed", difficulty=0.3), 5)
+    assert len(generate_course(hardest, 0).blocks) <= hardest.max_blocks()
+    assert len(easy.blocks) <= hardest.max_blocks()
+    # Compile the pool from a flat course: every box but the first starts as a tiny spare far below, so
+    # collisions with the new course work only if the update moved and resized its bounding volumes too.
+    flat = generate_course(TerrainConfig(terrain="flat"), 0)
+    spec = mujoco.MjSpec()
+    names = attach_course(spec, flat, "boxes", max_boxes=hardest.max_blocks())
+    assert len(names) == hardest.max_blocks()
+    i_box, box = next((i, b) for i, b in enumerate(easy.blocks) if b.kind == "box")
+    assert i_box > 0
+    xy = ((box.x0 + box.x1) / 2, 0.3)
+    pool, pool_data = drop_probe(spec, xy, box.top_z + 0.3)
+    update_boxes(pool, easy)
+    mujoco.mj_forward(pool, pool_data)
+    rng = np.random.default_rng(2)
+    lo, hi = easy.x_limits
+    pts = np.stack([rng.uniform(lo, hi, 500), rng.uniform(-1.95, 1.95, 500)], axis=1)
+    assert np.abs(ray_heights(pool, pool_data, pts) - block_tops(easy, pts)).max() < 1e-6
+    fresh_spec = mujoco.MjSpec()
+    attach_course(fresh_spec, easy, "boxes")
+    fresh, fresh_data = drop_probe(fresh_spec, xy, box.top_z + 0.3)
+    for model, data in ((pool, pool_data), (fresh, fresh_data)):
+        for _ in range(600):
+            mujoco.mj_step(model, data)
+    # the probe lands on the moved box exactly as on a model compiled for this course
+    assert pool_data.qpos[2] == pytest.approx(box.top_z + 0.03, abs=2e-3)
+    assert pool_data.qpos[:3] == pytest.approx(fresh_data.qpos[:3], abs=1e-6)
+    with pytest.raises(ValueError, match="more than max_boxes"):
+        attach_course(mujoco.MjSpec(), easy, "boxes", max_boxes=3)
+    small_spec = mujoco.MjSpec()
+    attach_course(small_spec, flat, "boxes")
+    with pytest.raises(ValueError, match="blocks, the model 1 boxes"):
+        update_boxes(small_spec.compile(), easy)
 
 
 def test_flat_course_compiles_to_a_flat_hfield():
