@@ -315,11 +315,17 @@ class Course:
             self.hole_mask |= kinds == BLOCK_KINDS.index(k)
         self.edge_mask = _edge_mask(heights, config.edge_step_m)
         self._edge_distance_grid: np.ndarray | None = None
-        # Bilinear lookups read (iy, ix), (iy, ix+1), (iy+1, ix), (iy+1, ix+1) from one flat array; a repeated
-        # last row and column let the top border vertex use the same four reads.
-        self._padded = np.pad(heights, ((0, 1), (0, 1)), mode="edge").ravel()
-        self._padded_nx = heights.shape[1] + 1
+        # Per cell, the bilinear coefficients (h00, h01 - h00, h10 - h00, h11 - h10 - h01 + h00), so that a
+        # lookup is one gather of four neighbouring floats; a repeated last row and column give the border
+        # vertices a cell of their own.
+        hp = np.pad(heights, ((0, 1), (0, 1)), mode="edge")
+        a = hp[:-1, :-1]
+        cross = hp[1:, 1:] - hp[1:, :-1] - hp[:-1, 1:] + a
+        coef = np.stack([a, hp[:-1, 1:] - a, hp[1:, :-1] - a, cross], axis=-1)
+        self._coef = np.ascontiguousarray(coef.reshape(-1, 4))
+        self._nx = heights.shape[1]
         self._upper = np.array([heights.shape[1] - 1, heights.shape[0] - 1], dtype=float)
+        self._upper_col = self._upper[:, None]
 
     @property
     def edge_distance_grid(self) -> np.ndarray:
@@ -373,32 +379,24 @@ class Course:
     def bilinear_cells(self, f: np.ndarray) -> np.ndarray:
         """Bilinear heights at grid coordinates ``f`` (2, ...): (x, y) in cells from the origin (modified).
 
-        The fast path of every height lookup (the scanner calls it directly): about 20 array operations,
-        no Python loop; points off the grid are clamped onto its border.
+        The fast path of every height lookup (the scanner calls it directly): about a dozen array
+        operations, no Python loop; points off the grid are clamped onto its border.
         """
-        ny, nx = self.heights.shape
+        upper = self._upper_col if f.ndim == 2 else self._upper.reshape((2,) + (1,) * (f.ndim - 1))
         np.maximum(f, 0.0, out=f)
-        np.minimum(f, self._upper.reshape((2,) + (1,) * (f.ndim - 1)), out=f)
+        np.minimum(f, upper, out=f)
         i = f.astype(np.intp)
-        t = f - i
-        i00 = i[1] * self._padded_nx
-        i00 += i[0]
-        h = self._padded
-        h00 = h[i00]
-        h01 = h[i00 + 1]
-        h10 = h[i00 + self._padded_nx]
-        h11 = h[i00 + (self._padded_nx + 1)]
-        tx, ty = t[0], t[1]
-        lo = h01 - h00
-        lo *= tx
-        lo += h00
-        hi = h11 - h10
-        hi *= tx
-        hi += h10
-        hi -= lo
-        hi *= ty
-        hi += lo
-        return hi
+        f -= i  # now the fractions within the cell
+        cell = i[1] * self._nx
+        cell += i[0]
+        c = self._coef.take(cell, axis=0)  # (..., 4); take is several times faster than fancy indexing
+        tx, ty = f[0], f[1]
+        out = c[..., 3] * ty
+        out += c[..., 1]
+        out *= tx
+        out += c[..., 0]
+        out += c[..., 2] * ty
+        return out
 
     def _nearest(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest vertex indices (clipped) and whether each point lies on the grid."""

@@ -89,6 +89,9 @@ class HeightScanner:
         self.config = config or HeightScanConfig()
         self.points_body = self.config.points()
         self._pts_t = np.ascontiguousarray(self.points_body.T)
+        # homogeneous pattern (x, y, 1): rotation, translation and scaling to grid cells in one product
+        self._pts_h = np.vstack([self._pts_t, np.ones(len(self.points_body))])
+        self._transform = np.empty((2, 3))
         self._course: Course | None = None
         self._rng: np.random.Generator | None = None
         self._buffer = np.zeros((self.config.delay_steps + 1, len(self.points_body)))
@@ -113,11 +116,12 @@ class HeightScanner:
     def scan(self, base_pos: np.ndarray, yaw: float) -> np.ndarray:
         """True scan (N,): terrain height at each point minus ``base_pos[2]``, clipped if configured."""
         course = self.course
-        # Rotate, translate and scale to grid cells in one matrix product and one add.
         inv = 1.0 / course.cell_m
         c, s = math.cos(yaw) * inv, math.sin(yaw) * inv
-        f = np.array([[c, -s], [s, c]]) @ self._pts_t
-        f += np.array([[(base_pos[0] - course.origin[0]) * inv], [(base_pos[1] - course.origin[1]) * inv]])
+        ox, oy = (base_pos[0] - course.origin[0]) * inv, (base_pos[1] - course.origin[1]) * inv
+        m = self._transform
+        m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2] = c, -s, ox, s, c, oy
+        f = np.dot(m, self._pts_h)
         out = course.bilinear_cells(f)
         out -= base_pos[2]
         if self.config.clip_m is not None:

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from sim_tasks.registry import EMBODIMENTS
 from sim_tasks.terrain import (
     HeightScanConfig,
     HeightScanner,
@@ -487,3 +488,29 @@ def test_scanner_delay_returns_the_scan_of_k_steps_ago():
         assert np.array_equal(scanner.observe(poses[u], 0.0), expect)
     with pytest.raises(RuntimeError, match="reset"):
         HeightScanner().observe(poses[0], 0.0)
+
+
+# ----- composition with the humanoid -----
+@pytest.mark.parametrize("mode", ["boxes", "hfield"])
+def test_h1_2_stands_on_an_attached_course(mode):
+    course = generate_course(TerrainConfig(terrain="mixed", difficulty=0.5), 0)
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.002
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    attach_course(spec, course, mode)
+    emb = EMBODIMENTS.get("h1_2")()
+    emb.build(spec)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    emb.bind(model)
+    emb.reset(model, data, np.random.default_rng(0))
+    terrain = set(terrain_geom_ids(model).tolist())
+    feet = {emb.foot_geom["left"], emb.foot_geom["right"]}
+    for _ in range(25):  # half a second of held start pose
+        emb.apply_action(model, data, emb.home_action)
+        for _ in range(10):
+            mujoco.mj_step(model, data)
+    pairs = {(int(g1), int(g2)) for g1, g2 in zip(data.contact.geom1, data.contact.geom2, strict=True)}
+    touching = {g for pair in pairs for g in pair if set(pair) & terrain}
+    assert feet <= touching  # both soles on the start pad's terrain geom
+    assert data.xpos[emb.pelvis_body][2] == pytest.approx(1.0, abs=0.1)
