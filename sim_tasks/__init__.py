@@ -6,6 +6,13 @@ Importing the package registers one gymnasium id per registered task, e.g.
 
 from __future__ import annotations
 
+import os
+
+# Headless rendering by default. mujoco picks its GL backend when it is first imported, and every
+# sim_tasks module imports mujoco, so the default must be set here, before any of them; a user's
+# explicit MUJOCO_GL (osmesa, glfw) wins.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import json
 import warnings
 
