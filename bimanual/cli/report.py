@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
@@ -24,11 +25,14 @@ def main(argv: list[str] | None = None) -> int:
     setup_runtime()
     from bimanual.report import ReportError, find_runs, write_report
 
+    notes: list[str] = []
     try:
-        runs = find_runs(args.runs)
+        runs = find_runs(args.runs, notes=notes)
         files = write_report(runs, args.output_dir, title=args.title)
     except ReportError as exc:
         fail(PROG, str(exc))
+    for note in notes:
+        print(f"{PROG}: note: {note}", file=sys.stderr)
     print(f"{len(runs)} run(s) -> {files['md']} and {files['html']}")
     return 0
 
