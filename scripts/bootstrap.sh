@@ -34,7 +34,14 @@ stamp=.venv/.bimanual-install-stamp
 want=$(cat pyproject.toml scripts/constraints.txt bimanual/plugins/*/pyproject.toml | sha256sum | cut -d' ' -f1)
 if [[ ! -f $stamp || "$(cat "$stamp")" != "$want" ]]; then
   echo "installing bimanual into .venv (first time: a few minutes) ..."
-  .venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".[test,bench]" \
+  # pip (>= 24) re-prints build-backend warnings; setuptools' "Editable installation." notice (one per
+  # editable package, a boxed paragraph each) is information only.
+  PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
+    .venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".[test,bench]" \
     -e bimanual/plugins/lerobot_env_bimanual -e bimanual/plugins/lerobot_policy_bimanual
   echo "$want" > "$stamp"
 fi
+
+# torchcodec (lerobot's default video decoder) needs FFmpeg's shared libraries; without them stock
+# LeRobotDataset warns and falls back to pyav. Installed with apt-get when run as root (silent if present).
+bash scripts/ffmpeg_for_torchcodec.sh .venv || echo "warning: FFmpeg check for torchcodec failed" >&2
