@@ -34,7 +34,7 @@ stamp=.venv/.bimanual-install-stamp
 want=$(cat pyproject.toml scripts/constraints.txt bimanual/plugins/*/pyproject.toml | sha256sum | cut -d' ' -f1)
 if [[ ! -f $stamp || "$(cat "$stamp")" != "$want" ]]; then
   echo "installing bimanual into .venv (first time: a few minutes) ..."
-  # pip (>= 24) re-prints build-backend warnings; setuptools' "Editable installation." notice (one per
+  # pip 26 re-prints the build backend's warnings; setuptools' "Editable installation." notice (one per
   # editable package, a boxed paragraph each) is information only.
   PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
     .venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".[test,bench]" \

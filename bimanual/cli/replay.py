@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from pathlib import Path
@@ -15,29 +16,33 @@ def build_parser() -> OneLineErrorParser:
     p = OneLineErrorParser(
         prog=PROG,
         description=(
-            "Replay one episode of a bimanual-record dataset (with or without videos) in its env: "
-            "reset with the episode's seed, apply the recorded actions, check every frame's state "
+            "Replay one episode of a bimanual-record dataset (with or without videos) in its env:\n"
+            "reset with the episode's seed, apply the recorded actions, check every frame's state\n"
             "against the recording, and render a camera to an mp4 and / or a PNG contact sheet."
         ),
         epilog=(
-            "example: bimanual-replay --root datasets/local/cube_transfer_state --episode 0 "
+            "example:\n  bimanual-replay --root datasets/local/cube_transfer_state --episode 0 "
             "--out demo.mp4 --sheet demo.png"
         ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--root", type=Path, required=True, help="dataset directory (as given to bimanual-record)")
-    p.add_argument("--episode", type=int, default=0, help="episode index (default: 0)")
-    p.add_argument("--out", type=Path, default=None, help="write an H.264 mp4 of the episode here")
     p.add_argument(
-        "--sheet", type=Path, default=None, help="write a PNG contact sheet of --frames frames here"
+        "--root", type=Path, required=True, metavar="DATASET", help="dataset directory (as recorded)"
     )
-    p.add_argument("--frames", type=int, default=8, help="frames on the contact sheet (default: 8)")
+    p.add_argument("--episode", type=int, default=0, metavar="N", help="episode index (default: 0)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE.mp4", help="write an H.264 mp4 here")
     p.add_argument(
-        "--camera", default=None, help="camera to render (default: the scene's top camera)"
+        "--sheet", type=Path, default=None, metavar="FILE.png", help="write a PNG contact sheet here"
+    )
+    p.add_argument("--frames", type=int, default=8, metavar="K", help="frames on the sheet (default: 8)")
+    p.add_argument(
+        "--camera", default=None, metavar="NAME", help="camera to render (default: top, the scene camera)"
     )
     p.add_argument(
         "--size",
         default=None,
-        help="image size HxW (default: the dataset's video size of that camera, else 240x320)",
+        metavar="HxW",
+        help="image size (default: the dataset's video size of that camera, else 240x320)",
     )
     p.add_argument(
         "--viewer",
