@@ -200,3 +200,22 @@ def test_bad_input_is_one_line_and_exit_2(state_only, tmp_path, capsys, monkeypa
 def test_not_a_replayable_episode_raises(state_only):
     with pytest.raises(ReplayError, match=r"it has 2 episode\(s\): 0-1"):
         load_episode(state_only, -1)
+
+
+def test_lerobot_viewer_gets_the_episode(state_only, monkeypatch):
+    """With rerun installed, --viewer lerobot hands lerobot's viewer that one episode (pyav decoding)."""
+    import importlib.util
+
+    import lerobot.scripts.lerobot_dataset_viz as viz
+
+    from bimanual.replay import open_lerobot_viewer
+
+    real = importlib.util.find_spec
+    fake_rerun = lambda name, *a: object() if name == "rerun" else real(name, *a)  # noqa: E731
+    monkeypatch.setattr(importlib.util, "find_spec", fake_rerun)
+    calls = []
+    monkeypatch.setattr(viz, "visualize_dataset", lambda ds, **kw: calls.append((ds, kw)))
+    open_lerobot_viewer(state_only, 1)
+    (ds, kw), = calls
+    assert kw["episode_index"] == 1 and ds.episodes == [1] and ds.num_frames == STEPS
+    assert ds._video_backend == "pyav" and ds.repo_id == "local/cube_state"
