@@ -35,6 +35,7 @@ import numpy as np
 
 from sim_tasks.assets import asset_path
 from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.geometry import rot_x, rot_y
 
 SIDES = ("left", "right")
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
@@ -54,21 +55,6 @@ SHANK_M = 0.43
 SOLE_OFFSET = np.array([0.03, 0.0, -0.07])
 #: foot sole half-extents (x, y), about the sole centre
 FOOT_HALF = np.array([0.11, 0.05])
-
-
-def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def leg_ik(

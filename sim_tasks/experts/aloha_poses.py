@@ -8,12 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
-
-
-def yaw_matrix(angle: float) -> np.ndarray:
-    """Rotation by ``angle`` (rad) about world z."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+from sim_tasks.geometry import wrap_angle
 
 
 def heading_change(env: BimanualEnv, side: str, point: np.ndarray) -> float:
@@ -22,7 +17,7 @@ def heading_change(env: BimanualEnv, side: str, point: np.ndarray) -> float:
     tool, _ = env.embodiment.effector_pose(env.data, side)
     now = np.arctan2(tool[1] - base[1], tool[0] - base[0])
     want = np.arctan2(point[1] - base[1], point[0] - base[0])
-    return float(np.angle(np.exp(1j * (want - now))))
+    return wrap_angle(want - now)
 
 
 #: right tool pointing down (-z), fingers closing along world y

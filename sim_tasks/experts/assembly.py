@@ -31,8 +31,9 @@ from collections.abc import Callable
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change, yaw_matrix
+from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
+from sim_tasks.geometry import rot_z, yaw_of
 
 #: where the part's centre should go, computed from the env when a segment starts (the held part may
 #: have shifted when the left closed on it)
@@ -54,7 +55,7 @@ def hold(side: str, gripper: float):
 
 def facing(env: BimanualEnv, side: str, point: np.ndarray, base: np.ndarray) -> np.ndarray:
     """``base`` orientation turned about z so that ``side``'s tool faces ``point`` from its arm's base."""
-    return yaw_matrix(heading_change(env, side, point)) @ base
+    return rot_z(heading_change(env, side, point)) @ base
 
 
 class AssemblyExpert(WaypointExpert):
@@ -74,7 +75,7 @@ class AssemblyExpert(WaypointExpert):
 
     def held_yaw(self) -> float:
         mat = self.env.data.xmat[self.env.task._held_bid].reshape(3, 3)
-        return float(np.arctan2(mat[1, 0], mat[0, 0]))
+        return yaw_of(mat)
 
     def part_pos(self) -> np.ndarray:
         return self.env.data.xpos[self.env.task._part_bid].copy()
@@ -85,7 +86,7 @@ class AssemblyExpert(WaypointExpert):
         part = self.part_pos()
         left_at = np.array([held[0], held[1], self.left_grasp_z])
         # fingers parallel to the held part's side faces
-        left_mat = yaw_matrix(self.held_yaw()) @ LEFT_FORWARD
+        left_mat = rot_z(self.held_yaw()) @ LEFT_FORWARD
         left_pre = left_at - self.left_standoff_m * left_mat[:, 0]
         right_above = part + (0.0, 0.0, self.right_grasp_dz + self.right_hover_m)
         right_mat = facing(env, "right", right_above, RIGHT_DOWN)
@@ -169,7 +170,7 @@ class ScrewCapExpert(AssemblyExpert):
         start = task.thread_start(env.data)
         # the orientation the right screws from: facing the neck, turned counterclockwise
         above_neck = start + (0.0, 0.0, 0.04)
-        screw_mat = yaw_matrix(self.pre_turn_rad) @ facing(env, "right", above_neck, RIGHT_DOWN)
+        screw_mat = rot_z(self.pre_turn_rad) @ facing(env, "right", above_neck, RIGHT_DOWN)
         lift_mat = segments[-1].targets["right"].mat
 
         def lift(env: BimanualEnv) -> Target:
@@ -202,7 +203,7 @@ class ScrewCapExpert(AssemblyExpert):
             angle = float(np.clip(remaining + self.overdrive_rad, 0.0, self.turn_per_cycle_rad))
             pos, mat = tool(env, "right")
             axis = self.part_pos()
-            spin = yaw_matrix(-angle)  # clockwise seen from above
+            spin = rot_z(-angle)  # clockwise seen from above
             goal = axis + spin @ (pos - axis)
             goal[2] = pos[2] - pitch * min(angle, max(remaining, 0.0)) / (2 * np.pi)
             return Target(goal, spin @ mat, 0.0)

@@ -15,8 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change, yaw_matrix
+from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
+from sim_tasks.geometry import rot_z
 
 
 class CubeTransferExpert(WaypointExpert):
@@ -36,7 +37,7 @@ class CubeTransferExpert(WaypointExpert):
         above = grasp + (0.0, 0.0, 0.1)
         meet_tool = self.meet_point + self.right_grasp_offset
         left_pre = self.meet_point + self.left_grasp_offset - (0.08, 0.0, 0.0)
-        facing_cube = yaw_matrix(heading_change(self.env, "right", above)) @ RIGHT_DOWN
+        facing_cube = rot_z(heading_change(self.env, "right", above)) @ RIGHT_DOWN
 
         def left_at_cube(env: BimanualEnv) -> Target:
             pos, _ = env.task.cube_pose(env.data)

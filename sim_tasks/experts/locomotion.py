@@ -42,10 +42,11 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
-from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES, H12Embodiment, leg_ik, rot_z
+from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES, H12Embodiment, leg_ik
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Expert, min_jerk
-from sim_tasks.tasks.locomotion import NOMINAL_HEIGHT_M, yaw_of
+from sim_tasks.geometry import mean_angle, rot_z, wrap_angle, yaw_of, yaw_quat
+from sim_tasks.tasks.locomotion import NOMINAL_HEIGHT_M
 
 GRAVITY = 9.81
 
@@ -288,7 +289,7 @@ class WalkingController:
         pd = self.plan
         b = self.emb.base_qadr
         pd.qpos[b : b + 3] = pelvis
-        pd.qpos[b + 3 : b + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        pd.qpos[b + 3 : b + 7] = yaw_quat(yaw)
         if nominal:
             for s in SIDES:
                 sole = np.array([0.03, 0.1 if s == "left" else -0.1, 0.0])
@@ -350,7 +351,7 @@ class WalkingController:
         feet_now, swing, swing_s = self._feet_targets(k + 1, placed)
         # pelvis pose
         yaws = [feet_now[s][2] for s in SIDES]
-        yaw = float(np.angle(np.exp(1j * yaws[0]) + np.exp(1j * yaws[1])))
+        yaw = mean_angle(*yaws)
         s_crouch = min_jerk(min(1.0, (t + self.dt) / p.crouch_s))
         if s_crouch < 1.0:
             z = self.z0 + s_crouch * (p.pelvis_height_m - self.z0)
@@ -384,7 +385,7 @@ class WalkingController:
             anchor_m += pos_m[:2] / len(stance_sides)
             anchor_p += self.plan.site_xpos[emb.sole_site[s]][:2] / len(stance_sides)
             mat_p = self.plan.site_xmat[emb.sole_site[s]].reshape(3, 3)
-            dyaw += float(np.angle(np.exp(1j * (yaw_of(mat_m) - yaw_of(mat_p))))) / len(stance_sides)
+            dyaw += wrap_angle(yaw_of(mat_m) - yaw_of(mat_p)) / len(stance_sides)
         back = rot_z(-dyaw)[:2, :2]
         e_pos = back @ (c_m[:2] - anchor_m) - (com_ref - anchor_p)
         e_vel = back @ v_m[:2] - vel_ref
@@ -443,7 +444,7 @@ class WalkingController:
         start, land = feet[side], placed[j].copy()
         land[:2] += self.adjust
         m = min_jerk(s)
-        dyaw = float(np.angle(np.exp(1j * (land[2] - start[2]))))
+        dyaw = wrap_angle(land[2] - start[2])
         lift = self.p.swing_height_m * 16.0 * s * s * (1.0 - s) ** 2
         out[side] = np.array([*(start[:2] + m * (land[:2] - start[:2])), start[2] + m * dyaw, lift])
         return out, side, s

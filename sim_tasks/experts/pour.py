@@ -21,28 +21,12 @@ import numpy as np
 
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Segment, Target, WaypointExpert, min_jerk
+from sim_tasks.geometry import orthonormal, rot_x, rot_z, yaw_of
 
 #: right tool pointing -x, fingers closing along y (the right arm's natural, home-like orientation)
 RIGHT_FORWARD = np.diag([-1.0, -1.0, 1.0])
 #: left tool pointing +x, fingers closing along y
 LEFT_FORWARD = np.eye(3)
-
-
-def rot_x(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def orthonormal(mat: np.ndarray) -> np.ndarray:
-    """The rotation matrix nearest to ``mat``."""
-    u, _, vt = np.linalg.svd(mat)
-    r = u @ vt
-    return r if np.linalg.det(r) > 0 else u @ np.diag([1.0, 1.0, -1.0]) @ vt
 
 
 def relative_pose(
@@ -96,8 +80,8 @@ class PourExpert(WaypointExpert):
         cup_grasp = np.array([self.cup_grasp_x_m, 0.0, (task.cup.floor_z + task.cup.rim_z) / 2])
         ppos, pmat = task.pitcher_pose(env.data)
         cpos, cmat = task.cup_pose(env.data)
-        pitcher_yaw = float(np.arctan2(pmat[1, 0], pmat[0, 0]))
-        cup_yaw = float(np.arctan2(cmat[1, 0], cmat[0, 0]))
+        pitcher_yaw = yaw_of(pmat)
+        cup_yaw = yaw_of(cmat)
         right_rot = rot_z(pitcher_yaw) @ RIGHT_FORWARD
         left_rot = rot_z(cup_yaw) @ LEFT_FORWARD
         p_grasp = ppos + pmat @ pitcher_grasp

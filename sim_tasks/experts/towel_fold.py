@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.aloha_poses import yaw_matrix
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
+from sim_tasks.geometry import rot_z, wrap_angle
 
 #: tool pointing down (-z) for an arm whose heading is +x (left) / -x (right); fingers close along y
 DOWN = {
@@ -40,7 +40,7 @@ def down_facing(env: BimanualEnv, side: str, point: np.ndarray) -> np.ndarray:
     base = env.data.xanchor[env.model.joint(f"{side}_waist").id]
     rest = 0.0 if side == "left" else np.pi
     heading = np.arctan2(point[1] - base[1], point[0] - base[0]) - rest
-    return yaw_matrix(float(np.angle(np.exp(1j * heading)))) @ DOWN[side]
+    return rot_z(wrap_angle(heading)) @ DOWN[side]
 
 
 class TowelFoldExpert(WaypointExpert):

@@ -102,6 +102,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import tilt_of, yaw_of, yaw_quat
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -126,15 +127,6 @@ PEG_IN_HOLE_STAGES = (
 _TABLE, _HELD, _PART = 1, 2, 4
 _LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
 _LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
-
-
-def _yaw_quat(angle: float) -> np.ndarray:
-    return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
-
-
-def _yaw_of(mat: np.ndarray) -> float:
-    """Yaw (rad) of a rotation matrix's x axis projected on the xy plane."""
-    return float(np.arctan2(mat[1, 0], mat[0, 0]))
 
 
 @dataclass(frozen=True)
@@ -230,7 +222,7 @@ class StagedAssemblyTask(Task):
     def place(self, data: mujoco.MjData, qadr: int, dofadr: int, pos: np.ndarray, yaw: float) -> None:
         """Put a free body at ``pos`` with ``yaw``, at rest."""
         data.qpos[qadr : qadr + 3] = pos
-        data.qpos[qadr + 3 : qadr + 7] = _yaw_quat(yaw)
+        data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
         data.qvel[dofadr : dofadr + 6] = 0.0
 
     # ----- contacts and conditions -----
@@ -483,7 +475,7 @@ class ScrewCapTask(StagedAssemblyTask):
                 type=mujoco.mjtGeom.mjGEOM_BOX,
                 size=[SKIRT_THICKNESS / 2, half_w, skirt_half_h],
                 pos=[r * np.cos(a), r * np.sin(a), -CAP_HALF_HEIGHT + skirt_half_h],
-                quat=_yaw_quat(a),
+                quat=yaw_quat(a),
             )
         # thread follower frame: the cap's centre at the thread start
         self._seated_z = NECK_TOP_Z + SEAT_GAP - (CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS)
@@ -529,7 +521,7 @@ class ScrewCapTask(StagedAssemblyTask):
         # relative pose of the cap (body2) in the follower's frame (body1): on the axis, at the
         # follower's origin, turned by the cap's yaw at engagement
         model.eq_data[self._weld, 3:6] = 0.0
-        model.eq_data[self._weld, 6:10] = _yaw_quat(self._weld_yaw)
+        model.eq_data[self._weld, 6:10] = yaw_quat(self._weld_yaw)
         if data is not None:
             data.eq_active[self._weld] = int(active)
 
@@ -555,7 +547,7 @@ class ScrewCapTask(StagedAssemblyTask):
         ):
             data.qpos[[self._hinge_qadr, self._slide_qadr]] = 0.0
             data.qvel[[self._hinge_dofadr, self._slide_dofadr]] = 0.0
-            self._set_weld(model, data, active=True, yaw=_yaw_of(rot))
+            self._set_weld(model, data, active=True, yaw=yaw_of(rot))
             mujoco.mj_forward(model, data)
 
     def turns(self, data: mujoco.MjData) -> float:
@@ -741,7 +733,7 @@ class PegInHoleTask(StagedAssemblyTask):
         lateral = float(np.hypot(tip[0], tip[1]))
         inside = max(abs(tip[0]), abs(tip[1])) <= self._hole_half_side
         depth = max(0.0, float(self._hole_top[2] - tip[2])) if inside else 0.0
-        return depth, lateral, float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
+        return depth, lateral, tilt_of(axis)
 
     def hole_top(self, data: mujoco.MjData) -> np.ndarray:
         """World position of the centre of the hole's mouth."""
@@ -768,7 +760,7 @@ class PegInHoleTask(StagedAssemblyTask):
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
-        yaw = _yaw_of(data.xmat[self._held_bid].reshape(3, 3))
+        yaw = yaw_of(data.xmat[self._held_bid].reshape(3, 3))
         depth, _, _ = self.insertion(data)
         return np.array(
             [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached], dtype=np.float32

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import yaw_quat
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -104,7 +105,7 @@ class CubeTransferTask(Task):
         yaw = rng.uniform(*c.cube_yaw_range_rad)
         q = self._cube_qadr
         data.qpos[q : q + 3] = (x, y, c.cube_half_size_m)
-        data.qpos[q + 3 : q + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        data.qpos[q + 3 : q + 7] = yaw_quat(yaw)
         data.qvel[self._cube_dofadr : self._cube_dofadr + 6] = 0.0
         self._reset_episode_state()
 

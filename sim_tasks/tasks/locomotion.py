@@ -76,7 +76,8 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
-from sim_tasks.embodiments.h1_2 import OBS_ARM_JOINTS, OBS_LEG_JOINTS, SIDES, H12Embodiment, rot_z
+from sim_tasks.embodiments.h1_2 import OBS_ARM_JOINTS, OBS_LEG_JOINTS, SIDES, H12Embodiment
+from sim_tasks.geometry import rot_z, tilt_of, to_heading, yaw_of
 from sim_tasks.tasks.base import Task, TaskConfig
 
 NOMINAL_HEIGHT_M = 0.96
@@ -119,17 +120,6 @@ class WalkConfig(TaskConfig):
             raise ValueError(f"fall_tilt_rad must be in (0, pi/2), got {self.fall_tilt_rad}")
         if self.reach_period_s <= 0:
             raise ValueError(f"reach_period_s must be positive, got {self.reach_period_s}")
-
-
-def yaw_of(mat: np.ndarray) -> float:
-    """Heading (rad) of a rotation matrix's x axis in the world xy plane."""
-    return float(np.arctan2(mat[1, 0], mat[0, 0]))
-
-
-def to_heading(vec_xy: np.ndarray, yaw: float) -> np.ndarray:
-    """A world xy vector in the heading frame of ``yaw``."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * vec_xy[0] + s * vec_xy[1], -s * vec_xy[0] + c * vec_xy[1]])
 
 
 class WalkTask(Task):
@@ -263,7 +253,7 @@ class WalkTask(Task):
 
     def is_fallen(self, data: mujoco.MjData) -> bool:
         pos, mat = self.emb.base_pose(data)
-        tilt = float(np.arccos(np.clip(mat[2, 2], -1.0, 1.0)))
+        tilt = tilt_of(mat)
         return bool(pos[2] < self.config.fall_height_m or tilt > self.config.fall_tilt_rad)
 
     def episode_failed(self) -> bool:

@@ -66,6 +66,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import quat_to_mat, tilt_of, yaw_of, yaw_quat
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -250,22 +251,6 @@ def settled_fill(
     return pos
 
 
-def quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=np.float64))
-    return mat.reshape(3, 3)
-
-
-def tilt_of(mat: np.ndarray) -> float:
-    """Angle between a body's z axis and world up (rad)."""
-    return float(np.arccos(np.clip(mat[2, 2], -1.0, 1.0)))
-
-
-def yaw_of(mat: np.ndarray) -> float:
-    """Heading of a body's x axis in the world xy plane (rad)."""
-    return float(np.arctan2(mat[1, 0], mat[0, 0]))
-
-
 class PourTask(Task):
     """Right arm pours from the pitcher into the cup held by the left arm; both are put down after."""
 
@@ -359,7 +344,7 @@ class PourTask(Task):
         ):  # fmt: skip
             pos = np.array([rng.uniform(*xr), rng.uniform(*yr), 0.0])
             yaw = rng.uniform(*yawr)
-            quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            quat = yaw_quat(yaw)
             data.qpos[qadr : qadr + 3] = pos
             data.qpos[qadr + 3 : qadr + 7] = quat
             data.qvel[dofadr : dofadr + 6] = 0.0

@@ -92,6 +92,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import rot_z
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -301,11 +302,6 @@ def hull_area(points: np.ndarray) -> float:
     return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
-def yaw_rotation(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s], [s, c]])
-
-
 _LEFT, _RIGHT = 1, 2
 
 
@@ -472,7 +468,7 @@ class TowelFoldTask(Task):
     def to_world(self, local: np.ndarray) -> np.ndarray:
         """Towel-frame points (N, 2) -> world xy under this episode's initial towel pose."""
         centre, yaw = self._frame
-        return local @ yaw_rotation(yaw).T + centre
+        return local @ rot_z(yaw)[:2, :2].T + centre
 
     # ----- cloth accessors -----
     def vertex_positions(self, data: mujoco.MjData) -> np.ndarray:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from sim_tasks import EXPERTS, gym_id
+from sim_tasks.geometry import yaw_quat
 from sim_tasks.tasks.assembly import PEG_HALF_LENGTH, PEG_IN_HOLE_STAGES, SCREW_CAP_STAGES
 
 
@@ -55,7 +56,7 @@ def seat_cap_on_thread(env, yaw: float = 0.4) -> None:
     task, m, d = env.task, env.model, env.data
     q, v = task._part_qadr, task._part_dofadr
     d.qpos[q : q + 3] = task.thread_start(d)
-    d.qpos[q + 3 : q + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    d.qpos[q + 3 : q + 7] = yaw_quat(yaw)
     d.qvel[v : v + 6] = 0.0
     mujoco.mj_forward(m, d)
     task.update_parts(m, d)

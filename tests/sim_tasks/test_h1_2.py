@@ -13,12 +13,10 @@ from sim_tasks.embodiments.h1_2 import (
     SIDES,
     H12Embodiment,
     leg_ik,
-    rot_x,
-    rot_y,
-    rot_z,
 )
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.locomotion import PreviewController, WalkExpert
+from sim_tasks.geometry import rot_x, rot_y, rot_z
 from sim_tasks.registry import EXPERTS
 from sim_tasks.tasks.locomotion import REST_HAND_OFFSET
 
