@@ -23,6 +23,7 @@ import numpy as np
 
 from sim_tasks.assets import asset_path
 from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.embodiments.ik import SiteIK
 
 ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
 #: relative cost of moving each arm joint in the IK (the forearm roll only when nothing else will do)
@@ -130,9 +131,20 @@ class AlohaEmbodiment(Embodiment):
             high += [*self._range[side][:, 1], 1.0]
         self._low = np.array(low, dtype=np.float32)
         self._high = np.array(high, dtype=np.float32)
-        self._ik_data = mujoco.MjData(model)
         self._home = np.array(self.config.home_arm_qpos, dtype=np.float64)
-        self._ik_weight = 1.0 / np.asarray(IK_JOINT_COST, dtype=np.float64)
+        scratch = mujoco.MjData(model)
+        self._ik = {
+            side: SiteIK(
+                model,
+                self._tcp[side],
+                self._qadr[side],
+                self._dofadr[side],
+                self._range[side],
+                joint_cost=np.asarray(IK_JOINT_COST),
+                scratch=scratch,
+            )
+            for side in SIDES
+        }
         self._bound = True
 
     # ----- runtime -----
@@ -190,45 +202,15 @@ class AlohaEmbodiment(Embodiment):
         there and the arm lands on the roll = +pi or -pi branch depending on where the target is, so
         neighbouring demos would hold numerically opposite joint values for the same pose.
         """
-        side = effector
-        self._side_index(side)
-        d = self._ik_data
-        d.qpos[:] = data.qpos
-        qadr, dofadr, rng_ = self._qadr[side], self._dofadr[side], self._range[side]
-        q = np.array(data.qpos[qadr] if q_init is None else q_init, dtype=np.float64)
-        target_quat = np.empty(4)
-        mujoco.mju_mat2Quat(target_quat, np.asarray(mat, dtype=np.float64).reshape(9))
-        cur_quat = np.empty(4)
-        rot_local = np.empty(3)
-        jacp = np.zeros((3, model.nv))
-        jacr = np.zeros((3, model.nv))
-        sid = self._tcp[side]
-        pos_err = rot_err = np.inf
-        damp_eye = damping**2 * np.eye(6)
-        for _ in range(max_iters):
-            d.qpos[qadr] = q
-            mujoco.mj_kinematics(model, d)
-            mujoco.mj_comPos(model, d)
-            err_p = np.asarray(pos) - d.site_xpos[sid]
-            site_mat = d.site_xmat[sid]
-            mujoco.mju_mat2Quat(cur_quat, site_mat)
-            mujoco.mju_subQuat(rot_local, target_quat, cur_quat)
-            err_r = site_mat.reshape(3, 3) @ rot_local
-            pos_err, rot_err = float(np.linalg.norm(err_p)), float(np.linalg.norm(err_r))
-            if pos_err < 1e-4 and rot_err < 1e-3:
-                break
-            mujoco.mj_jacSite(model, d, jacp, jacr, sid)
-            jac = np.vstack([jacp[:, dofadr], jacr[:, dofadr]])
-            err = np.concatenate([err_p, 0.5 * err_r])
-            jac[3:] *= 0.5
-            # weighted DLS: motion of the forearm roll costs more (see the docstring); J W J^T is
-            # symmetric, so W J^T (J W J^T + d^2 I)^-1 is one solve
-            jw = jac * self._ik_weight
-            pinv = np.linalg.solve(jw @ jac.T + damp_eye, jw).T
-            pull = posture_gain * (self._home - q)
-            dq = pinv @ (err - jac @ pull) + pull
-            step = np.linalg.norm(dq)
-            if step > 0.5:
-                dq *= 0.5 / step
-            q = np.clip(q + dq, rng_[:, 0], rng_[:, 1])
-        return IKResult(qpos=q, pos_err_m=pos_err, rot_err_rad=rot_err)
+        self._side_index(effector)
+        return self._ik[effector].solve(
+            data,
+            pos,
+            mat,
+            q_init,
+            max_iters=max_iters,
+            damping=damping,
+            q_rest=self._home,
+            rest_gain=posture_gain,
+            max_step_rad=0.5,
+        )

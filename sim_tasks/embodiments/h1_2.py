@@ -35,6 +35,7 @@ import numpy as np
 
 from sim_tasks.assets import asset_path
 from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.embodiments.ik import SiteIK
 from sim_tasks.geometry import rot_x, rot_y
 
 SIDES = ("left", "right")
@@ -227,7 +228,12 @@ class H12Embodiment(Embodiment):
                 "com_vel",
             )
         }
-        self._ik_data = mujoco.MjData(model)
+        scratch = mujoco.MjData(model)
+        self._ik = {
+            e: SiteIK(model, self._hand_site[e], self._arm_qadr[e], self._arm_dofadr[e], self._arm_range[e],
+                      scratch=scratch)
+            for e in EFFECTORS
+        }  # fmt: skip
         self.home_action = self._home_action()
 
     # ----- named accessors used by the locomotion tasks and the walking controller -----
@@ -349,42 +355,15 @@ class H12Embodiment(Embodiment):
         into awkward arms (straight, hyperextended elbow) from which later targets are out of reach.
         """
         self._side(effector)
-        d = self._ik_data
-        d.qpos[:] = data.qpos
-        qadr, dofadr, rng_ = self._arm_qadr[effector], self._arm_dofadr[effector], self._arm_range[effector]
-        q = np.array(data.qpos[qadr] if q_init is None else q_init, dtype=np.float64)
-        sid = self._hand_site[effector]
-        jacp = np.zeros((3, model.nv))
-        jacr = np.zeros((3, model.nv))
-        target_quat, cur_quat, rot_local = np.empty(4), np.empty(4), np.empty(3)
-        if mat is not None:
-            mujoco.mju_mat2Quat(target_quat, np.asarray(mat, dtype=np.float64).reshape(9))
-        pos_err = rot_err = np.inf
-        for _ in range(max_iters):
-            d.qpos[qadr] = q
-            mujoco.mj_kinematics(model, d)
-            mujoco.mj_comPos(model, d)
-            err_p = np.asarray(pos) - d.site_xpos[sid]
-            pos_err = float(np.linalg.norm(err_p))
-            mujoco.mj_jacSite(model, d, jacp, jacr, sid)
-            if mat is None:
-                rot_err = 0.0
-                jac, err = jacp[:, dofadr], err_p
-            else:
-                mujoco.mju_mat2Quat(cur_quat, d.site_xmat[sid])
-                mujoco.mju_subQuat(rot_local, target_quat, cur_quat)
-                err_r = d.site_xmat[sid].reshape(3, 3) @ rot_local
-                rot_err = float(np.linalg.norm(err_r))
-                jac = np.vstack([jacp[:, dofadr], rot_weight * jacr[:, dofadr]])
-                err = np.concatenate([err_p, rot_weight * err_r])
-            if pos_err < 1e-4 and rot_err < 1e-3:
-                break
-            pinv = jac.T @ np.linalg.inv(jac @ jac.T + damping**2 * np.eye(len(err)))
-            dq = pinv @ err
-            if q_rest is not None:
-                dq += (np.eye(len(q)) - pinv @ jac) @ (rest_gain * (np.asarray(q_rest) - q))
-            step = np.linalg.norm(dq)
-            if step > 0.4:
-                dq *= 0.4 / step
-            q = np.clip(q + dq, rng_[:, 0], rng_[:, 1])
-        return IKResult(qpos=q, pos_err_m=pos_err, rot_err_rad=rot_err)
+        return self._ik[effector].solve(
+            data,
+            pos,
+            mat,
+            q_init,
+            max_iters=max_iters,
+            damping=damping,
+            rot_weight=rot_weight,
+            q_rest=q_rest,
+            rest_gain=rest_gain,
+            max_step_rad=0.4,
+        )
