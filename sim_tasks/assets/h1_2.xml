@@ -33,6 +33,10 @@
       <freejoint name="floating_base"/>
       <geom name="pelvis" class="collision" type="box" size="0.07 0.13 0.05" mass="6.5" rgba="0.3 0.32 0.36 1"/>
       <site name="imu" size="0.01"/>
+      <!-- third-person view for videos and reports: tracks the robot's centre of mass from behind and to its
+           right at a fixed world offset (trackcom), aimed a little below the pelvis; not an observation unless
+           asked for -->
+      <camera name="follow" mode="trackcom" pos="-2.2 -2.2 0.5" xyaxes="0.707 -0.707 0 0.134 0.134 0.982" fovy="45"/>
       
       <body name="left_hip_yaw_link" pos="0 0.100 -0.14">
         <joint name="left_hip_yaw" class="hip_yaw"/>

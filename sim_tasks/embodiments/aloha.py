@@ -12,6 +12,12 @@ Action / state layout (14 values, ALOHA order, left before right, arm before gri
 The gripper value maps linearly to each finger's slide (0 .. ``finger_travel_m``). The arms are
 built from primitives (``assets/vx300_arm.xml``) and attached with the prefixes ``left_`` / ``right_``;
 the wrist cameras are therefore ``left_wrist`` and ``right_wrist``.
+
+Vocabulary (``sim_tasks.embodiments.base``): effectors ``left`` / ``right``, each a ``ParallelGripper``
+(fingers ``{side}_finger_a`` / ``_b``, palm ``{side}_palm``, mounted on ``{side}_gripper``; the opening is
+the finger slide); family ``aloha``. The finger geometry (``finger_length_m``, ``finger_thickness_m``,
+``finger_height_m``) and the base spacing are config fields: a variant registers as another embodiment of
+the family and every ``aloha`` task runs with it. The tool point keeps its distance from the fingertips.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
-from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.embodiments.base import Embodiment, IKResult, ParallelGripper, PinchZone
 from sim_tasks.embodiments.ik import SiteIK
 
 ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
@@ -37,6 +43,10 @@ class AlohaConfig:
 
     base_separation_m: float = 0.94
     finger_travel_m: float = 0.04
+    #: finger box (m): length along the approach, thickness across the closing axis, height
+    finger_length_m: float = 0.05
+    finger_thickness_m: float = 0.01
+    finger_height_m: float = 0.016
     #: start pose of each arm (ACT's sim start pose), rad
     home_arm_qpos: tuple[float, ...] = (0.0, -0.96, 1.16, 0.0, -0.3, 0.0)
     home_gripper: float = 1.0
@@ -48,6 +58,15 @@ class AlohaConfig:
             raise ValueError(f"home_arm_qpos needs {len(ARM_JOINTS)} values")
         if not 0.0 <= self.home_gripper <= 1.0:
             raise ValueError("home_gripper must be in [0, 1]")
+        if not 0.01 <= self.finger_travel_m <= 0.06:
+            raise ValueError(f"finger_travel_m must be in [0.01, 0.06], got {self.finger_travel_m}")
+        for name, lo, hi in (
+            ("finger_length_m", 0.02, 0.1),
+            ("finger_thickness_m", 0.004, 0.03),
+            ("finger_height_m", 0.006, 0.04),
+        ):
+            if not lo <= getattr(self, name) <= hi:
+                raise ValueError(f"{name} must be in [{lo}, {hi}], got {getattr(self, name)}")
 
 
 class AlohaEmbodiment(Embodiment):
@@ -55,6 +74,9 @@ class AlohaEmbodiment(Embodiment):
 
     name = "aloha"
     floating_base = False
+    family = "aloha"
+    default_cameras = ("top", "left_wrist", "right_wrist")
+    video_camera = "top"
 
     def __init__(self, config: AlohaConfig | None = None) -> None:
         self.config = config or AlohaConfig()
@@ -100,8 +122,23 @@ class AlohaEmbodiment(Embodiment):
         for side in SIDES:
             pos, quat = placements[side]
             arm = mujoco.MjSpec.from_file(str(asset_path("vx300_arm.xml")))
+            self._build_fingers(arm)
             frame = spec.worldbody.add_frame(pos=pos, quat=quat)
             spec.attach(arm, frame=frame, prefix=f"{side}_")
+
+    def _build_fingers(self, arm: mujoco.MjSpec) -> None:
+        """Size the finger boxes and their travel from the config (the asset's values by default)."""
+        c = self.config
+        length, thick, height = c.finger_length_m, c.finger_thickness_m, c.finger_height_m
+        # the tool point keeps its distance from the fingertips
+        arm.site("tcp").pos[0] += length - 2 * arm.geom("finger_a").size[0]
+        for finger, sign in (("finger_a", 1.0), ("finger_b", -1.0)):
+            geom = arm.geom(finger)
+            geom.size = [length / 2, thick / 2, height / 2]
+            # the inner face sits on the slide's zero: the slide is the opening
+            geom.pos = [length / 2, sign * thick / 2, 0.0]
+            arm.joint(finger).range = [0.0, c.finger_travel_m]
+            arm.actuator(finger).ctrlrange = [0.0, c.finger_travel_m]
 
     def bind(self, model: mujoco.MjModel) -> None:
         self._qadr = {}
@@ -132,6 +169,8 @@ class AlohaEmbodiment(Embodiment):
         self._low = np.array(low, dtype=np.float32)
         self._high = np.array(high, dtype=np.float32)
         self._home = np.array(self.config.home_arm_qpos, dtype=np.float64)
+        self._waist = {side: model.joint(f"{side}_waist").id for side in SIDES}
+        self._grippers = {side: self._bind_gripper(model, side) for side in SIDES}
         scratch = mujoco.MjData(model)
         self._ik = {
             side: SiteIK(
@@ -146,6 +185,28 @@ class AlohaEmbodiment(Embodiment):
             for side in SIDES
         }
         self._bound = True
+
+    def _bind_gripper(self, model: mujoco.MjModel, side: str) -> ParallelGripper:
+        fingers = [model.geom(f"{side}_finger_{f}") for f in "ab"]
+        # pinch zone: the finger box's extent along the fingers and its height, in the gripper frame
+        body, geom = model.body(f"{side}_finger_a"), fingers[0]
+        x0 = float(body.pos[0] + geom.pos[0])
+        travel = self.config.finger_travel_m
+        return ParallelGripper(
+            effector=side,
+            body=model.body(f"{side}_gripper").id,
+            tool_site=self._tcp[side],
+            finger_geoms=tuple(np.array([g.id]) for g in fingers),
+            palm_geoms=np.array([model.geom(f"{side}_palm").id]),
+            action_index=self.gripper_action_index(side),
+            open_command=1.0,
+            closed_command=0.0,
+            finger_qadr=self._finger_qadr[side].copy(),
+            open_qpos=np.full(2, travel),
+            closed_qpos=np.zeros(2),
+            max_opening_m=travel,
+            pinch_zone=PinchZone(x0 - float(geom.size[0]), x0 + float(geom.size[0]), float(geom.size[2])),
+        )
 
     # ----- runtime -----
     def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -178,6 +239,15 @@ class AlohaEmbodiment(Embodiment):
     def effector_geoms(self, effector: str) -> np.ndarray:
         self._side_index(effector)
         return self._geoms[effector]
+
+    def gripper(self, effector: str) -> ParallelGripper:
+        self._side_index(effector)
+        return self._grippers[effector]
+
+    def arm_base(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, float]:
+        """The waist axis's anchor and the arm's heading at zero waist (left faces +x, right -x)."""
+        self._side_index(effector)
+        return data.xanchor[self._waist[effector]].copy(), (0.0 if effector == "left" else np.pi)
 
     def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
         sid = self._tcp[effector]

@@ -24,6 +24,14 @@ are position servos, and a controller expresses a feed-forward torque ``tau`` as
 ``q_des + tau / kp`` (the actuator's force range still caps the torque at the effort limit). The state
 (``agent_pos``) is the measured joint positions in the same layout, the hands as their mean finger
 closure. ``gripper_action_index`` is the hand-close command (19 / 26).
+
+Vocabulary (``sim_tasks.embodiments.base``): a ``Humanoid`` of family ``humanoid``; effectors ``left`` /
+``right`` (tool points: the palm-centre sites ``left_hand`` / ``right_hand``), each hand a ``Gripper``
+whose first finger is the thumb (open command 0, closed 1); ``leg_action_slices()`` 0-5 / 6-11,
+``arm_action_slices()`` 13-18 / 20-25. Cameras: ``head``, ``left_wrist``, ``right_wrist`` and ``follow``, a
+third-person camera that tracks the pelvis's subtree centre of mass from behind and to the right
+(``mode="trackcom"``: it follows the walker at a fixed world offset) for videos and reports; recordings use
+``head`` unless asked (``default_cameras``).
 """
 
 from __future__ import annotations
@@ -34,15 +42,17 @@ import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
-from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.embodiments.base import Gripper, Humanoid, IKResult
 from sim_tasks.embodiments.ik import SiteIK
-from sim_tasks.geometry import rot_x, rot_y
+from sim_tasks.geometry import rot_x, rot_y, yaw_of
 
 SIDES = ("left", "right")
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch")
 HAND_JOINTS = ("thumb_yaw", "thumb_pitch", "index", "middle", "ring", "pinky")
-EFFECTORS = ("left_hand", "right_hand")
+EFFECTORS = SIDES
+#: finger geoms of a hand (``{side}_<finger>``), the opposing thumb first
+HAND_FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 #: the five leg joints per side in the locomotion observation (H1 order; ankle roll is left out)
 OBS_LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch")
 #: the four arm joints per side in the locomotion observation
@@ -114,11 +124,18 @@ def mirror(joints: tuple[str, ...], values: tuple[float, ...] | np.ndarray) -> n
     return np.array([-v if j in _MIRRORED else v for j, v in zip(joints, values, strict=True)])
 
 
-class H12Embodiment(Embodiment):
+class H12Embodiment(Humanoid):
     """Unitree H1-2-like humanoid (see the module docstring for the action table)."""
 
     name = "h1_2"
     floating_base = True
+    family = "humanoid"
+    default_cameras = ("head",)
+    video_camera = "follow"
+    leg_joints = LEG_JOINTS
+    arm_joints = ARM_JOINTS
+    locomotion_leg_joints = OBS_LEG_JOINTS
+    locomotion_arm_joints = OBS_ARM_JOINTS
 
     def __init__(self, config: H12Config | None = None) -> None:
         self.config = config or H12Config()
@@ -141,12 +158,12 @@ class H12Embodiment(Embodiment):
 
     @property
     def cameras(self) -> tuple[str, ...]:
-        return ("head", "left_wrist", "right_wrist")
+        return ("head", "left_wrist", "right_wrist", "follow")
 
     def _side(self, effector: str) -> str:
         if effector not in EFFECTORS:
             raise ValueError(f"unknown effector {effector!r} for h1_2 (known: {', '.join(EFFECTORS)})")
-        return effector.split("_")[0]
+        return effector
 
     def limb_action_slice(self, effector: str) -> slice:
         i = 13 + 7 * SIDES.index(self._side(effector))
@@ -159,6 +176,9 @@ class H12Embodiment(Embodiment):
     def leg_action_slice(side: str) -> slice:
         i = 6 * SIDES.index(side)
         return slice(i, i + 6)
+
+    def leg_action_slices(self) -> dict[str, slice]:
+        return {s: self.leg_action_slice(s) for s in SIDES}
 
     # ----- building -----
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -192,9 +212,9 @@ class H12Embodiment(Embodiment):
         self._low, self._high = low.astype(np.float32), high.astype(np.float32)
         self.pelvis_body = model.body("pelvis").id
         self.base_qadr = int(model.jnt_qposadr[model.joint("floating_base").id])
-        self.base_dofadr = int(model.jnt_dofadr[model.joint("floating_base").id])
+        self._base_dofadr = int(model.jnt_dofadr[model.joint("floating_base").id])
         self.robot_mass = float(model.body_subtreemass[self.pelvis_body])
-        self._hand_site = {e: model.site(e).id for e in EFFECTORS}
+        self._hand_site = {e: model.site(f"{e}_hand").id for e in EFFECTORS}
         self.sole_site = {s: model.site(f"{s}_sole").id for s in SIDES}
         self.foot_body = {s: model.body(f"{s}_ankle_roll_link").id for s in SIDES}
         self.foot_geom = {s: model.geom(f"{s}_foot").id for s in SIDES}
@@ -234,9 +254,55 @@ class H12Embodiment(Embodiment):
                       scratch=scratch)
             for e in EFFECTORS
         }  # fmt: skip
-        self.home_action = self._home_action()
+        self._home = self._home_action()
+        self._grippers = {e: self._bind_hand(model, e) for e in EFFECTORS}
+        self._shoulder = {s: model.joint(f"{s}_shoulder_pitch").id for s in SIDES}
 
-    # ----- named accessors used by the locomotion tasks and the walking controller -----
+    def _bind_hand(self, model: mujoco.MjModel, side: str) -> Gripper:
+        geom = {g: np.array([model.geom(f"{side}_{g}").id]) for g in ("palm", *HAND_FINGERS)}
+        return Gripper(
+            effector=side,
+            body=int(model.site_bodyid[self._hand_site[side]]),
+            tool_site=self._hand_site[side],
+            finger_geoms=tuple(geom[g] for g in HAND_FINGERS),
+            palm_geoms=geom["palm"],
+            action_index=self._hand_idx[side],
+            open_command=0.0,
+            closed_command=1.0,
+            finger_qadr=self._finger_qadr[side].copy(),
+            open_qpos=np.zeros(len(HAND_JOINTS)),
+            closed_qpos=self._finger_closed[side].copy(),
+        )
+
+    # ----- the Humanoid interface, read by the locomotion tasks and the walking controller -----
+    @property
+    def base_body(self) -> int:
+        return self.pelvis_body
+
+    @property
+    def base_dofadr(self) -> int:
+        return self._base_dofadr
+
+    @property
+    def home_action(self) -> np.ndarray:
+        return self._home
+
+    def joint_actuator(self, name: str) -> int:
+        """Actuator id of an actuated joint."""
+        return int(self._joint_act[self._joint_names().index(name)])
+
+    def mirror(self, joints: tuple[str, ...], values: tuple[float, ...] | np.ndarray) -> np.ndarray:
+        return mirror(joints, values)
+
+    def gripper(self, effector: str) -> Gripper:
+        self._side(effector)
+        return self._grippers[effector]
+
+    def arm_base(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, float]:
+        """The shoulder pitch axis's anchor and the pelvis heading."""
+        self._side(effector)
+        return data.xanchor[self._shoulder[effector]].copy(), yaw_of(self.base_pose(data)[1])
+
     def joint_qadr(self, name: str) -> int:
         """qpos address of an actuated joint (e.g. ``"left_knee"``)."""
         return int(self._joint_qadr[list(self._joint_names()).index(name)])

@@ -1,4 +1,4 @@
-"""Tool orientations and heading helpers shared by the experts that drive the ``aloha`` embodiment.
+"""Tool orientations and heading helpers shared by the experts that drive the ``aloha`` embodiment family.
 
 Tool frame: x along the approach (out of the palm, between the fingers), y the fingers' closing axis.
 """
@@ -13,7 +13,7 @@ from sim_tasks.geometry import wrap_angle
 
 def heading_change(env: BimanualEnv, side: str, point: np.ndarray) -> float:
     """Waist yaw (rad) that turns ``side``'s arm from its current heading to face ``point`` (xy)."""
-    base = env.data.xanchor[env.model.joint(f"{side}_waist").id]
+    base, _ = env.embodiment.arm_base(env.data, side)
     tool, _ = env.embodiment.effector_pose(env.data, side)
     now = np.arctan2(tool[1] - base[1], tool[0] - base[0])
     want = np.arctan2(point[1] - base[1], point[0] - base[0])

@@ -34,6 +34,7 @@ from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
 from sim_tasks.geometry import rot_z, yaw_of
+from sim_tasks.registry import embodiments_in_family
 
 #: where the part's centre should go, computed from the env when a segment starts (the held part may
 #: have shifted when the left closed on it)
@@ -70,15 +71,13 @@ class AssemblyExpert(WaypointExpert):
     right_hover_m = 0.09
 
     def held_pos(self) -> np.ndarray:
-        q = self.env.task._held_qadr
-        return self.env.data.qpos[q : q + 3].copy()
+        return self.env.task.held_pos(self.env.data)
 
     def held_yaw(self) -> float:
-        mat = self.env.data.xmat[self.env.task._held_bid].reshape(3, 3)
-        return yaw_of(mat)
+        return yaw_of(self.env.task.held_mat(self.env.data))
 
     def part_pos(self) -> np.ndarray:
-        return self.env.data.xpos[self.env.task._part_bid].copy()
+        return self.env.task.part_pos(self.env.data)
 
     def opening(self) -> list[Segment]:
         env = self.env
@@ -152,6 +151,7 @@ class ScrewCapExpert(AssemblyExpert):
     """Grasp bottle (left) and cap (right), put the cap on the neck, screw it in regrasp cycles, release."""
 
     name = "screw_cap"
+    embodiments = embodiments_in_family("aloha")
 
     turn_per_cycle_rad = np.deg2rad(120.0)
     overdrive_rad = np.deg2rad(12.0)
@@ -243,6 +243,7 @@ class PegInHoleExpert(AssemblyExpert):
     """Grasp base (left) and peg (right), carry the peg over the hole, insert, release."""
 
     name = "peg_in_hole"
+    embodiments = embodiments_in_family("aloha")
 
     left_grasp_z = 0.024
     right_grasp_dz = 0.028

@@ -18,12 +18,14 @@ from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
 from sim_tasks.geometry import rot_z
+from sim_tasks.registry import embodiments_in_family
 
 
 class CubeTransferExpert(WaypointExpert):
     """Pick (right), lift, meet, hand over to the left, release (right), retreat, hold."""
 
     name = "cube_transfer"
+    embodiments = embodiments_in_family("aloha")
 
     #: tool offset from the cube centre when the right gripper grasps (m)
     right_grasp_offset = np.array([0.012, 0.0, 0.008])

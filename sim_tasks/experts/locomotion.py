@@ -128,8 +128,9 @@ class WalkingController:
         self.n_step = max(self.n_ds + 2, round(self.p.step_s / self.dt))
         emb = self.emb
         names = emb.action_names
-        self._leg_idx = {s: np.arange(6 * i, 6 * i + 6) for i, s in enumerate(SIDES)}
-        self._arm_idx = {s: np.arange(13 + 7 * i, 19 + 7 * i) for i, s in enumerate(SIDES)}
+        index = np.arange(len(names))
+        self._leg_idx = {s: index[sl] for s, sl in emb.leg_action_slices().items()}
+        self._arm_idx = {s: index[sl] for s, sl in emb.arm_action_slices().items()}
         self._torso_idx = names.index("torso")
         jidx = emb.joint_action_index
         self._dof_of_action = np.full(len(names), -1)
@@ -142,8 +143,8 @@ class WalkingController:
         self._kd[jidx] = emb.kd
         self._bias = np.zeros(self.model.nv)
         self._jacp = np.zeros((3, self.model.nv))
-        self._hand_sites = {s: self.model.site(f"{s}_hand").id for s in SIDES}
-        self._hand_bodies = {s: int(self.model.site_bodyid[self._hand_sites[s]]) for s in SIDES}
+        self._hand_sites = {s: emb.gripper(s).tool_site for s in SIDES}
+        self._hand_bodies = {s: emb.gripper(s).body for s in SIDES}
         self.payload_body: int | None = None
         self.payload_mass = 0.0
         #: payload centre relative to the hands' midpoint (heading frame) while carried
@@ -423,7 +424,7 @@ class WalkingController:
         self.q_prev = q.copy()
         action = q + (tau + self._kd * qd) / self._kp
         for s in SIDES:
-            action[emb.gripper_action_index(f"{s}_hand")] = self.hand_close[s]
+            action[emb.gripper_action_index(s)] = self.hand_close[s]
         self.tick += 1
         self.debug = {"com_ref": com_ref, "zmp_cmd": zmp_cmd, "e_pos": e_pos, "swing": swing, "s": swing_s}
         return action
@@ -530,6 +531,8 @@ class WalkExpert(Expert):
     """
 
     name = "walk"
+    #: the walking controller is written for this robot (its closed-form leg IK and foot geometry)
+    embodiments = ("h1_2",)
 
     #: seconds to move a hand to a new reach target
     reach_move_s: float = 0.8
@@ -564,7 +567,7 @@ class WalkExpert(Expert):
         """A hand's position relative to the pelvis, in the heading frame."""
         emb, d = self.env.embodiment, self.env.data
         pos, mat = emb.base_pose(d)
-        return rot_z(yaw_of(mat)).T @ (emb.effector_pose(d, f"{side}_hand")[0] - pos)
+        return rot_z(yaw_of(mat)).T @ (emb.effector_pose(d, side)[0] - pos)
 
     def track_hand_targets(self, targets: np.ndarray) -> None:
         """Move the controller's arm joints along min-jerk paths to ``targets`` (2, 3), pelvis-relative."""
@@ -583,7 +586,7 @@ class WalkExpert(Expert):
             res = env.embodiment.solve_ik(
                 env.model,
                 env.data,
-                f"{side}_hand",
+                side,
                 pos + rot @ rel,
                 None,
                 q_init=ctl.arm_q[side],
@@ -639,7 +642,7 @@ class WalkAndReachExpert(WalkExpert):
             if self._stood is None:
                 self._stood = self._steps
         if self._stood is not None and (self._steps - self._stood) * env.control_dt >= self.settle_s:
-            eff = f"{self.side}_hand"
+            eff = self.side
             if self._reach_start is None:
                 self._reach_start = self._steps
                 self._hand0, _ = env.embodiment.effector_pose(env.data, eff)

@@ -22,6 +22,7 @@ import numpy as np
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Segment, Target, WaypointExpert, min_jerk
 from sim_tasks.geometry import orthonormal, rot_x, rot_z, yaw_of
+from sim_tasks.registry import embodiments_in_family
 
 #: right tool pointing -x, fingers closing along y (the right arm's natural, home-like orientation)
 RIGHT_FORWARD = np.diag([-1.0, -1.0, 1.0])
@@ -53,6 +54,7 @@ class PourExpert(WaypointExpert):
     """Grasp (both), lift, carry, align, tilt through the schedule, hold, upright, retreat, place, release."""
 
     name = "pour"
+    embodiments = embodiments_in_family("aloha")
 
     #: tool point in the cup frame along x: the cup is 5 mm deeper than the fingers reach past the tool
     cup_grasp_x_m = -0.005

@@ -26,6 +26,7 @@ import numpy as np
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
 from sim_tasks.geometry import rot_z, wrap_angle
+from sim_tasks.registry import embodiments_in_family
 
 #: tool pointing down (-z) for an arm whose heading is +x (left) / -x (right); fingers close along y
 DOWN = {
@@ -37,8 +38,7 @@ SIDES = ("left", "right")
 
 def down_facing(env: BimanualEnv, side: str, point: np.ndarray) -> np.ndarray:
     """Tool rotation pointing down, turned about z to the heading from ``side``'s waist to ``point``."""
-    base = env.data.xanchor[env.model.joint(f"{side}_waist").id]
-    rest = 0.0 if side == "left" else np.pi
+    base, rest = env.embodiment.arm_base(env.data, side)
     heading = np.arctan2(point[1] - base[1], point[0] - base[0]) - rest
     return rot_z(wrap_angle(heading)) @ DOWN[side]
 
@@ -47,6 +47,7 @@ class TowelFoldExpert(WaypointExpert):
     """Two-hand fold(s) of the towel for every fold type (see the module docstring)."""
 
     name = "towel_fold"
+    embodiments = embodiments_in_family("aloha")
 
     hover_m = 0.07
     #: tool height when pinching a vertex lying on the table (fingertips ~2 mm above the table)

@@ -2,7 +2,8 @@
 
 Both tasks share ``StagedAssemblyTask``: six subtask stages reached strictly in order (latched), a staged
 reward with one term per stage reached, success at the last stage, and the failure tags below.
-Embodiment ``aloha``: the left arm holds the part standing on the table (bottle / base), the right arm
+Embodiments of the ``aloha`` family (any robot whose ``left`` / ``right`` effectors have a gripper with
+opposing fingers): the left arm holds the part standing on the table (bottle / base), the right arm
 brings the other part (cap / peg) to it.
 
 Stages, common form: (1) the left gripper grasps the held part (both fingers touch it); (2) the right
@@ -103,6 +104,7 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import tilt_of, yaw_of, yaw_quat
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -153,7 +155,7 @@ class AssemblyConfig(TaskConfig):
 class StagedAssemblyTask(Task):
     """Held part (left) + moved part (right), six latched stages; subclasses define stages 3-5."""
 
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     stages: ClassVar[tuple[str, ...]] = ()
     #: body names of the part the left holds and of the part the right brings
     held_body: ClassVar[str] = ""
@@ -167,24 +169,21 @@ class StagedAssemblyTask(Task):
         collides = (model.geom_contype[part] != 0) | (model.geom_conaffinity[part] != 0)
         self._part_collision_geoms = part[collides]
         self._model = model
-        self._lut = geom_lut(
-            model,
-            {
-                _TABLE: model.geom("table").id,
-                _HELD: held,
-                _PART: part,
-                _LA: model.geom("left_finger_a").id,
-                _LB: model.geom("left_finger_b").id,
-                _LP: model.geom("left_palm").id,
-                _RA: model.geom("right_finger_a").id,
-                _RB: model.geom("right_finger_b").id,
-                _RP: model.geom("right_palm").id,
-            },
-        )
-        # the aloha effector geoms are the fingers and the palm: make sure the lut covers them all
+        # per gripper: its first finger (A), the fingers opposing it (B) and the palm (P); a grasp is
+        # A and B both touching the part
+        groups: dict[int, np.ndarray | int] = {_TABLE: model.geom("table").id, _HELD: held, _PART: part}
+        for side, (fa, fb, fp) in (("left", (_LA, _LB, _LP)), ("right", (_RA, _RB, _RP))):
+            grip = embodiment.gripper(side)
+            if grip is None or len(grip.finger_geoms) < 2:
+                raise ValueError(f"{self.name} needs a gripper with opposing fingers on the {side} effector")
+            groups[fa] = grip.finger_geoms[0]
+            groups[fb] = np.concatenate(grip.finger_geoms[1:])
+            groups[fp] = grip.palm_geoms
+        self._lut = geom_lut(model, groups)
+        # every geom that counts as the effector touching must be in one of its groups
         for side, flags in (("left", _LEFT), ("right", _RIGHT)):
             if not np.all(self._lut[embodiment.effector_geoms(side)] & flags):
-                raise ValueError(f"{self.name}: unexpected {side} effector geoms")
+                raise ValueError(f"{self.name}: {side} effector geoms outside its gripper's fingers and palm")
         self._held_qadr, self._held_dofadr = self._free_joint(model, self.held_body)
         self._part_qadr, self._part_dofadr = self._free_joint(model, self.part_body)
         self._part_bid = model.body(self.part_body).id
@@ -192,6 +191,20 @@ class StagedAssemblyTask(Task):
         self._force = np.zeros(6)
         self.bind_parts(model)
         self._reset_episode_state()
+
+    # ----- read-only accessors (experts plan from these) -----
+    def held_pos(self, data: mujoco.MjData) -> np.ndarray:
+        """Position of the held part's free joint (its state after the last step)."""
+        q = self._held_qadr
+        return data.qpos[q : q + 3].copy()
+
+    def held_mat(self, data: mujoco.MjData) -> np.ndarray:
+        """Rotation matrix of the held part's body (from the last kinematics pass)."""
+        return data.xmat[self._held_bid].reshape(3, 3).copy()
+
+    def part_pos(self, data: mujoco.MjData) -> np.ndarray:
+        """Position of the moved part's body (from the last kinematics pass)."""
+        return data.xpos[self._part_bid].copy()
 
     @staticmethod
     def _body_geoms(model: mujoco.MjModel, body: str) -> np.ndarray:

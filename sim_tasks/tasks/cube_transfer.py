@@ -32,6 +32,7 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import yaw_quat
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -65,7 +66,7 @@ class CubeTransferTask(Task):
     gym_name = "CubeTransfer"
     version = 1
     description = "Pick up the red cube with the right arm and hand it over to the left arm."
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     scene_file = "cube_transfer.xml"
     config_cls = CubeTransferConfig
 

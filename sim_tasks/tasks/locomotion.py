@@ -1,4 +1,8 @@
-"""Humanoid locomotion tasks for the ``h1_2`` embodiment: walk, walk and reach, carry.
+"""Humanoid locomotion tasks for the ``humanoid`` embodiment family (``h1_2``): walk, walk and reach, carry.
+
+The tasks read the robot through the ``Humanoid`` interface (``sim_tasks.embodiments.base``): base pose,
+named joints and sensors, the leg and arm joints a locomotion observation reports, effectors ``left`` /
+``right``. The joint names below are the h1_2 ones.
 
 Gymnasium ids ``sim_tasks/Walk-v1``, ``sim_tasks/WalkAndReach-v2``, ``sim_tasks/Carry-v1`` (history
 below); flat ground (``assets/locomotion.xml``); control at 50 Hz on a 2 ms physics step.
@@ -75,9 +79,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim_tasks.embodiments.base import Embodiment
-from sim_tasks.embodiments.h1_2 import OBS_ARM_JOINTS, OBS_LEG_JOINTS, SIDES, H12Embodiment
+from sim_tasks.embodiments.base import Embodiment, Humanoid
 from sim_tasks.geometry import rot_z, tilt_of, to_heading, yaw_of
+from sim_tasks.registry import EMBODIMENTS, embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 
 NOMINAL_HEIGHT_M = 0.96
@@ -129,7 +133,7 @@ class WalkTask(Task):
     gym_name = "Walk"
     version = 1
     description = "Walk on flat ground following the commanded forward, sideways and turning velocity."
-    supported_embodiments = ("h1_2",)
+    supported_embodiments = embodiments_in_family("humanoid", default="h1_2")
     scene_file = "locomotion.xml"
     config_cls = WalkConfig
 
@@ -142,26 +146,37 @@ class WalkTask(Task):
                 spec.delete(spec.body(body))
 
     def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
-        if not isinstance(embodiment, H12Embodiment):
-            raise TypeError(f"{self.name} needs the h1_2 embodiment, got {type(embodiment).__name__}")
-        self.emb = embodiment
+        if not isinstance(embodiment, Humanoid):
+            raise TypeError(f"{self.name} needs a Humanoid embodiment, got {type(embodiment).__name__}")
+        self.emb: Humanoid = embodiment
         self.model = model
         self.dt = 1.0 / self.config.control_hz
         home = embodiment.home_action
         names = embodiment.action_names
-        leg = [f"{s}_{j}" for s in SIDES for j in OBS_LEG_JOINTS]
-        arm = [f"{s}_{j}" for s in SIDES for j in OBS_ARM_JOINTS]
+        leg, arm = self._observed_joints()
         self._leg_q = np.array([embodiment.joint_qadr(n) for n in leg])
         self._leg_v = np.array([embodiment.joint_dofadr(n) for n in leg])
-        self._leg_act = np.array([model.actuator(n).id for n in leg])
+        self._leg_act = np.array([embodiment.joint_actuator(n) for n in leg])
         self._leg_default = np.array([home[names.index(n)] for n in leg], dtype=np.float64)
         self._arm_q = np.array([embodiment.joint_qadr(n) for n in arm])
         self._arm_v = np.array([embodiment.joint_dofadr(n) for n in arm])
-        all_arm = [n for n in names if n.split("_", 1)[-1] in _ALL_ARM_JOINTS]
+        # every arm joint, left arm then right (action order)
+        all_arm = [n for sl in embodiment.arm_action_slices().values() for n in names[sl]]
         self._all_arm_v = np.array([embodiment.joint_dofadr(n) for n in all_arm])
-        self._joint_act = np.array([model.actuator(n).id for n in names if not n.endswith("_hand")])
+        # every actuated joint (all but the hand commands), in action order
+        joints = np.setdiff1d(
+            np.arange(len(names)), [embodiment.gripper_action_index(e) for e in embodiment.effectors]
+        )
+        self._joint_act = np.array([embodiment.joint_actuator(names[i]) for i in joints])
         self._window = max(1, round(self.config.tracking_window_s / self.dt))
         self._reset_episode_state(np.zeros(3), np.zeros(3), np.inf, np.zeros(len(self._joint_act)))
+
+    def _observed_joints(self, emb: type[Humanoid] | Humanoid | None = None) -> tuple[list[str], list[str]]:
+        """The leg and arm joint names of the locomotion observation, left then right."""
+        emb = emb or self.emb
+        leg = [emb.joint_name(s, j) for s in emb.sides for j in emb.locomotion_leg_joints]
+        arm = [emb.joint_name(s, j) for s in emb.sides for j in emb.locomotion_arm_joints]
+        return leg, arm
 
     # ----- episode -----
     def _reset_episode_state(
@@ -246,8 +261,8 @@ class WalkTask(Task):
         pos, mat = self.emb.base_pose(data)
         rot = rot_z(yaw_of(mat))
         errs = [
-            np.linalg.norm(self.emb.effector_pose(data, f"{s}_hand")[0] - (pos + rot @ t))
-            for s, t in zip(SIDES, targets, strict=True)
+            np.linalg.norm(self.emb.effector_pose(data, s)[0] - (pos + rot @ t))
+            for s, t in zip(self.emb.sides, targets, strict=True)
         ]
         return float(np.mean(errs))
 
@@ -280,27 +295,33 @@ class WalkTask(Task):
             self._err_n += 1
 
     # ----- observations -----
+    def _humanoid(self) -> type[Humanoid] | Humanoid:
+        """The bound embodiment, or before ``bind`` the class of the family's default one (names only)."""
+        if hasattr(self, "emb"):
+            return self.emb
+        return EMBODIMENTS.get(type(self).supported_embodiments[0])
+
     @property
     def environment_state_names(self) -> list[str]:
-        leg = [f"{s}_{j}" for s in SIDES for j in OBS_LEG_JOINTS]
-        arm = [f"{s}_{j}" for s in SIDES for j in OBS_ARM_JOINTS]
+        emb = self._humanoid()
+        leg, arm = self._observed_joints(emb)
         names = [f"base_ang_vel_{a}" for a in "xyz"] + [f"projected_gravity_{a}" for a in "xyz"]
         names += ["command_vx", "command_vy", "command_yaw_rate"]
         names += [f"{n}_pos" for n in leg] + [f"{n}_vel" for n in leg] + [f"prev_action_{n}" for n in leg]
         names += [f"{n}_pos" for n in arm] + [f"{n}_vel_x0.05" for n in arm]
-        names += [f"{s}_wrist_force_{a}_x0.1" for s in SIDES for a in "xyz"]
+        names += [f"{s}_wrist_force_{a}_x0.1" for s in emb.sides for a in "xyz"]
         return names + self.extra_state_names()
 
     def extra_state_names(self) -> list[str]:
         if self.config.arm_task == "reach":
-            return [f"{s}_hand_target_{a}" for s in SIDES for a in "xyz"]
+            return [f"{s}_hand_target_{a}" for s in self._humanoid().sides for a in "xyz"]
         return []
 
     def locomotion_observation(self, data: mujoco.MjData) -> np.ndarray:
         """The 61 locomotion values (see the module docstring)."""
         emb = self.emb
         b = self.base_state(data)
-        forces = np.concatenate([emb.sensor(data, f"{s}_wrist_force") for s in SIDES])
+        forces = np.concatenate([emb.sensor(data, f"{s}_wrist_force") for s in emb.sides])
         return np.concatenate(
             [
                 emb.sensor(data, "imu_gyro"),
@@ -364,7 +385,7 @@ class WalkTask(Task):
             "success": bool(success),
             "fallen": bool(fallen),
             **m,
-            "base_height_m": float(data.xpos[self.emb.pelvis_body][2]),
+            "base_height_m": float(data.xpos[self.emb.base_body][2]),
         }
 
     # ----- state save / restore -----
@@ -398,9 +419,6 @@ class WalkTask(Task):
         self._err_n = int(n)
         self._hand_targets = np.array(state["hand_targets"]).reshape(-1, 2, 3)
         self._extra_episode_state = dict(state["extra"])
-
-
-_ALL_ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch")
 
 
 @dataclass(frozen=True)
@@ -623,9 +641,9 @@ class CarryTask(WalkTask):
         self._dropped = False
 
     def carry_arm_qpos(self, side: str) -> np.ndarray:
-        from sim_tasks.embodiments.h1_2 import ARM_JOINTS, mirror
-
-        return np.array(CARRY_ARM_QPOS) if side == "left" else mirror(ARM_JOINTS, CARRY_ARM_QPOS)
+        """The carry pose of ``side``'s arm joints (``emb.arm_joints`` order)."""
+        emb = self.emb
+        return np.array(CARRY_ARM_QPOS) if side == "left" else emb.mirror(emb.arm_joints, CARRY_ARM_QPOS)
 
     def hold_offset(self) -> np.ndarray:
         """Payload centre relative to the hands' midpoint when held (heading frame, m)."""
@@ -641,12 +659,11 @@ class CarryTask(WalkTask):
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> None:
-        from sim_tasks.embodiments.h1_2 import ARM_JOINTS
-
         super().initialize_episode(model, data, rng)
-        for s in SIDES:
-            for j, v in zip(ARM_JOINTS, self.carry_arm_qpos(s), strict=True):
-                data.qpos[self.emb.joint_qadr(f"{s}_{j}")] = v
+        emb = self.emb
+        for s in emb.sides:
+            for j, v in zip(emb.arm_joints, self.carry_arm_qpos(s), strict=True):
+                data.qpos[emb.joint_qadr(emb.joint_name(s, j))] = v
         self._dropped = False
         if self.has_payload:
             mujoco.mj_kinematics(model, data)

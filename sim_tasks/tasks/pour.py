@@ -67,6 +67,7 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import quat_to_mat, tilt_of, yaw_of, yaw_quat
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -258,7 +259,7 @@ class PourTask(Task):
     gym_name = "Pour"
     version = 0
     description = "Pour water from the pitcher into the cup held by the other arm without spilling."
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     scene_file = "pour.xml"
     config_cls = PourConfig
 

@@ -91,8 +91,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.embodiments.base import Embodiment, ParallelGripper
 from sim_tasks.geometry import rot_z
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -312,7 +313,7 @@ class TowelFoldTask(Task):
     gym_name = "TowelFold"
     version = 0
     description = "Fold the towel with both arms."
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     scene_file = "towel_fold.xml"
     config_cls = TowelFoldConfig
 
@@ -347,7 +348,8 @@ class TowelFoldTask(Task):
                 group=3,
             )
         spec.geom("table").conaffinity |= CLOTH_BIT
-        # grasp slots: connect(vertex body, gripper body), off until a gripper closes on the cloth
+        # grasp slots: connect(vertex body, gripper body), off until a gripper closes on the cloth; the
+        # gripper body comes from the embodiment's vocabulary in bind (the robot is not in the spec yet)
         for side in SIDES:
             for k in range(c.grasp_vertices):
                 eq = spec.add_equality()
@@ -355,7 +357,6 @@ class TowelFoldTask(Task):
                 eq.type = mujoco.mjtEq.mjEQ_CONNECT
                 eq.objtype = mujoco.mjtObj.mjOBJ_BODY
                 eq.name1 = f"{TOWEL}_0"
-                eq.name2 = f"{side}_gripper"
                 eq.active = False
                 eq.solref = [0.01, 1.0]
 
@@ -398,20 +399,20 @@ class TowelFoldTask(Task):
         self._edge_rest = np.linalg.norm(
             self._local[self._edges[:, 0]] - self._local[self._edges[:, 1]], axis=1
         )
-        # gripper geometry read from the model: the pinch zone in the gripper body frame
-        self._grip_body = {s: model.body(f"{s}_gripper").id for s in SIDES}
-        self._finger_qadr = {
-            s: np.array([model.jnt_qposadr[model.joint(f"{s}_finger_{f}").id] for f in "ab"]) for s in SIDES
-        }
-        fb = model.body("left_finger_a")
-        fg = model.geom("left_finger_a")
-        x0 = float(fb.pos[0] + fg.pos[0])
+        # the grippers (parallel jaws) from the embodiment's vocabulary: the body a grasp ties to, the
+        # opening, and the pinch zone in the gripper body frame (the finger boxes' extent plus the vertex
+        # radius, and one more radius beyond the fingertips)
+        self._grippers = {s: self._parallel_gripper(embodiment, s) for s in SIDES}
+        self._grip_body = {s: self._grippers[s].body for s in SIDES}
+        zone = self._grippers["left"].pinch_zone
         r = c.vertex_radius_m
-        self._zone_x = (x0 - fg.size[0] - r, x0 + fg.size[0] + 2 * r)
-        self._zone_z = float(fg.size[2] + r)
+        self._zone_x = (zone.x_min_m - r, zone.x_max_m + 2 * r)
+        self._zone_z = float(zone.half_height_m + r)
         self._slots = {
             s: np.array([model.equality(f"{s}_grasp_{k}").id for k in range(c.grasp_vertices)]) for s in SIDES
         }
+        for s in SIDES:
+            model.eq_obj2id[self._slots[s]] = self._grip_body[s]
         self._all_slots = np.concatenate([self._slots[s] for s in SIDES])
         self._default_eq = (model.eq_obj1id[self._all_slots].copy(), model.eq_data[self._all_slots].copy())
         self._lut = geom_lut(
@@ -424,6 +425,12 @@ class TowelFoldTask(Task):
 
     def _index(self, ix: int, iy: int) -> int:
         return ix * self.config.resolution + iy
+
+    def _parallel_gripper(self, embodiment: Embodiment, side: str) -> ParallelGripper:
+        grip = embodiment.gripper(side)
+        if not isinstance(grip, ParallelGripper):
+            raise ValueError(f"{self.name} needs a parallel gripper on the {side} effector, got {grip!r}")
+        return grip
 
     # ----- episode -----
     def _reset_episode_state(self) -> None:
@@ -530,7 +537,7 @@ class TowelFoldTask(Task):
 
     # ----- grasp model -----
     def _opening(self, data: mujoco.MjData, side: str) -> float:
-        return float(data.qpos[self._finger_qadr[side]].mean())
+        return self._grippers[side].opening_m(data)
 
     def _gripper_frame(self, data: mujoco.MjData, side: str) -> tuple[np.ndarray, np.ndarray]:
         b = self._grip_body[side]

@@ -196,12 +196,15 @@ def test_walk_expert_fall_rate_over_seeds():
 
 
 def test_embodiment_rejects_unknown_effector():
+    # effectors are "left" / "right" on every two-armed robot (they were "left_hand" / "right_hand" here)
     emb = H12Embodiment()
-    assert (
-        emb.limb_action_slice("right_hand") == slice(20, 26) and emb.gripper_action_index("left_hand") == 19
-    )
-    with pytest.raises(ValueError, match="unknown effector"):
-        emb.limb_action_slice("left")
+    assert emb.effectors == ("left", "right")
+    assert emb.limb_action_slice("right") == slice(20, 26) and emb.gripper_action_index("left") == 19
+    assert emb.arm_action_slices() == {"left": slice(13, 19), "right": slice(20, 26)}
+    assert emb.leg_action_slices() == {"left": slice(0, 6), "right": slice(6, 12)}
+    for bad in ("left_hand", "tail"):
+        with pytest.raises(ValueError, match="unknown effector"):
+            emb.limb_action_slice(bad)
 
 
 def _run(env: BimanualEnv, expert, seed: int, steps: int | None = None) -> dict:

@@ -127,7 +127,7 @@ def test_success_false_at_reset_true_at_scripted_folded_state(fold_type):
     assert metrics["covered_area_ratio"] == pytest.approx(want_area, abs=0.02)
     assert metrics["success"]
     # the same fold with the grippers closed is not released yet: no success
-    env.data.qpos[task._finger_qadr["left"]] = 0.0
+    env.data.qpos[env.embodiment.gripper("left").finger_qadr] = 0.0
     assert not task.evaluate(env.model, env.data)["success"]
 
 
