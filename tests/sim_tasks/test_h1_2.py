@@ -286,3 +286,50 @@ def test_expert_conditions_over_seeds(task, options, max_falls):
     results = [_run(env, expert, seed) for seed in range(10)]
     assert sum(r["fallen"] for r in results) <= max_falls
     assert sum(r["success"] for r in results) >= 10 - max_falls
+
+
+def _robot_pixel_share(renderer: mujoco.Renderer, env: BimanualEnv, camera: str) -> tuple[float, np.ndarray]:
+    """Share of a segmentation render covered by the robot's geoms, and their pixel centroid (row, col)."""
+    m = env.model
+    root = m.body_rootid[env.embodiment.base_body]
+    robot_geoms = np.flatnonzero(np.isin(m.geom_bodyid, np.flatnonzero(m.body_rootid == root)))
+    renderer.update_scene(env.data, camera=camera)
+    seg = renderer.render()
+    mask = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(seg[..., 0], robot_geoms)
+    rows, cols = np.nonzero(mask)
+    centroid = np.array([rows.mean(), cols.mean()]) if len(rows) else np.full(2, np.nan)
+    return float(mask.mean()), centroid
+
+
+def test_follow_camera_keeps_the_walker_in_view():
+    walk = {**STAND, "vx_range": [0.4, 0.4], "yaw_rate_range": [0.2, 0.2], "command_change": False}
+    env = BimanualEnv("walk", task_options=walk)
+    # available for videos and reports, not an observation unless asked for
+    assert "follow" in env.available_cameras and env.embodiment.video_camera == "follow"
+    assert "follow" not in env.embodiment.default_cameras and "pixels" not in env.observation_space.spaces
+    renderer = mujoco.Renderer(env.model, 64, 64)
+    renderer.enable_segmentation_rendering()
+    try:
+        obs, _ = env.reset(seed=0)
+        expert = EXPERTS.get("walk")(env)
+        expert.reset(env.np_random)
+        for _ in range(150):  # 3 s: a few steps, about a metre forward
+            obs, _, terminated, _, _ = env.step(expert.act(obs))
+            assert not terminated
+        assert np.linalg.norm(env.embodiment.base_pose(env.data)[0][:2]) > 0.5
+        share, centroid = _robot_pixel_share(renderer, env, "follow")
+        # the walker fills a good part of the 64x64 frame, near its centre
+        assert share > 0.03, share
+        assert np.all(np.abs(centroid - 31.5) < 12), centroid
+        # what the issue saw: the head camera shows no robot, the fixed scene camera a few pixels
+        assert _robot_pixel_share(renderer, env, "head")[0] < 0.005
+        assert _robot_pixel_share(renderer, env, "top")[0] < share / 5
+    finally:
+        renderer.close()
+        env.close()
+    pixels = BimanualEnv("walk", obs_type="pixels_agent_pos", cameras="follow", image_size=(64, 64))
+    try:
+        obs, _ = pixels.reset(seed=0)
+        assert obs["pixels"]["follow"].shape == (64, 64, 3) and obs["pixels"]["follow"].std() > 5
+    finally:
+        pixels.close()
