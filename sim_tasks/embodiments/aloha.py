@@ -23,13 +23,13 @@ the family and every ``aloha`` task runs with it. The tool point keeps its dista
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
-from sim_tasks.embodiments.base import Embodiment, IKResult, ParallelGripper, PinchZone
-from sim_tasks.embodiments.ik import SiteIK
+from sim_tasks.embodiments.base import Embodiment, ParallelGripper, PinchZone, SiteIK
 
 ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
 #: relative cost of moving each arm joint in the IK (the forearm roll only when nothing else will do)
@@ -75,6 +75,8 @@ class AlohaEmbodiment(Embodiment):
     name = "aloha"
     floating_base = False
     family = "aloha"
+    effectors = SIDES
+    cameras = tuple(f"{s}_wrist" for s in SIDES)
     default_cameras = ("top", "left_wrist", "right_wrist")
     video_camera = "top"
 
@@ -86,18 +88,6 @@ class AlohaEmbodiment(Embodiment):
     @property
     def action_names(self) -> list[str]:
         return [f"{s}_{j}" for s in SIDES for j in (*ARM_JOINTS, "gripper")]
-
-    @property
-    def state_names(self) -> list[str]:
-        return self.action_names
-
-    @property
-    def effectors(self) -> tuple[str, ...]:
-        return SIDES
-
-    @property
-    def cameras(self) -> tuple[str, ...]:
-        return tuple(f"{s}_wrist" for s in SIDES)
 
     def limb_action_slice(self, effector: str) -> slice:
         i = self._side_index(effector) * 7
@@ -166,8 +156,7 @@ class AlohaEmbodiment(Embodiment):
         for side in SIDES:
             low += [*self._range[side][:, 0], 0.0]
             high += [*self._range[side][:, 1], 1.0]
-        self._low = np.array(low, dtype=np.float32)
-        self._high = np.array(high, dtype=np.float32)
+        self.set_action_bounds(np.array(low), np.array(high))
         self._home = np.array(self.config.home_arm_qpos, dtype=np.float64)
         self._waist = {side: model.joint(f"{side}_waist").id for side in SIDES}
         self._grippers = {side: self._bind_gripper(model, side) for side in SIDES}
@@ -209,9 +198,6 @@ class AlohaEmbodiment(Embodiment):
         )
 
     # ----- runtime -----
-    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._low.copy(), self._high.copy()
-
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         home = np.array(self.config.home_arm_qpos)
         finger = self.config.home_gripper * self.config.finger_travel_m
@@ -233,9 +219,6 @@ class AlohaEmbodiment(Embodiment):
             parts.append([data.qpos[self._finger_qadr[side]].mean() / self.config.finger_travel_m])
         return np.concatenate(parts).astype(np.float32)
 
-    def action_from_state(self, state: np.ndarray) -> np.ndarray:
-        return np.clip(np.asarray(state, dtype=np.float32), self._low, self._high)
-
     def effector_geoms(self, effector: str) -> np.ndarray:
         self._side_index(effector)
         return self._geoms[effector]
@@ -249,38 +232,24 @@ class AlohaEmbodiment(Embodiment):
         self._side_index(effector)
         return data.xanchor[self._waist[effector]].copy(), (0.0 if effector == "left" else np.pi)
 
-    def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
-        sid = self._tcp[effector]
-        return data.site_xpos[sid].copy(), data.site_xmat[sid].reshape(3, 3).copy()
+    def ik_solver(self, effector: str) -> SiteIK:
+        self._side_index(effector)
+        return self._ik[effector]
 
-    def solve_ik(
-        self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
-        effector: str,
-        pos: np.ndarray,
-        mat: np.ndarray,
-        q_init: np.ndarray | None = None,
-        max_iters: int = 60,
-        damping: float = 1e-2,
-        posture_gain: float = 0.2,
-    ) -> IKResult:
+    def ik_options(self, effector: str) -> dict[str, Any]:
         """Damped least squares on the tool site, with a null-space pull towards the home posture.
 
         The pull matters at the wrist singularity (wrist angle 0: forearm roll and wrist rotate share an
         axis), which a top-down grasp passes through: without it the roll/rotate pair drifts freely
         there and the arm lands on the roll = +pi or -pi branch depending on where the target is, so
-        neighbouring demos would hold numerically opposite joint values for the same pose.
+        neighbouring demos would hold numerically opposite joint values for the same pose. The forearm
+        roll costs ``IK_JOINT_COST`` (10x): it moves only when nothing else will do.
         """
-        self._side_index(effector)
-        return self._ik[effector].solve(
-            data,
-            pos,
-            mat,
-            q_init,
-            max_iters=max_iters,
-            damping=damping,
-            q_rest=self._home,
-            rest_gain=posture_gain,
-            max_step_rad=0.5,
-        )
+        return {
+            "max_iters": 60,
+            "damping": 1e-2,
+            "rot_weight": 0.5,
+            "q_rest": self._home,
+            "rest_gain": 0.2,
+            "max_step_rad": 0.5,
+        }

@@ -25,23 +25,14 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
 
+from sim_tasks.embodiments.ik import IKResult, SiteIK
 
-@dataclass(frozen=True)
-class IKResult:
-    """Joint solution of an inverse-kinematics query and its final residuals."""
-
-    qpos: np.ndarray
-    pos_err_m: float
-    rot_err_rad: float
-
-    @property
-    def converged(self) -> bool:
-        return self.pos_err_m < 1e-3 and self.rot_err_rad < 1e-2
+__all__ = ["Embodiment", "Gripper", "Humanoid", "IKResult", "ParallelGripper", "PinchZone", "SiteIK"]
 
 
 def _touches(data: mujoco.MjData, a: np.ndarray, b: np.ndarray) -> bool:
@@ -137,6 +128,10 @@ class Embodiment(abc.ABC):
 
     #: registry name (snake_case); set by subclasses
     name: str = ""
+    #: names of the end effectors (``("left", "right")`` on a two-armed robot)
+    effectors: ClassVar[tuple[str, ...]] = ()
+    #: camera names the robot carries (MJCF camera names after attachment)
+    cameras: ClassVar[tuple[str, ...]] = ()
     #: True when the robot's root body is free (a humanoid); False for table-mounted arms
     floating_base: bool = False
     #: the vocabulary family (see the module docstring); subclasses inherit their parent's
@@ -152,19 +147,9 @@ class Embodiment(abc.ABC):
         """One name per action dimension, in action order."""
 
     @property
-    @abc.abstractmethod
     def state_names(self) -> list[str]:
-        """One name per proprioceptive state dimension (``agent_pos``), in order."""
-
-    @property
-    @abc.abstractmethod
-    def effectors(self) -> tuple[str, ...]:
-        """Names of the end effectors (e.g. ``("left", "right")``)."""
-
-    @property
-    @abc.abstractmethod
-    def cameras(self) -> tuple[str, ...]:
-        """Camera names the robot carries (MJCF camera names after attachment)."""
+        """One name per proprioceptive state dimension (``agent_pos``), in order. Default: the action's."""
+        return self.action_names
 
     @abc.abstractmethod
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -174,9 +159,14 @@ class Embodiment(abc.ABC):
     def bind(self, model: mujoco.MjModel) -> None:
         """Resolve joint, actuator, site and geom names to indices in a compiled model."""
 
-    @abc.abstractmethod
+    def set_action_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
+        """Record the action box (float32); ``bind`` calls it."""
+        self._action_low = np.asarray(low, dtype=np.float32)
+        self._action_high = np.asarray(high, dtype=np.float32)
+
     def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(low, high) arrays of the action space."""
+        """(low, high) arrays of the action space (copies of what ``bind`` set)."""
+        return self._action_low.copy(), self._action_high.copy()
 
     @abc.abstractmethod
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
@@ -190,32 +180,48 @@ class Embodiment(abc.ABC):
     def observe(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Proprioceptive state (``agent_pos``), float32, ordered as ``state_names``."""
 
-    @abc.abstractmethod
     def action_from_state(self, state: np.ndarray) -> np.ndarray:
-        """The action that holds the robot where ``state`` says it is (for hold/no-op actions)."""
+        """The action that holds the robot where ``state`` says it is (for hold/no-op actions).
+
+        Default: the state itself clipped to the action box (state and action share one layout).
+        """
+        return np.clip(np.asarray(state, dtype=np.float32), self._action_low, self._action_high)
 
     @abc.abstractmethod
     def effector_geoms(self, effector: str) -> np.ndarray:
         """Geom ids that count as touching with ``effector`` (fingers, palm)."""
 
     @abc.abstractmethod
+    def ik_solver(self, effector: str) -> SiteIK:
+        """The bound IK of ``effector``'s tool point over its limb's joints (ValueError if unknown)."""
+
+    def ik_options(self, effector: str) -> dict[str, Any]:
+        """Default ``SiteIK.solve`` options of this robot (iterations, damping, rest posture...)."""
+        return {}
+
     def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and rotation matrix (3, 3) of an effector's tool point."""
+        sid = self.ik_solver(effector).site
+        return data.site_xpos[sid].copy(), data.site_xmat[sid].reshape(3, 3).copy()
 
-    @abc.abstractmethod
     def solve_ik(
         self,
         model: mujoco.MjModel,
         data: mujoco.MjData,
         effector: str,
         pos: np.ndarray,
-        mat: np.ndarray,
+        mat: np.ndarray | None,
         q_init: np.ndarray | None = None,
+        **options: Any,
     ) -> IKResult:
         """Joint targets of the limb driving ``effector`` that put its tool point at (pos, mat).
 
-        ``data`` supplies the rest of the configuration; it is not modified.
+        ``mat=None`` solves for the position only. ``data`` supplies the rest of the configuration; it is
+        not modified. ``options`` override the robot's ``ik_options`` (``SiteIK.solve``: ``max_iters``,
+        ``damping``, ``rot_weight``, ``q_rest``, ``rest_gain``, ``max_step_rad``).
         """
+        solver = self.ik_solver(effector)
+        return solver.solve(data, pos, mat, q_init, **{**self.ik_options(effector), **options})
 
     @abc.abstractmethod
     def limb_action_slice(self, effector: str) -> slice:

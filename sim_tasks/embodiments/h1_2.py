@@ -37,13 +37,13 @@ third-person camera that tracks the pelvis's subtree centre of mass from behind 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
-from sim_tasks.embodiments.base import Gripper, Humanoid, IKResult
-from sim_tasks.embodiments.ik import SiteIK
+from sim_tasks.embodiments.base import Gripper, Humanoid, SiteIK
 from sim_tasks.geometry import rot_x, rot_y, yaw_of
 
 SIDES = ("left", "right")
@@ -130,6 +130,8 @@ class H12Embodiment(Humanoid):
     name = "h1_2"
     floating_base = True
     family = "humanoid"
+    effectors = EFFECTORS
+    cameras = ("head", "left_wrist", "right_wrist", "follow")
     default_cameras = ("head",)
     video_camera = "follow"
     leg_joints = LEG_JOINTS
@@ -147,18 +149,6 @@ class H12Embodiment(Humanoid):
         for s in SIDES:
             names += [f"{s}_{j}" for j in ARM_JOINTS] + [f"{s}_hand"]
         return names
-
-    @property
-    def state_names(self) -> list[str]:
-        return self.action_names
-
-    @property
-    def effectors(self) -> tuple[str, ...]:
-        return EFFECTORS
-
-    @property
-    def cameras(self) -> tuple[str, ...]:
-        return ("head", "left_wrist", "right_wrist", "follow")
 
     def _side(self, effector: str) -> str:
         if effector not in EFFECTORS:
@@ -209,7 +199,7 @@ class H12Embodiment(Humanoid):
         high = np.ones(len(self.action_names))
         low[self._joint_idx] = model.actuator_ctrlrange[self._joint_act, 0]
         high[self._joint_idx] = model.actuator_ctrlrange[self._joint_act, 1]
-        self._low, self._high = low.astype(np.float32), high.astype(np.float32)
+        self.set_action_bounds(low, high)
         self.pelvis_body = model.body("pelvis").id
         self.base_qadr = int(model.jnt_qposadr[model.joint("floating_base").id])
         self._base_dofadr = int(model.jnt_dofadr[model.joint("floating_base").id])
@@ -361,9 +351,6 @@ class H12Embodiment(Humanoid):
         ).astype(np.float32)
 
     # ----- runtime -----
-    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._low.copy(), self._high.copy()
-
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         q = self.base_qadr
         data.qpos[q : q + 7] = (0.0, 0.0, self.config.base_height_m, 1.0, 0.0, 0.0, 0.0)
@@ -387,49 +374,20 @@ class H12Embodiment(Humanoid):
             )
         return state.astype(np.float32)
 
-    def action_from_state(self, state: np.ndarray) -> np.ndarray:
-        return np.clip(np.asarray(state, dtype=np.float32), self._low, self._high)
-
     def effector_geoms(self, effector: str) -> np.ndarray:
         self._side(effector)
         return self._hand_geoms[effector].copy()
 
-    def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
+    def ik_solver(self, effector: str) -> SiteIK:
         self._side(effector)
-        sid = self._hand_site[effector]
-        return data.site_xpos[sid].copy(), data.site_xmat[sid].reshape(3, 3).copy()
+        return self._ik[effector]
 
-    def solve_ik(
-        self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
-        effector: str,
-        pos: np.ndarray,
-        mat: np.ndarray | None,
-        q_init: np.ndarray | None = None,
-        max_iters: int = 40,
-        damping: float = 3e-2,
-        rot_weight: float = 0.5,
-        q_rest: np.ndarray | None = None,
-        rest_gain: float = 0.3,
-    ) -> IKResult:
+    def ik_options(self, effector: str) -> dict[str, Any]:
         """Damped least squares on the hand site over the six arm joints; the body stays as ``data`` has it.
 
-        ``mat=None`` solves for position only (reaching a point); the rotation error is then reported as 0.
-        ``q_rest`` (6 arm joints) pulls the redundant directions (elbow swivel, wrist) towards that posture
-        in the task's null space, at ``rest_gain`` per iteration: without it a position-only solve can drift
-        into awkward arms (straight, hyperextended elbow) from which later targets are out of reach.
+        A position-only solve (``mat=None``) reaches a point. Pass ``q_rest`` (6 arm joints) to pull the
+        redundant directions (elbow swivel, wrist) towards that posture in the task's null space, at
+        ``rest_gain`` per iteration: without it a position-only solve can drift into awkward arms
+        (straight, hyperextended elbow) from which later targets are out of reach.
         """
-        self._side(effector)
-        return self._ik[effector].solve(
-            data,
-            pos,
-            mat,
-            q_init,
-            max_iters=max_iters,
-            damping=damping,
-            rot_weight=rot_weight,
-            q_rest=q_rest,
-            rest_gain=rest_gain,
-            max_step_rad=0.4,
-        )
+        return {"max_iters": 40, "damping": 3e-2, "rot_weight": 0.5, "rest_gain": 0.3, "max_step_rad": 0.4}

@@ -16,10 +16,23 @@ It stops once the position error is below ``pos_tol_m`` and the rotation error b
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
-from sim_tasks.embodiments.base import IKResult
+
+@dataclass(frozen=True)
+class IKResult:
+    """Joint solution of an inverse-kinematics query and its final residuals."""
+
+    qpos: np.ndarray
+    pos_err_m: float
+    rot_err_rad: float
+
+    @property
+    def converged(self) -> bool:
+        return self.pos_err_m < 1e-3 and self.rot_err_rad < 1e-2
 
 
 class SiteIK:

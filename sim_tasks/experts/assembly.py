@@ -62,6 +62,8 @@ def facing(env: BimanualEnv, side: str, point: np.ndarray, base: np.ndarray) -> 
 class AssemblyExpert(WaypointExpert):
     """The shared opening: left grasps the held part, right grasps its part after the left has closed."""
 
+    embodiments = embodiments_in_family("aloha")
+
     #: height of the left tool point when it grasps the held part (m)
     left_grasp_z = 0.05
     #: the left comes in from this far back along its heading (m)
@@ -151,7 +153,6 @@ class ScrewCapExpert(AssemblyExpert):
     """Grasp bottle (left) and cap (right), put the cap on the neck, screw it in regrasp cycles, release."""
 
     name = "screw_cap"
-    embodiments = embodiments_in_family("aloha")
 
     turn_per_cycle_rad = np.deg2rad(120.0)
     overdrive_rad = np.deg2rad(12.0)
@@ -243,7 +244,6 @@ class PegInHoleExpert(AssemblyExpert):
     """Grasp base (left) and peg (right), carry the peg over the hole, insert, release."""
 
     name = "peg_in_hole"
-    embodiments = embodiments_in_family("aloha")
 
     left_grasp_z = 0.024
     right_grasp_dz = 0.028

@@ -1,6 +1,6 @@
 """Cube transfer: the right arm picks up a cube and hands it to the left arm (ACT's sim transfer task).
 
-Gymnasium id ``sim_tasks/CubeTransfer-v1``; embodiment ``aloha``.
+Gymnasium id ``sim_tasks/CubeTransfer-v1``; embodiments of the ``aloha`` family (default ``aloha``).
 
 Observation (``environment_state``, 3 values): cube position (x, y, z in m, world frame).
 

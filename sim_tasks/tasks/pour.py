@@ -1,6 +1,6 @@
 """Pour: the right arm pours "water" from a pitcher into a cup that the left arm holds.
 
-Gymnasium id ``sim_tasks/Pour-v0``; embodiment ``aloha``.
+Gymnasium id ``sim_tasks/Pour-v0``; embodiments of the ``aloha`` family (default ``aloha``).
 
 Water is a particle proxy: ``n_particles`` frictionless spheres (condim 1) that collide with each other,
 with the container walls and with the table, never with the arms. Each particle stands for

@@ -1,6 +1,7 @@
 """Towel folding: both arms grasp a flexcomp cloth towel, lift, fold and release it (half, triangle, quarter).
 
-Gymnasium id ``sim_tasks/TowelFold-v0``; embodiment ``aloha``. Choose the fold with the task option
+Gymnasium id ``sim_tasks/TowelFold-v0``; embodiments of the ``aloha`` family (a parallel gripper on
+each effector; default ``aloha``). Choose the fold with the task option
 ``fold_type`` (``half`` default, ``triangle``, ``quarter``).
 
 Scene: a square towel (default 30 x 30 cm, 50 g, 9 x 9 vertices) built in ``build`` as a MuJoCo

@@ -146,14 +146,20 @@ def test_preview_controller_tracks_a_zmp_step():
     assert abs(zmp[80]) < 0.01 and abs(zmp[200] - 0.1) < 0.005 and abs(x[0] - 0.1) < 0.01
 
 
-def test_expert_stands_for_five_seconds():
-    env = BimanualEnv("walk", task_options={**STAND, "episode_steps": 250})
+def _walk_without_falling(env: BimanualEnv, seed: int) -> tuple[dict, bool]:
+    """Run the walk expert for the whole episode, asserting it never ends early: (last info, truncated)."""
     expert = WalkExpert(env)
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=seed)
     expert.reset(env.np_random)
-    for _ in range(250):
+    for _ in range(env.episode_steps):
         obs, _, terminated, truncated, info = env.step(expert.act(obs))
         assert not terminated
+    return info, truncated
+
+
+def test_expert_stands_for_five_seconds():
+    env = BimanualEnv("walk", task_options={**STAND, "episode_steps": 250})
+    info, truncated = _walk_without_falling(env, seed=0)
     assert not info["fallen"] and truncated
     assert env.data.xpos[env.embodiment.pelvis_body][2] == pytest.approx(0.96, abs=0.02)
     assert info["success"]
@@ -169,12 +175,7 @@ def test_expert_walks_forward():
             "episode_steps": 300,
         },
     )
-    expert = WalkExpert(env)
-    obs, _ = env.reset(seed=1)
-    expert.reset(env.np_random)
-    for _ in range(300):
-        obs, _, terminated, truncated, info = env.step(expert.act(obs))
-        assert not terminated
+    info, _ = _walk_without_falling(env, seed=1)
     assert env.data.xpos[env.embodiment.pelvis_body][0] > 1.0  # 6 s at 0.3 m/s, after the start
     assert info["tracking_error_mps"] < 0.08
 

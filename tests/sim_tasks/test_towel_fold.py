@@ -161,6 +161,15 @@ def corner_xyz(env: BimanualEnv, side: str) -> np.ndarray:
     return env.task.vertex_positions(env.data)[v].copy()
 
 
+def pinch_corner(env: BimanualEnv, side: str) -> np.ndarray:
+    """Bring ``side``'s open gripper down onto its first grasp corner and close it; the corner's start xyz."""
+    c = corner_xyz(env, side)
+    hold(env, {side: c + (0, 0, 0.07)}, {side: 1.0}, 40)
+    hold(env, {side: c + (0, 0, 0.022)}, {side: 1.0}, 30)
+    hold(env, {side: c + (0, 0, 0.022)}, {side: 0.0}, 20)
+    return c
+
+
 def test_closing_around_a_corner_ties_it_and_opening_releases_it(env):
     env.reset(seed=0)
     task = env.task
@@ -205,10 +214,7 @@ def test_no_grasp_unless_the_fingers_close_around_the_cloth(env):
 
 def test_save_restore_round_trip_with_an_active_grasp(env):
     env.reset(seed=2)
-    c = corner_xyz(env, "right")
-    hold(env, {"right": c + (0, 0, 0.07)}, {"right": 1.0}, 40)
-    hold(env, {"right": c + (0, 0, 0.022)}, {"right": 1.0}, 30)
-    hold(env, {"right": c + (0, 0, 0.022)}, {"right": 0.0}, 20)
+    c = pinch_corner(env, "right")
     assert env.task.is_holding("right")
     saved = env.get_state()
     emb = env.embodiment
@@ -226,10 +232,7 @@ def test_save_restore_round_trip_with_an_active_grasp(env):
 
 def test_reset_clears_grasps(env):
     env.reset(seed=0)
-    c = corner_xyz(env, "left")
-    hold(env, {"left": c + (0, 0, 0.07)}, {"left": 1.0}, 40)
-    hold(env, {"left": c + (0, 0, 0.022)}, {"left": 1.0}, 30)
-    hold(env, {"left": c + (0, 0, 0.022)}, {"left": 0.0}, 20)
+    pinch_corner(env, "left")
     assert env.task.is_holding("left")
     _, info = env.reset(seed=0)
     assert not env.task.is_holding("left") and not env.data.eq_active.any()
