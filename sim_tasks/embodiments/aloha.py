@@ -194,6 +194,7 @@ class AlohaEmbodiment(Embodiment):
             open_qpos=np.full(2, travel),
             closed_qpos=np.zeros(2),
             max_opening_m=travel,
+            finger_thickness_m=float(2 * geom.size[1]),
             pinch_zone=PinchZone(x0 - float(geom.size[0]), x0 + float(geom.size[0]), float(geom.size[2])),
         )
 

@@ -112,6 +112,8 @@ class ParallelGripper(Gripper):
 
     #: opening (distance of each finger's inner face from the midline) when fully open (m)
     max_opening_m: float = 0.0
+    #: thickness of a finger across the closing axis (m): how far it stands out of a grasped object
+    finger_thickness_m: float = 0.0
     pinch_zone: PinchZone = PinchZone(0.0, 0.0, 0.0)
 
     def opening_m(self, data: mujoco.MjData) -> float:

@@ -71,8 +71,6 @@ class PourExpert(WaypointExpert):
     side_offset_m = 0.08
     #: per-step smoothing of the re-measured pitcher-in-tool pose while pouring (1: no smoothing)
     grasp_filter = 0.3
-    #: a finger's thickness (m): the left finger on the cup's near wall sticks out this far
-    finger_thickness_m = 0.01
 
     def plan(self, rng: np.random.Generator) -> list[Segment]:
         env, task = self.env, self.env.task
@@ -109,7 +107,9 @@ class PourExpert(WaypointExpert):
 
         wall_height = task.lip_point()[2]
         # the cup's near side, from the lip's place: its wall and the left finger pressed on it
-        near_side = task.cup.half_y + task.cup_wall_m + self.finger_thickness_m - self.lip_offset_y_m
+        # (the left finger on the cup's near wall sticks out by its thickness)
+        finger = env.embodiment.gripper("left").finger_thickness_m
+        near_side = task.cup.half_y + task.cup_wall_m + finger - self.lip_offset_y_m
 
         def lip_height(angle: float) -> float:
             """Lip height above the cup rim at ``angle`` that keeps the lip wall above the cup's near side.

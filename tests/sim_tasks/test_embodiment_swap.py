@@ -59,6 +59,7 @@ def test_the_variant_has_its_own_geometry_in_the_scene():
         e.reset(seed=0)
     finger = env.model.geom_size[env.embodiment.gripper("left").finger_geoms[0][0]]
     np.testing.assert_allclose(finger, [0.03, 0.006, 0.008])
+    assert env.embodiment.gripper("left").finger_thickness_m == pytest.approx(0.012)
     zone, zone0 = env.embodiment.gripper("left").pinch_zone, default.embodiment.gripper("left").pinch_zone
     assert zone.x_max_m - zone.x_min_m == pytest.approx(0.06)
     assert zone0.x_max_m - zone0.x_min_m == pytest.approx(0.05)

@@ -54,6 +54,7 @@ def test_aloha_gripper_state_opening_and_pinch_zone():
     assert grip.command(0.0) == 1.0 and grip.command(1.0) == 0.0
     zone = grip.pinch_zone
     assert zone.x_max_m - zone.x_min_m == pytest.approx(0.05) and zone.half_height_m == pytest.approx(0.008)
+    assert grip.finger_thickness_m == pytest.approx(AlohaConfig().finger_thickness_m)
     # the tool point lies inside the pinch zone, in the gripper body's frame
     pos, mat = grip.frame(env.data)
     tool = mat.T @ (env.data.site_xpos[grip.tool_site] - pos)
