@@ -120,6 +120,7 @@ class ParallelGripper(Gripper):
         """Distance of the fingers' inner faces from the midline (m; half the gap between them)."""
         return float(data.qpos[self.finger_qadr].mean())
 
+
 class Embodiment(abc.ABC):
     """A robot that attaches itself to a task's scene.
 
