@@ -12,17 +12,24 @@ Action / state layout (14 values, ALOHA order, left before right, arm before gri
 The gripper value maps linearly to each finger's slide (0 .. ``finger_travel_m``). The arms are
 built from primitives (``assets/vx300_arm.xml``) and attached with the prefixes ``left_`` / ``right_``;
 the wrist cameras are therefore ``left_wrist`` and ``right_wrist``.
+
+Vocabulary (``sim_tasks.embodiments.base``): effectors ``left`` / ``right``, each a ``ParallelGripper``
+(fingers ``{side}_finger_a`` / ``_b``, palm ``{side}_palm``, mounted on ``{side}_gripper``; the opening is
+the finger slide); family ``aloha``. The finger geometry (``finger_length_m``, ``finger_thickness_m``,
+``finger_height_m``) and the base spacing are config fields: a variant registers as another embodiment of
+the family and every ``aloha`` task runs with it. The tool point keeps its distance from the fingertips.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
-from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.embodiments.base import Embodiment, ParallelGripper, PinchZone, SiteIK
 
 ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
 #: relative cost of moving each arm joint in the IK (the forearm roll only when nothing else will do)
@@ -36,6 +43,10 @@ class AlohaConfig:
 
     base_separation_m: float = 0.94
     finger_travel_m: float = 0.04
+    #: finger box (m): length along the approach, thickness across the closing axis, height
+    finger_length_m: float = 0.05
+    finger_thickness_m: float = 0.01
+    finger_height_m: float = 0.016
     #: start pose of each arm (ACT's sim start pose), rad
     home_arm_qpos: tuple[float, ...] = (0.0, -0.96, 1.16, 0.0, -0.3, 0.0)
     home_gripper: float = 1.0
@@ -47,6 +58,15 @@ class AlohaConfig:
             raise ValueError(f"home_arm_qpos needs {len(ARM_JOINTS)} values")
         if not 0.0 <= self.home_gripper <= 1.0:
             raise ValueError("home_gripper must be in [0, 1]")
+        if not 0.01 <= self.finger_travel_m <= 0.06:
+            raise ValueError(f"finger_travel_m must be in [0.01, 0.06], got {self.finger_travel_m}")
+        for name, lo, hi in (
+            ("finger_length_m", 0.02, 0.1),
+            ("finger_thickness_m", 0.004, 0.03),
+            ("finger_height_m", 0.006, 0.04),
+        ):
+            if not lo <= getattr(self, name) <= hi:
+                raise ValueError(f"{name} must be in [{lo}, {hi}], got {getattr(self, name)}")
 
 
 class AlohaEmbodiment(Embodiment):
@@ -54,6 +74,11 @@ class AlohaEmbodiment(Embodiment):
 
     name = "aloha"
     floating_base = False
+    family = "aloha"
+    effectors = SIDES
+    cameras = tuple(f"{s}_wrist" for s in SIDES)
+    default_cameras = ("top", "left_wrist", "right_wrist")
+    video_camera = "top"
 
     def __init__(self, config: AlohaConfig | None = None) -> None:
         self.config = config or AlohaConfig()
@@ -63,18 +88,6 @@ class AlohaEmbodiment(Embodiment):
     @property
     def action_names(self) -> list[str]:
         return [f"{s}_{j}" for s in SIDES for j in (*ARM_JOINTS, "gripper")]
-
-    @property
-    def state_names(self) -> list[str]:
-        return self.action_names
-
-    @property
-    def effectors(self) -> tuple[str, ...]:
-        return SIDES
-
-    @property
-    def cameras(self) -> tuple[str, ...]:
-        return tuple(f"{s}_wrist" for s in SIDES)
 
     def limb_action_slice(self, effector: str) -> slice:
         i = self._side_index(effector) * 7
@@ -99,8 +112,23 @@ class AlohaEmbodiment(Embodiment):
         for side in SIDES:
             pos, quat = placements[side]
             arm = mujoco.MjSpec.from_file(str(asset_path("vx300_arm.xml")))
+            self._build_fingers(arm)
             frame = spec.worldbody.add_frame(pos=pos, quat=quat)
             spec.attach(arm, frame=frame, prefix=f"{side}_")
+
+    def _build_fingers(self, arm: mujoco.MjSpec) -> None:
+        """Size the finger boxes and their travel from the config (the asset's values by default)."""
+        c = self.config
+        length, thick, height = c.finger_length_m, c.finger_thickness_m, c.finger_height_m
+        # the tool point keeps its distance from the fingertips
+        arm.site("tcp").pos[0] += length - 2 * arm.geom("finger_a").size[0]
+        for finger, sign in (("finger_a", 1.0), ("finger_b", -1.0)):
+            geom = arm.geom(finger)
+            geom.size = [length / 2, thick / 2, height / 2]
+            # the inner face sits on the slide's zero: the slide is the opening
+            geom.pos = [length / 2, sign * thick / 2, 0.0]
+            arm.joint(finger).range = [0.0, c.finger_travel_m]
+            arm.actuator(finger).ctrlrange = [0.0, c.finger_travel_m]
 
     def bind(self, model: mujoco.MjModel) -> None:
         self._qadr = {}
@@ -128,17 +156,49 @@ class AlohaEmbodiment(Embodiment):
         for side in SIDES:
             low += [*self._range[side][:, 0], 0.0]
             high += [*self._range[side][:, 1], 1.0]
-        self._low = np.array(low, dtype=np.float32)
-        self._high = np.array(high, dtype=np.float32)
-        self._ik_data = mujoco.MjData(model)
+        self.set_action_bounds(np.array(low), np.array(high))
         self._home = np.array(self.config.home_arm_qpos, dtype=np.float64)
-        self._ik_weight = 1.0 / np.asarray(IK_JOINT_COST, dtype=np.float64)
+        self._waist = {side: model.joint(f"{side}_waist").id for side in SIDES}
+        self._grippers = {side: self._bind_gripper(model, side) for side in SIDES}
+        scratch = mujoco.MjData(model)
+        self._ik = {
+            side: SiteIK(
+                model,
+                self._tcp[side],
+                self._qadr[side],
+                self._dofadr[side],
+                self._range[side],
+                joint_cost=np.asarray(IK_JOINT_COST),
+                scratch=scratch,
+            )
+            for side in SIDES
+        }
         self._bound = True
 
-    # ----- runtime -----
-    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._low.copy(), self._high.copy()
+    def _bind_gripper(self, model: mujoco.MjModel, side: str) -> ParallelGripper:
+        fingers = [model.geom(f"{side}_finger_{f}") for f in "ab"]
+        # pinch zone: the finger box's extent along the fingers and its height, in the gripper frame
+        body, geom = model.body(f"{side}_finger_a"), fingers[0]
+        x0 = float(body.pos[0] + geom.pos[0])
+        travel = self.config.finger_travel_m
+        return ParallelGripper(
+            effector=side,
+            body=model.body(f"{side}_gripper").id,
+            tool_site=self._tcp[side],
+            finger_geoms=tuple(np.array([g.id]) for g in fingers),
+            palm_geoms=np.array([model.geom(f"{side}_palm").id]),
+            action_index=self.gripper_action_index(side),
+            open_command=1.0,
+            closed_command=0.0,
+            finger_qadr=self._finger_qadr[side].copy(),
+            open_qpos=np.full(2, travel),
+            closed_qpos=np.zeros(2),
+            max_opening_m=travel,
+            finger_thickness_m=float(2 * geom.size[1]),
+            pinch_zone=PinchZone(x0 - float(geom.size[0]), x0 + float(geom.size[0]), float(geom.size[2])),
+        )
 
+    # ----- runtime -----
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         home = np.array(self.config.home_arm_qpos)
         finger = self.config.home_gripper * self.config.finger_travel_m
@@ -160,75 +220,37 @@ class AlohaEmbodiment(Embodiment):
             parts.append([data.qpos[self._finger_qadr[side]].mean() / self.config.finger_travel_m])
         return np.concatenate(parts).astype(np.float32)
 
-    def action_from_state(self, state: np.ndarray) -> np.ndarray:
-        return np.clip(np.asarray(state, dtype=np.float32), self._low, self._high)
-
     def effector_geoms(self, effector: str) -> np.ndarray:
         self._side_index(effector)
         return self._geoms[effector]
 
-    def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
-        sid = self._tcp[effector]
-        return data.site_xpos[sid].copy(), data.site_xmat[sid].reshape(3, 3).copy()
+    def gripper(self, effector: str) -> ParallelGripper:
+        self._side_index(effector)
+        return self._grippers[effector]
 
-    def solve_ik(
-        self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
-        effector: str,
-        pos: np.ndarray,
-        mat: np.ndarray,
-        q_init: np.ndarray | None = None,
-        max_iters: int = 60,
-        damping: float = 1e-2,
-        posture_gain: float = 0.2,
-    ) -> IKResult:
+    def arm_base(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, float]:
+        """The waist axis's anchor and the arm's heading at zero waist (left faces +x, right -x)."""
+        self._side_index(effector)
+        return data.xanchor[self._waist[effector]].copy(), (0.0 if effector == "left" else np.pi)
+
+    def ik_solver(self, effector: str) -> SiteIK:
+        self._side_index(effector)
+        return self._ik[effector]
+
+    def ik_options(self, effector: str) -> dict[str, Any]:
         """Damped least squares on the tool site, with a null-space pull towards the home posture.
 
         The pull matters at the wrist singularity (wrist angle 0: forearm roll and wrist rotate share an
         axis), which a top-down grasp passes through: without it the roll/rotate pair drifts freely
         there and the arm lands on the roll = +pi or -pi branch depending on where the target is, so
-        neighbouring demos would hold numerically opposite joint values for the same pose.
+        neighbouring demos would hold numerically opposite joint values for the same pose. The forearm
+        roll costs ``IK_JOINT_COST`` (10x): it moves only when nothing else will do.
         """
-        side = effector
-        self._side_index(side)
-        d = self._ik_data
-        d.qpos[:] = data.qpos
-        qadr, dofadr, rng_ = self._qadr[side], self._dofadr[side], self._range[side]
-        q = np.array(data.qpos[qadr] if q_init is None else q_init, dtype=np.float64)
-        target_quat = np.empty(4)
-        mujoco.mju_mat2Quat(target_quat, np.asarray(mat, dtype=np.float64).reshape(9))
-        cur_quat = np.empty(4)
-        rot_local = np.empty(3)
-        jacp = np.zeros((3, model.nv))
-        jacr = np.zeros((3, model.nv))
-        sid = self._tcp[side]
-        pos_err = rot_err = np.inf
-        damp_eye = damping**2 * np.eye(6)
-        for _ in range(max_iters):
-            d.qpos[qadr] = q
-            mujoco.mj_kinematics(model, d)
-            mujoco.mj_comPos(model, d)
-            err_p = np.asarray(pos) - d.site_xpos[sid]
-            site_mat = d.site_xmat[sid]
-            mujoco.mju_mat2Quat(cur_quat, site_mat)
-            mujoco.mju_subQuat(rot_local, target_quat, cur_quat)
-            err_r = site_mat.reshape(3, 3) @ rot_local
-            pos_err, rot_err = float(np.linalg.norm(err_p)), float(np.linalg.norm(err_r))
-            if pos_err < 1e-4 and rot_err < 1e-3:
-                break
-            mujoco.mj_jacSite(model, d, jacp, jacr, sid)
-            jac = np.vstack([jacp[:, dofadr], jacr[:, dofadr]])
-            err = np.concatenate([err_p, 0.5 * err_r])
-            jac[3:] *= 0.5
-            # weighted DLS: motion of the forearm roll costs more (see the docstring); J W J^T is
-            # symmetric, so W J^T (J W J^T + d^2 I)^-1 is one solve
-            jw = jac * self._ik_weight
-            pinv = np.linalg.solve(jw @ jac.T + damp_eye, jw).T
-            pull = posture_gain * (self._home - q)
-            dq = pinv @ (err - jac @ pull) + pull
-            step = np.linalg.norm(dq)
-            if step > 0.5:
-                dq *= 0.5 / step
-            q = np.clip(q + dq, rng_[:, 0], rng_[:, 1])
-        return IKResult(qpos=q, pos_err_m=pos_err, rot_err_rad=rot_err)
+        return {
+            "max_iters": 60,
+            "damping": 1e-2,
+            "rot_weight": 0.5,
+            "q_rest": self._home,
+            "rest_gain": 0.2,
+            "max_step_rad": 0.5,
+        }

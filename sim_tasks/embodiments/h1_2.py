@@ -24,23 +24,35 @@ are position servos, and a controller expresses a feed-forward torque ``tau`` as
 ``q_des + tau / kp`` (the actuator's force range still caps the torque at the effort limit). The state
 (``agent_pos``) is the measured joint positions in the same layout, the hands as their mean finger
 closure. ``gripper_action_index`` is the hand-close command (19 / 26).
+
+Vocabulary (``sim_tasks.embodiments.base``): a ``Humanoid`` of family ``humanoid``; effectors ``left`` /
+``right`` (tool points: the palm-centre sites ``left_hand`` / ``right_hand``), each hand a ``Gripper``
+whose first finger is the thumb (open command 0, closed 1); ``leg_action_slices()`` 0-5 / 6-11,
+``arm_action_slices()`` 13-18 / 20-25. Cameras: ``head``, ``left_wrist``, ``right_wrist`` and ``follow``, a
+third-person camera that tracks the pelvis's subtree centre of mass from behind and to the right
+(``mode="trackcom"``: it follows the walker at a fixed world offset) for videos and reports; recordings use
+``head`` unless asked (``default_cameras``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
-from sim_tasks.embodiments.base import Embodiment, IKResult
+from sim_tasks.embodiments.base import Gripper, Humanoid, SiteIK
+from sim_tasks.geometry import rot_x, rot_y, yaw_of
 
 SIDES = ("left", "right")
 LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
 ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch")
 HAND_JOINTS = ("thumb_yaw", "thumb_pitch", "index", "middle", "ring", "pinky")
-EFFECTORS = ("left_hand", "right_hand")
+EFFECTORS = SIDES
+#: finger geoms of a hand (``{side}_<finger>``), the opposing thumb first
+HAND_FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 #: the five leg joints per side in the locomotion observation (H1 order; ankle roll is left out)
 OBS_LEG_JOINTS = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch")
 #: the four arm joints per side in the locomotion observation
@@ -54,21 +66,6 @@ SHANK_M = 0.43
 SOLE_OFFSET = np.array([0.03, 0.0, -0.07])
 #: foot sole half-extents (x, y), about the sole centre
 FOOT_HALF = np.array([0.11, 0.05])
-
-
-def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def leg_ik(
@@ -127,11 +124,20 @@ def mirror(joints: tuple[str, ...], values: tuple[float, ...] | np.ndarray) -> n
     return np.array([-v if j in _MIRRORED else v for j, v in zip(joints, values, strict=True)])
 
 
-class H12Embodiment(Embodiment):
+class H12Embodiment(Humanoid):
     """Unitree H1-2-like humanoid (see the module docstring for the action table)."""
 
     name = "h1_2"
     floating_base = True
+    family = "humanoid"
+    effectors = EFFECTORS
+    cameras = ("head", "left_wrist", "right_wrist", "follow")
+    default_cameras = ("head",)
+    video_camera = "follow"
+    leg_joints = LEG_JOINTS
+    arm_joints = ARM_JOINTS
+    locomotion_leg_joints = OBS_LEG_JOINTS
+    locomotion_arm_joints = OBS_ARM_JOINTS
 
     def __init__(self, config: H12Config | None = None) -> None:
         self.config = config or H12Config()
@@ -144,22 +150,10 @@ class H12Embodiment(Embodiment):
             names += [f"{s}_{j}" for j in ARM_JOINTS] + [f"{s}_hand"]
         return names
 
-    @property
-    def state_names(self) -> list[str]:
-        return self.action_names
-
-    @property
-    def effectors(self) -> tuple[str, ...]:
-        return EFFECTORS
-
-    @property
-    def cameras(self) -> tuple[str, ...]:
-        return ("head", "left_wrist", "right_wrist")
-
     def _side(self, effector: str) -> str:
         if effector not in EFFECTORS:
             raise ValueError(f"unknown effector {effector!r} for h1_2 (known: {', '.join(EFFECTORS)})")
-        return effector.split("_")[0]
+        return effector
 
     def limb_action_slice(self, effector: str) -> slice:
         i = 13 + 7 * SIDES.index(self._side(effector))
@@ -172,6 +166,9 @@ class H12Embodiment(Embodiment):
     def leg_action_slice(side: str) -> slice:
         i = 6 * SIDES.index(side)
         return slice(i, i + 6)
+
+    def leg_action_slices(self) -> dict[str, slice]:
+        return {s: self.leg_action_slice(s) for s in SIDES}
 
     # ----- building -----
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -202,12 +199,12 @@ class H12Embodiment(Embodiment):
         high = np.ones(len(self.action_names))
         low[self._joint_idx] = model.actuator_ctrlrange[self._joint_act, 0]
         high[self._joint_idx] = model.actuator_ctrlrange[self._joint_act, 1]
-        self._low, self._high = low.astype(np.float32), high.astype(np.float32)
+        self.set_action_bounds(low, high)
         self.pelvis_body = model.body("pelvis").id
         self.base_qadr = int(model.jnt_qposadr[model.joint("floating_base").id])
-        self.base_dofadr = int(model.jnt_dofadr[model.joint("floating_base").id])
+        self._base_dofadr = int(model.jnt_dofadr[model.joint("floating_base").id])
         self.robot_mass = float(model.body_subtreemass[self.pelvis_body])
-        self._hand_site = {e: model.site(e).id for e in EFFECTORS}
+        self._hand_site = {e: model.site(f"{e}_hand").id for e in EFFECTORS}
         self.sole_site = {s: model.site(f"{s}_sole").id for s in SIDES}
         self.foot_body = {s: model.body(f"{s}_ankle_roll_link").id for s in SIDES}
         self.foot_geom = {s: model.geom(f"{s}_foot").id for s in SIDES}
@@ -241,10 +238,61 @@ class H12Embodiment(Embodiment):
                 "com_vel",
             )
         }
-        self._ik_data = mujoco.MjData(model)
-        self.home_action = self._home_action()
+        scratch = mujoco.MjData(model)
+        self._ik = {
+            e: SiteIK(model, self._hand_site[e], self._arm_qadr[e], self._arm_dofadr[e], self._arm_range[e],
+                      scratch=scratch)
+            for e in EFFECTORS
+        }  # fmt: skip
+        self._home = self._home_action()
+        self._grippers = {e: self._bind_hand(model, e) for e in EFFECTORS}
+        self._shoulder = {s: model.joint(f"{s}_shoulder_pitch").id for s in SIDES}
 
-    # ----- named accessors used by the locomotion tasks and the walking controller -----
+    def _bind_hand(self, model: mujoco.MjModel, side: str) -> Gripper:
+        geom = {g: np.array([model.geom(f"{side}_{g}").id]) for g in ("palm", *HAND_FINGERS)}
+        return Gripper(
+            effector=side,
+            body=int(model.site_bodyid[self._hand_site[side]]),
+            tool_site=self._hand_site[side],
+            finger_geoms=tuple(geom[g] for g in HAND_FINGERS),
+            palm_geoms=geom["palm"],
+            action_index=self._hand_idx[side],
+            open_command=0.0,
+            closed_command=1.0,
+            finger_qadr=self._finger_qadr[side].copy(),
+            open_qpos=np.zeros(len(HAND_JOINTS)),
+            closed_qpos=self._finger_closed[side].copy(),
+        )
+
+    # ----- the Humanoid interface, read by the locomotion tasks and the walking controller -----
+    @property
+    def base_body(self) -> int:
+        return self.pelvis_body
+
+    @property
+    def base_dofadr(self) -> int:
+        return self._base_dofadr
+
+    @property
+    def home_action(self) -> np.ndarray:
+        return self._home
+
+    def joint_actuator(self, name: str) -> int:
+        """Actuator id of an actuated joint."""
+        return int(self._joint_act[self._joint_names().index(name)])
+
+    def mirror(self, joints: tuple[str, ...], values: tuple[float, ...] | np.ndarray) -> np.ndarray:
+        return mirror(joints, values)
+
+    def gripper(self, effector: str) -> Gripper:
+        self._side(effector)
+        return self._grippers[effector]
+
+    def arm_base(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, float]:
+        """The shoulder pitch axis's anchor and the pelvis heading."""
+        self._side(effector)
+        return data.xanchor[self._shoulder[effector]].copy(), yaw_of(self.base_pose(data)[1])
+
     def joint_qadr(self, name: str) -> int:
         """qpos address of an actuated joint (e.g. ``"left_knee"``)."""
         return int(self._joint_qadr[list(self._joint_names()).index(name)])
@@ -303,9 +351,6 @@ class H12Embodiment(Embodiment):
         ).astype(np.float32)
 
     # ----- runtime -----
-    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._low.copy(), self._high.copy()
-
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
         q = self.base_qadr
         data.qpos[q : q + 7] = (0.0, 0.0, self.config.base_height_m, 1.0, 0.0, 0.0, 0.0)
@@ -329,76 +374,20 @@ class H12Embodiment(Embodiment):
             )
         return state.astype(np.float32)
 
-    def action_from_state(self, state: np.ndarray) -> np.ndarray:
-        return np.clip(np.asarray(state, dtype=np.float32), self._low, self._high)
-
     def effector_geoms(self, effector: str) -> np.ndarray:
         self._side(effector)
         return self._hand_geoms[effector].copy()
 
-    def effector_pose(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, np.ndarray]:
+    def ik_solver(self, effector: str) -> SiteIK:
         self._side(effector)
-        sid = self._hand_site[effector]
-        return data.site_xpos[sid].copy(), data.site_xmat[sid].reshape(3, 3).copy()
+        return self._ik[effector]
 
-    def solve_ik(
-        self,
-        model: mujoco.MjModel,
-        data: mujoco.MjData,
-        effector: str,
-        pos: np.ndarray,
-        mat: np.ndarray | None,
-        q_init: np.ndarray | None = None,
-        max_iters: int = 40,
-        damping: float = 3e-2,
-        rot_weight: float = 0.5,
-        q_rest: np.ndarray | None = None,
-        rest_gain: float = 0.3,
-    ) -> IKResult:
+    def ik_options(self, effector: str) -> dict[str, Any]:
         """Damped least squares on the hand site over the six arm joints; the body stays as ``data`` has it.
 
-        ``mat=None`` solves for position only (reaching a point); the rotation error is then reported as 0.
-        ``q_rest`` (6 arm joints) pulls the redundant directions (elbow swivel, wrist) towards that posture
-        in the task's null space, at ``rest_gain`` per iteration: without it a position-only solve can drift
-        into awkward arms (straight, hyperextended elbow) from which later targets are out of reach.
+        A position-only solve (``mat=None``) reaches a point. Pass ``q_rest`` (6 arm joints) to pull the
+        redundant directions (elbow swivel, wrist) towards that posture in the task's null space, at
+        ``rest_gain`` per iteration: without it a position-only solve can drift into awkward arms
+        (straight, hyperextended elbow) from which later targets are out of reach.
         """
-        self._side(effector)
-        d = self._ik_data
-        d.qpos[:] = data.qpos
-        qadr, dofadr, rng_ = self._arm_qadr[effector], self._arm_dofadr[effector], self._arm_range[effector]
-        q = np.array(data.qpos[qadr] if q_init is None else q_init, dtype=np.float64)
-        sid = self._hand_site[effector]
-        jacp = np.zeros((3, model.nv))
-        jacr = np.zeros((3, model.nv))
-        target_quat, cur_quat, rot_local = np.empty(4), np.empty(4), np.empty(3)
-        if mat is not None:
-            mujoco.mju_mat2Quat(target_quat, np.asarray(mat, dtype=np.float64).reshape(9))
-        pos_err = rot_err = np.inf
-        for _ in range(max_iters):
-            d.qpos[qadr] = q
-            mujoco.mj_kinematics(model, d)
-            mujoco.mj_comPos(model, d)
-            err_p = np.asarray(pos) - d.site_xpos[sid]
-            pos_err = float(np.linalg.norm(err_p))
-            mujoco.mj_jacSite(model, d, jacp, jacr, sid)
-            if mat is None:
-                rot_err = 0.0
-                jac, err = jacp[:, dofadr], err_p
-            else:
-                mujoco.mju_mat2Quat(cur_quat, d.site_xmat[sid])
-                mujoco.mju_subQuat(rot_local, target_quat, cur_quat)
-                err_r = d.site_xmat[sid].reshape(3, 3) @ rot_local
-                rot_err = float(np.linalg.norm(err_r))
-                jac = np.vstack([jacp[:, dofadr], rot_weight * jacr[:, dofadr]])
-                err = np.concatenate([err_p, rot_weight * err_r])
-            if pos_err < 1e-4 and rot_err < 1e-3:
-                break
-            pinv = jac.T @ np.linalg.inv(jac @ jac.T + damping**2 * np.eye(len(err)))
-            dq = pinv @ err
-            if q_rest is not None:
-                dq += (np.eye(len(q)) - pinv @ jac) @ (rest_gain * (np.asarray(q_rest) - q))
-            step = np.linalg.norm(dq)
-            if step > 0.4:
-                dq *= 0.4 / step
-            q = np.clip(q + dq, rng_[:, 0], rng_[:, 1])
-        return IKResult(qpos=q, pos_err_m=pos_err, rot_err_rad=rot_err)
+        return {"max_iters": 40, "damping": 3e-2, "rot_weight": 0.5, "rest_gain": 0.3, "max_step_rad": 0.4}

@@ -15,14 +15,17 @@ from __future__ import annotations
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change, yaw_matrix
+from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
 from sim_tasks.experts.base import Segment, Target, WaypointExpert
+from sim_tasks.geometry import rot_z
+from sim_tasks.registry import embodiments_in_family
 
 
 class CubeTransferExpert(WaypointExpert):
     """Pick (right), lift, meet, hand over to the left, release (right), retreat, hold."""
 
     name = "cube_transfer"
+    embodiments = embodiments_in_family("aloha")
 
     #: tool offset from the cube centre when the right gripper grasps (m)
     right_grasp_offset = np.array([0.012, 0.0, 0.008])
@@ -36,7 +39,7 @@ class CubeTransferExpert(WaypointExpert):
         above = grasp + (0.0, 0.0, 0.1)
         meet_tool = self.meet_point + self.right_grasp_offset
         left_pre = self.meet_point + self.left_grasp_offset - (0.08, 0.0, 0.0)
-        facing_cube = yaw_matrix(heading_change(self.env, "right", above)) @ RIGHT_DOWN
+        facing_cube = rot_z(heading_change(self.env, "right", above)) @ RIGHT_DOWN
 
         def left_at_cube(env: BimanualEnv) -> Target:
             pos, _ = env.task.cube_pose(env.data)

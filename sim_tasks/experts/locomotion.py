@@ -42,10 +42,11 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
-from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES, H12Embodiment, leg_ik, rot_z
+from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES, H12Embodiment, leg_ik
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Expert, min_jerk
-from sim_tasks.tasks.locomotion import NOMINAL_HEIGHT_M, yaw_of
+from sim_tasks.geometry import mean_angle, rot_z, wrap_angle, yaw_of, yaw_quat
+from sim_tasks.tasks.locomotion import NOMINAL_HEIGHT_M
 
 GRAVITY = 9.81
 
@@ -127,8 +128,9 @@ class WalkingController:
         self.n_step = max(self.n_ds + 2, round(self.p.step_s / self.dt))
         emb = self.emb
         names = emb.action_names
-        self._leg_idx = {s: np.arange(6 * i, 6 * i + 6) for i, s in enumerate(SIDES)}
-        self._arm_idx = {s: np.arange(13 + 7 * i, 19 + 7 * i) for i, s in enumerate(SIDES)}
+        index = np.arange(len(names))
+        self._leg_idx = {s: index[sl] for s, sl in emb.leg_action_slices().items()}
+        self._arm_idx = {s: index[sl] for s, sl in emb.arm_action_slices().items()}
         self._torso_idx = names.index("torso")
         jidx = emb.joint_action_index
         self._dof_of_action = np.full(len(names), -1)
@@ -141,8 +143,8 @@ class WalkingController:
         self._kd[jidx] = emb.kd
         self._bias = np.zeros(self.model.nv)
         self._jacp = np.zeros((3, self.model.nv))
-        self._hand_sites = {s: self.model.site(f"{s}_hand").id for s in SIDES}
-        self._hand_bodies = {s: int(self.model.site_bodyid[self._hand_sites[s]]) for s in SIDES}
+        self._hand_sites = {s: emb.gripper(s).tool_site for s in SIDES}
+        self._hand_bodies = {s: emb.gripper(s).body for s in SIDES}
         self.payload_body: int | None = None
         self.payload_mass = 0.0
         #: payload centre relative to the hands' midpoint (heading frame) while carried
@@ -288,7 +290,7 @@ class WalkingController:
         pd = self.plan
         b = self.emb.base_qadr
         pd.qpos[b : b + 3] = pelvis
-        pd.qpos[b + 3 : b + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        pd.qpos[b + 3 : b + 7] = yaw_quat(yaw)
         if nominal:
             for s in SIDES:
                 sole = np.array([0.03, 0.1 if s == "left" else -0.1, 0.0])
@@ -350,7 +352,7 @@ class WalkingController:
         feet_now, swing, swing_s = self._feet_targets(k + 1, placed)
         # pelvis pose
         yaws = [feet_now[s][2] for s in SIDES]
-        yaw = float(np.angle(np.exp(1j * yaws[0]) + np.exp(1j * yaws[1])))
+        yaw = mean_angle(*yaws)
         s_crouch = min_jerk(min(1.0, (t + self.dt) / p.crouch_s))
         if s_crouch < 1.0:
             z = self.z0 + s_crouch * (p.pelvis_height_m - self.z0)
@@ -384,7 +386,7 @@ class WalkingController:
             anchor_m += pos_m[:2] / len(stance_sides)
             anchor_p += self.plan.site_xpos[emb.sole_site[s]][:2] / len(stance_sides)
             mat_p = self.plan.site_xmat[emb.sole_site[s]].reshape(3, 3)
-            dyaw += float(np.angle(np.exp(1j * (yaw_of(mat_m) - yaw_of(mat_p))))) / len(stance_sides)
+            dyaw += wrap_angle(yaw_of(mat_m) - yaw_of(mat_p)) / len(stance_sides)
         back = rot_z(-dyaw)[:2, :2]
         e_pos = back @ (c_m[:2] - anchor_m) - (com_ref - anchor_p)
         e_vel = back @ v_m[:2] - vel_ref
@@ -422,7 +424,7 @@ class WalkingController:
         self.q_prev = q.copy()
         action = q + (tau + self._kd * qd) / self._kp
         for s in SIDES:
-            action[emb.gripper_action_index(f"{s}_hand")] = self.hand_close[s]
+            action[emb.gripper_action_index(s)] = self.hand_close[s]
         self.tick += 1
         self.debug = {"com_ref": com_ref, "zmp_cmd": zmp_cmd, "e_pos": e_pos, "swing": swing, "s": swing_s}
         return action
@@ -443,7 +445,7 @@ class WalkingController:
         start, land = feet[side], placed[j].copy()
         land[:2] += self.adjust
         m = min_jerk(s)
-        dyaw = float(np.angle(np.exp(1j * (land[2] - start[2]))))
+        dyaw = wrap_angle(land[2] - start[2])
         lift = self.p.swing_height_m * 16.0 * s * s * (1.0 - s) ** 2
         out[side] = np.array([*(start[:2] + m * (land[:2] - start[:2])), start[2] + m * dyaw, lift])
         return out, side, s
@@ -529,6 +531,8 @@ class WalkExpert(Expert):
     """
 
     name = "walk"
+    #: the walking controller is written for this robot (its closed-form leg IK and foot geometry)
+    embodiments = ("h1_2",)
 
     #: seconds to move a hand to a new reach target
     reach_move_s: float = 0.8
@@ -563,7 +567,7 @@ class WalkExpert(Expert):
         """A hand's position relative to the pelvis, in the heading frame."""
         emb, d = self.env.embodiment, self.env.data
         pos, mat = emb.base_pose(d)
-        return rot_z(yaw_of(mat)).T @ (emb.effector_pose(d, f"{side}_hand")[0] - pos)
+        return rot_z(yaw_of(mat)).T @ (emb.effector_pose(d, side)[0] - pos)
 
     def track_hand_targets(self, targets: np.ndarray) -> None:
         """Move the controller's arm joints along min-jerk paths to ``targets`` (2, 3), pelvis-relative."""
@@ -582,7 +586,7 @@ class WalkExpert(Expert):
             res = env.embodiment.solve_ik(
                 env.model,
                 env.data,
-                f"{side}_hand",
+                side,
                 pos + rot @ rel,
                 None,
                 q_init=ctl.arm_q[side],
@@ -638,7 +642,7 @@ class WalkAndReachExpert(WalkExpert):
             if self._stood is None:
                 self._stood = self._steps
         if self._stood is not None and (self._steps - self._stood) * env.control_dt >= self.settle_s:
-            eff = f"{self.side}_hand"
+            eff = self.side
             if self._reach_start is None:
                 self._reach_start = self._steps
                 self._hand0, _ = env.embodiment.effector_pose(env.data, eff)

@@ -21,28 +21,13 @@ import numpy as np
 
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Segment, Target, WaypointExpert, min_jerk
+from sim_tasks.geometry import orthonormal, rot_x, rot_z, yaw_of
+from sim_tasks.registry import embodiments_in_family
 
 #: right tool pointing -x, fingers closing along y (the right arm's natural, home-like orientation)
 RIGHT_FORWARD = np.diag([-1.0, -1.0, 1.0])
 #: left tool pointing +x, fingers closing along y
 LEFT_FORWARD = np.eye(3)
-
-
-def rot_x(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def orthonormal(mat: np.ndarray) -> np.ndarray:
-    """The rotation matrix nearest to ``mat``."""
-    u, _, vt = np.linalg.svd(mat)
-    r = u @ vt
-    return r if np.linalg.det(r) > 0 else u @ np.diag([1.0, 1.0, -1.0]) @ vt
 
 
 def relative_pose(
@@ -69,6 +54,7 @@ class PourExpert(WaypointExpert):
     """Grasp (both), lift, carry, align, tilt through the schedule, hold, upright, retreat, place, release."""
 
     name = "pour"
+    embodiments = embodiments_in_family("aloha")
 
     #: tool point in the cup frame along x: the cup is 5 mm deeper than the fingers reach past the tool
     cup_grasp_x_m = -0.005
@@ -85,8 +71,6 @@ class PourExpert(WaypointExpert):
     side_offset_m = 0.08
     #: per-step smoothing of the re-measured pitcher-in-tool pose while pouring (1: no smoothing)
     grasp_filter = 0.3
-    #: a finger's thickness (m): the left finger on the cup's near wall sticks out this far
-    finger_thickness_m = 0.01
 
     def plan(self, rng: np.random.Generator) -> list[Segment]:
         env, task = self.env, self.env.task
@@ -96,8 +80,8 @@ class PourExpert(WaypointExpert):
         cup_grasp = np.array([self.cup_grasp_x_m, 0.0, (task.cup.floor_z + task.cup.rim_z) / 2])
         ppos, pmat = task.pitcher_pose(env.data)
         cpos, cmat = task.cup_pose(env.data)
-        pitcher_yaw = float(np.arctan2(pmat[1, 0], pmat[0, 0]))
-        cup_yaw = float(np.arctan2(cmat[1, 0], cmat[0, 0]))
+        pitcher_yaw = yaw_of(pmat)
+        cup_yaw = yaw_of(cmat)
         right_rot = rot_z(pitcher_yaw) @ RIGHT_FORWARD
         left_rot = rot_z(cup_yaw) @ LEFT_FORWARD
         p_grasp = ppos + pmat @ pitcher_grasp
@@ -123,7 +107,9 @@ class PourExpert(WaypointExpert):
 
         wall_height = task.lip_point()[2]
         # the cup's near side, from the lip's place: its wall and the left finger pressed on it
-        near_side = task.cup.half_y + task.cup_wall_m + self.finger_thickness_m - self.lip_offset_y_m
+        # (the left finger on the cup's near wall sticks out by its thickness)
+        finger = env.embodiment.gripper("left").finger_thickness_m
+        near_side = task.cup.half_y + task.cup_wall_m + finger - self.lip_offset_y_m
 
         def lip_height(angle: float) -> float:
             """Lip height above the cup rim at ``angle`` that keeps the lip wall above the cup's near side.

@@ -2,7 +2,8 @@
 
 Both tasks share ``StagedAssemblyTask``: six subtask stages reached strictly in order (latched), a staged
 reward with one term per stage reached, success at the last stage, and the failure tags below.
-Embodiment ``aloha``: the left arm holds the part standing on the table (bottle / base), the right arm
+Embodiments of the ``aloha`` family (any robot whose ``left`` / ``right`` effectors have a gripper with
+opposing fingers): the left arm holds the part standing on the table (bottle / base), the right arm
 brings the other part (cap / peg) to it.
 
 Stages, common form: (1) the left gripper grasps the held part (both fingers touch it); (2) the right
@@ -102,6 +103,8 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import tilt_of, yaw_of, yaw_quat
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -128,15 +131,6 @@ _LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
 _LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
 
 
-def _yaw_quat(angle: float) -> np.ndarray:
-    return np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
-
-
-def _yaw_of(mat: np.ndarray) -> float:
-    """Yaw (rad) of a rotation matrix's x axis projected on the xy plane."""
-    return float(np.arctan2(mat[1, 0], mat[0, 0]))
-
-
 @dataclass(frozen=True)
 class AssemblyConfig(TaskConfig):
     """Settings both assembly tasks share (SI units)."""
@@ -161,7 +155,7 @@ class AssemblyConfig(TaskConfig):
 class StagedAssemblyTask(Task):
     """Held part (left) + moved part (right), six latched stages; subclasses define stages 3-5."""
 
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     stages: ClassVar[tuple[str, ...]] = ()
     #: body names of the part the left holds and of the part the right brings
     held_body: ClassVar[str] = ""
@@ -175,24 +169,21 @@ class StagedAssemblyTask(Task):
         collides = (model.geom_contype[part] != 0) | (model.geom_conaffinity[part] != 0)
         self._part_collision_geoms = part[collides]
         self._model = model
-        self._lut = geom_lut(
-            model,
-            {
-                _TABLE: model.geom("table").id,
-                _HELD: held,
-                _PART: part,
-                _LA: model.geom("left_finger_a").id,
-                _LB: model.geom("left_finger_b").id,
-                _LP: model.geom("left_palm").id,
-                _RA: model.geom("right_finger_a").id,
-                _RB: model.geom("right_finger_b").id,
-                _RP: model.geom("right_palm").id,
-            },
-        )
-        # the aloha effector geoms are the fingers and the palm: make sure the lut covers them all
+        # per gripper: its first finger (A), the fingers opposing it (B) and the palm (P); a grasp is
+        # A and B both touching the part
+        groups: dict[int, np.ndarray | int] = {_TABLE: model.geom("table").id, _HELD: held, _PART: part}
+        for side, (fa, fb, fp) in (("left", (_LA, _LB, _LP)), ("right", (_RA, _RB, _RP))):
+            grip = embodiment.gripper(side)
+            if grip is None or len(grip.finger_geoms) < 2:
+                raise ValueError(f"{self.name} needs a gripper with opposing fingers on the {side} effector")
+            groups[fa] = grip.finger_geoms[0]
+            groups[fb] = np.concatenate(grip.finger_geoms[1:])
+            groups[fp] = grip.palm_geoms
+        self._lut = geom_lut(model, groups)
+        # every geom that counts as the effector touching must be in one of its groups
         for side, flags in (("left", _LEFT), ("right", _RIGHT)):
             if not np.all(self._lut[embodiment.effector_geoms(side)] & flags):
-                raise ValueError(f"{self.name}: unexpected {side} effector geoms")
+                raise ValueError(f"{self.name}: {side} effector geoms outside its gripper's fingers and palm")
         self._held_qadr, self._held_dofadr = self._free_joint(model, self.held_body)
         self._part_qadr, self._part_dofadr = self._free_joint(model, self.part_body)
         self._part_bid = model.body(self.part_body).id
@@ -200,6 +191,20 @@ class StagedAssemblyTask(Task):
         self._force = np.zeros(6)
         self.bind_parts(model)
         self._reset_episode_state()
+
+    # ----- read-only accessors (experts plan from these) -----
+    def held_pos(self, data: mujoco.MjData) -> np.ndarray:
+        """Position of the held part's free joint (its state after the last step)."""
+        q = self._held_qadr
+        return data.qpos[q : q + 3].copy()
+
+    def held_mat(self, data: mujoco.MjData) -> np.ndarray:
+        """Rotation matrix of the held part's body (from the last kinematics pass)."""
+        return data.xmat[self._held_bid].reshape(3, 3).copy()
+
+    def part_pos(self, data: mujoco.MjData) -> np.ndarray:
+        """Position of the moved part's body (from the last kinematics pass)."""
+        return data.xpos[self._part_bid].copy()
 
     @staticmethod
     def _body_geoms(model: mujoco.MjModel, body: str) -> np.ndarray:
@@ -230,7 +235,7 @@ class StagedAssemblyTask(Task):
     def place(self, data: mujoco.MjData, qadr: int, dofadr: int, pos: np.ndarray, yaw: float) -> None:
         """Put a free body at ``pos`` with ``yaw``, at rest."""
         data.qpos[qadr : qadr + 3] = pos
-        data.qpos[qadr + 3 : qadr + 7] = _yaw_quat(yaw)
+        data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
         data.qvel[dofadr : dofadr + 6] = 0.0
 
     # ----- contacts and conditions -----
@@ -483,7 +488,7 @@ class ScrewCapTask(StagedAssemblyTask):
                 type=mujoco.mjtGeom.mjGEOM_BOX,
                 size=[SKIRT_THICKNESS / 2, half_w, skirt_half_h],
                 pos=[r * np.cos(a), r * np.sin(a), -CAP_HALF_HEIGHT + skirt_half_h],
-                quat=_yaw_quat(a),
+                quat=yaw_quat(a),
             )
         # thread follower frame: the cap's centre at the thread start
         self._seated_z = NECK_TOP_Z + SEAT_GAP - (CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS)
@@ -529,7 +534,7 @@ class ScrewCapTask(StagedAssemblyTask):
         # relative pose of the cap (body2) in the follower's frame (body1): on the axis, at the
         # follower's origin, turned by the cap's yaw at engagement
         model.eq_data[self._weld, 3:6] = 0.0
-        model.eq_data[self._weld, 6:10] = _yaw_quat(self._weld_yaw)
+        model.eq_data[self._weld, 6:10] = yaw_quat(self._weld_yaw)
         if data is not None:
             data.eq_active[self._weld] = int(active)
 
@@ -555,7 +560,7 @@ class ScrewCapTask(StagedAssemblyTask):
         ):
             data.qpos[[self._hinge_qadr, self._slide_qadr]] = 0.0
             data.qvel[[self._hinge_dofadr, self._slide_dofadr]] = 0.0
-            self._set_weld(model, data, active=True, yaw=_yaw_of(rot))
+            self._set_weld(model, data, active=True, yaw=yaw_of(rot))
             mujoco.mj_forward(model, data)
 
     def turns(self, data: mujoco.MjData) -> float:
@@ -741,7 +746,7 @@ class PegInHoleTask(StagedAssemblyTask):
         lateral = float(np.hypot(tip[0], tip[1]))
         inside = max(abs(tip[0]), abs(tip[1])) <= self._hole_half_side
         depth = max(0.0, float(self._hole_top[2] - tip[2])) if inside else 0.0
-        return depth, lateral, float(np.arccos(np.clip(axis[2], -1.0, 1.0)))
+        return depth, lateral, tilt_of(axis)
 
     def hole_top(self, data: mujoco.MjData) -> np.ndarray:
         """World position of the centre of the hole's mouth."""
@@ -768,7 +773,7 @@ class PegInHoleTask(StagedAssemblyTask):
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
-        yaw = _yaw_of(data.xmat[self._held_bid].reshape(3, 3))
+        yaw = yaw_of(data.xmat[self._held_bid].reshape(3, 3))
         depth, _, _ = self.insertion(data)
         return np.array(
             [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached], dtype=np.float32

@@ -1,6 +1,6 @@
 """Cube transfer: the right arm picks up a cube and hands it to the left arm (ACT's sim transfer task).
 
-Gymnasium id ``sim_tasks/CubeTransfer-v1``; embodiment ``aloha``.
+Gymnasium id ``sim_tasks/CubeTransfer-v1``; embodiments of the ``aloha`` family (default ``aloha``).
 
 Observation (``environment_state``, 3 values): cube position (x, y, z in m, world frame).
 
@@ -31,6 +31,8 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import yaw_quat
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -64,7 +66,7 @@ class CubeTransferTask(Task):
     gym_name = "CubeTransfer"
     version = 1
     description = "Pick up the red cube with the right arm and hand it over to the left arm."
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     scene_file = "cube_transfer.xml"
     config_cls = CubeTransferConfig
 
@@ -104,7 +106,7 @@ class CubeTransferTask(Task):
         yaw = rng.uniform(*c.cube_yaw_range_rad)
         q = self._cube_qadr
         data.qpos[q : q + 3] = (x, y, c.cube_half_size_m)
-        data.qpos[q + 3 : q + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        data.qpos[q + 3 : q + 7] = yaw_quat(yaw)
         data.qvel[self._cube_dofadr : self._cube_dofadr + 6] = 0.0
         self._reset_episode_state()
 

@@ -1,6 +1,6 @@
 """Pour: the right arm pours "water" from a pitcher into a cup that the left arm holds.
 
-Gymnasium id ``sim_tasks/Pour-v0``; embodiment ``aloha``.
+Gymnasium id ``sim_tasks/Pour-v0``; embodiments of the ``aloha`` family (default ``aloha``).
 
 Water is a particle proxy: ``n_particles`` frictionless spheres (condim 1) that collide with each other,
 with the container walls and with the table, never with the arms. Each particle stands for
@@ -66,6 +66,8 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
+from sim_tasks.geometry import quat_to_mat, tilt_of, yaw_of, yaw_quat
+from sim_tasks.registry import embodiments_in_family
 from sim_tasks.tasks.base import Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
@@ -250,22 +252,6 @@ def settled_fill(
     return pos
 
 
-def quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=np.float64))
-    return mat.reshape(3, 3)
-
-
-def tilt_of(mat: np.ndarray) -> float:
-    """Angle between a body's z axis and world up (rad)."""
-    return float(np.arccos(np.clip(mat[2, 2], -1.0, 1.0)))
-
-
-def yaw_of(mat: np.ndarray) -> float:
-    """Heading of a body's x axis in the world xy plane (rad)."""
-    return float(np.arctan2(mat[1, 0], mat[0, 0]))
-
-
 class PourTask(Task):
     """Right arm pours from the pitcher into the cup held by the left arm; both are put down after."""
 
@@ -273,7 +259,7 @@ class PourTask(Task):
     gym_name = "Pour"
     version = 0
     description = "Pour water from the pitcher into the cup held by the other arm without spilling."
-    supported_embodiments = ("aloha",)
+    supported_embodiments = embodiments_in_family("aloha")
     scene_file = "pour.xml"
     config_cls = PourConfig
 
@@ -359,7 +345,7 @@ class PourTask(Task):
         ):  # fmt: skip
             pos = np.array([rng.uniform(*xr), rng.uniform(*yr), 0.0])
             yaw = rng.uniform(*yawr)
-            quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            quat = yaw_quat(yaw)
             data.qpos[qadr : qadr + 3] = pos
             data.qpos[qadr + 3 : qadr + 7] = quat
             data.qvel[dofadr : dofadr + 6] = 0.0

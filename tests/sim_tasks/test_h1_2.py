@@ -13,12 +13,10 @@ from sim_tasks.embodiments.h1_2 import (
     SIDES,
     H12Embodiment,
     leg_ik,
-    rot_x,
-    rot_y,
-    rot_z,
 )
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.locomotion import PreviewController, WalkExpert
+from sim_tasks.geometry import rot_x, rot_y, rot_z
 from sim_tasks.registry import EXPERTS
 from sim_tasks.tasks.locomotion import REST_HAND_OFFSET
 
@@ -148,14 +146,20 @@ def test_preview_controller_tracks_a_zmp_step():
     assert abs(zmp[80]) < 0.01 and abs(zmp[200] - 0.1) < 0.005 and abs(x[0] - 0.1) < 0.01
 
 
-def test_expert_stands_for_five_seconds():
-    env = BimanualEnv("walk", task_options={**STAND, "episode_steps": 250})
+def _walk_without_falling(env: BimanualEnv, seed: int) -> tuple[dict, bool]:
+    """Run the walk expert for the whole episode, asserting it never ends early: (last info, truncated)."""
     expert = WalkExpert(env)
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=seed)
     expert.reset(env.np_random)
-    for _ in range(250):
+    for _ in range(env.episode_steps):
         obs, _, terminated, truncated, info = env.step(expert.act(obs))
         assert not terminated
+    return info, truncated
+
+
+def test_expert_stands_for_five_seconds():
+    env = BimanualEnv("walk", task_options={**STAND, "episode_steps": 250})
+    info, truncated = _walk_without_falling(env, seed=0)
     assert not info["fallen"] and truncated
     assert env.data.xpos[env.embodiment.pelvis_body][2] == pytest.approx(0.96, abs=0.02)
     assert info["success"]
@@ -171,12 +175,7 @@ def test_expert_walks_forward():
             "episode_steps": 300,
         },
     )
-    expert = WalkExpert(env)
-    obs, _ = env.reset(seed=1)
-    expert.reset(env.np_random)
-    for _ in range(300):
-        obs, _, terminated, truncated, info = env.step(expert.act(obs))
-        assert not terminated
+    info, _ = _walk_without_falling(env, seed=1)
     assert env.data.xpos[env.embodiment.pelvis_body][0] > 1.0  # 6 s at 0.3 m/s, after the start
     assert info["tracking_error_mps"] < 0.08
 
@@ -198,12 +197,15 @@ def test_walk_expert_fall_rate_over_seeds():
 
 
 def test_embodiment_rejects_unknown_effector():
+    # effectors are "left" / "right" on every two-armed robot (they were "left_hand" / "right_hand" here)
     emb = H12Embodiment()
-    assert (
-        emb.limb_action_slice("right_hand") == slice(20, 26) and emb.gripper_action_index("left_hand") == 19
-    )
-    with pytest.raises(ValueError, match="unknown effector"):
-        emb.limb_action_slice("left")
+    assert emb.effectors == ("left", "right")
+    assert emb.limb_action_slice("right") == slice(20, 26) and emb.gripper_action_index("left") == 19
+    assert emb.arm_action_slices() == {"left": slice(13, 19), "right": slice(20, 26)}
+    assert emb.leg_action_slices() == {"left": slice(0, 6), "right": slice(6, 12)}
+    for bad in ("left_hand", "tail"):
+        with pytest.raises(ValueError, match="unknown effector"):
+            emb.limb_action_slice(bad)
 
 
 def _run(env: BimanualEnv, expert, seed: int, steps: int | None = None) -> dict:
@@ -285,3 +287,50 @@ def test_expert_conditions_over_seeds(task, options, max_falls):
     results = [_run(env, expert, seed) for seed in range(10)]
     assert sum(r["fallen"] for r in results) <= max_falls
     assert sum(r["success"] for r in results) >= 10 - max_falls
+
+
+def _robot_pixel_share(renderer: mujoco.Renderer, env: BimanualEnv, camera: str) -> tuple[float, np.ndarray]:
+    """Share of a segmentation render covered by the robot's geoms, and their pixel centroid (row, col)."""
+    m = env.model
+    root = m.body_rootid[env.embodiment.base_body]
+    robot_geoms = np.flatnonzero(np.isin(m.geom_bodyid, np.flatnonzero(m.body_rootid == root)))
+    renderer.update_scene(env.data, camera=camera)
+    seg = renderer.render()
+    mask = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(seg[..., 0], robot_geoms)
+    rows, cols = np.nonzero(mask)
+    centroid = np.array([rows.mean(), cols.mean()]) if len(rows) else np.full(2, np.nan)
+    return float(mask.mean()), centroid
+
+
+def test_follow_camera_keeps_the_walker_in_view():
+    walk = {**STAND, "vx_range": [0.4, 0.4], "yaw_rate_range": [0.2, 0.2], "command_change": False}
+    env = BimanualEnv("walk", task_options=walk)
+    # available for videos and reports, not an observation unless asked for
+    assert "follow" in env.available_cameras and env.embodiment.video_camera == "follow"
+    assert "follow" not in env.embodiment.default_cameras and "pixels" not in env.observation_space.spaces
+    renderer = mujoco.Renderer(env.model, 64, 64)
+    renderer.enable_segmentation_rendering()
+    try:
+        obs, _ = env.reset(seed=0)
+        expert = EXPERTS.get("walk")(env)
+        expert.reset(env.np_random)
+        for _ in range(150):  # 3 s: a few steps, about a metre forward
+            obs, _, terminated, _, _ = env.step(expert.act(obs))
+            assert not terminated
+        assert np.linalg.norm(env.embodiment.base_pose(env.data)[0][:2]) > 0.5
+        share, centroid = _robot_pixel_share(renderer, env, "follow")
+        # the walker fills a good part of the 64x64 frame, near its centre
+        assert share > 0.03, share
+        assert np.all(np.abs(centroid - 31.5) < 12), centroid
+        # what the issue saw: the head camera shows no robot, the fixed scene camera a few pixels
+        assert _robot_pixel_share(renderer, env, "head")[0] < 0.005
+        assert _robot_pixel_share(renderer, env, "top")[0] < share / 5
+    finally:
+        renderer.close()
+        env.close()
+    pixels = BimanualEnv("walk", obs_type="pixels_agent_pos", cameras="follow", image_size=(64, 64))
+    try:
+        obs, _ = pixels.reset(seed=0)
+        assert obs["pixels"]["follow"].shape == (64, 64, 3) and obs["pixels"]["follow"].std() > 5
+    finally:
+        pixels.close()

@@ -127,7 +127,7 @@ def test_success_false_at_reset_true_at_scripted_folded_state(fold_type):
     assert metrics["covered_area_ratio"] == pytest.approx(want_area, abs=0.02)
     assert metrics["success"]
     # the same fold with the grippers closed is not released yet: no success
-    env.data.qpos[task._finger_qadr["left"]] = 0.0
+    env.data.qpos[env.embodiment.gripper("left").finger_qadr] = 0.0
     assert not task.evaluate(env.model, env.data)["success"]
 
 
@@ -159,6 +159,15 @@ def test_fold_score_drops_with_a_partial_fold_and_ignores_where_the_towel_lies(e
 def corner_xyz(env: BimanualEnv, side: str) -> np.ndarray:
     v = env.task.grasp_points(0)[side]
     return env.task.vertex_positions(env.data)[v].copy()
+
+
+def pinch_corner(env: BimanualEnv, side: str) -> np.ndarray:
+    """Bring ``side``'s open gripper down onto its first grasp corner and close it; the corner's start xyz."""
+    c = corner_xyz(env, side)
+    hold(env, {side: c + (0, 0, 0.07)}, {side: 1.0}, 40)
+    hold(env, {side: c + (0, 0, 0.022)}, {side: 1.0}, 30)
+    hold(env, {side: c + (0, 0, 0.022)}, {side: 0.0}, 20)
+    return c
 
 
 def test_closing_around_a_corner_ties_it_and_opening_releases_it(env):
@@ -205,10 +214,7 @@ def test_no_grasp_unless_the_fingers_close_around_the_cloth(env):
 
 def test_save_restore_round_trip_with_an_active_grasp(env):
     env.reset(seed=2)
-    c = corner_xyz(env, "right")
-    hold(env, {"right": c + (0, 0, 0.07)}, {"right": 1.0}, 40)
-    hold(env, {"right": c + (0, 0, 0.022)}, {"right": 1.0}, 30)
-    hold(env, {"right": c + (0, 0, 0.022)}, {"right": 0.0}, 20)
+    c = pinch_corner(env, "right")
     assert env.task.is_holding("right")
     saved = env.get_state()
     emb = env.embodiment
@@ -226,10 +232,7 @@ def test_save_restore_round_trip_with_an_active_grasp(env):
 
 def test_reset_clears_grasps(env):
     env.reset(seed=0)
-    c = corner_xyz(env, "left")
-    hold(env, {"left": c + (0, 0, 0.07)}, {"left": 1.0}, 40)
-    hold(env, {"left": c + (0, 0, 0.022)}, {"left": 1.0}, 30)
-    hold(env, {"left": c + (0, 0, 0.022)}, {"left": 0.0}, 20)
+    pinch_corner(env, "left")
     assert env.task.is_holding("left")
     _, info = env.reset(seed=0)
     assert not env.task.is_holding("left") and not env.data.eq_active.any()
