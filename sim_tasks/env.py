@@ -33,7 +33,7 @@ from sim_tasks.assets import asset_path
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.registry import EMBODIMENTS, TASKS
 from sim_tasks.rendering import CameraRenderer
-from sim_tasks.tasks.base import Task
+from sim_tasks.tasks.base import StepResult, Task
 
 OBS_TYPES = ("state", "pixels_agent_pos")
 #: joint speeds above this (rad/s or m/s) count as a blow-up
@@ -47,10 +47,10 @@ def parse_image_size(value: str | Sequence[int]) -> tuple[int, int]:
         if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
             raise ValueError(f"image size must look like HxW with two positive integers, got {value!r}")
         value = [int(p) for p in parts]
-    size = tuple(int(v) for v in value)
+    size = [int(v) for v in value]
     if len(size) != 2 or min(size) <= 0 or any(int(v) != v for v in value):
         raise ValueError(f"image size must be two positive integers (H, W), got {value!r}")
-    return size  # type: ignore[return-value]
+    return size[0], size[1]
 
 
 def parse_cameras(value: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -170,7 +170,7 @@ class BimanualEnv(gym.Env):
         self.task.initialize_episode(self.model, self.data, rng)
         mujoco.mj_forward(self.model, self.data)
         self._step_count = 0
-        info = self._info(physics_unstable=False)
+        info = self._info(self.task.step_result(self.model, self.data), physics_unstable=False)
         return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
@@ -191,14 +191,14 @@ class BimanualEnv(gym.Env):
         if reason:
             mujoco.mj_setState(self.model, self.data, self._last_good, self._state_spec)
             mujoco.mj_forward(self.model, self.data)
-            info = self._info(physics_unstable=True)
+            info = self._info(self.task.step_result(self.model, self.data), physics_unstable=True)
             info["physics_error"] = reason
             return self._observation(), 0.0, True, False, info
 
         self.task.after_step(self.model, self.data)
-        terms = self.task.reward_terms(self.model, self.data)
-        reward = float(sum(terms.values()))
-        info = self._info(physics_unstable=False, terms=terms)
+        result = self.task.step_result(self.model, self.data)
+        reward = float(sum(result.reward_terms.values()))
+        info = self._info(result, physics_unstable=False)
         terminated = bool(info["is_success"] and self.task.config.terminate_on_success)
         # a task that can fail irrecoverably (a humanoid falling) ends the episode
         terminated = terminated or bool(self.task.episode_failed())
@@ -259,15 +259,12 @@ class BimanualEnv(gym.Env):
             obs["pixels"] = {c: r.render(self.data, c) for c in self.cameras}
         return obs
 
-    def _info(self, physics_unstable: bool, terms: dict[str, float] | None = None) -> dict[str, Any]:
-        metrics = self.task.evaluate(self.model, self.data)
-        if terms is None:
-            terms = self.task.reward_terms(self.model, self.data)
+    def _info(self, result: StepResult, physics_unstable: bool) -> dict[str, Any]:
         return {
-            **metrics,
-            "is_success": bool(metrics["success"]) and not physics_unstable,
-            "reward_terms": terms,
-            "failure_tags": self.task.failure_tags(self.model, self.data),
+            **result.metrics,
+            "is_success": result.success and not physics_unstable,
+            "reward_terms": result.reward_terms,
+            "failure_tags": result.failure_tags,
             "physics_unstable": physics_unstable,
             "task_description": self.task_description,
         }

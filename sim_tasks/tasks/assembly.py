@@ -158,7 +158,7 @@ class AssemblyConfig(TaskConfig):
             raise ValueError(f"impact_force_n must be positive, got {self.impact_force_n}")
 
 
-class StagedAssemblyTask(Task):
+class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
     """Held part (left) + moved part (right), six latched stages; subclasses define stages 3-5."""
 
     supported_embodiments = ("aloha",)
@@ -442,7 +442,7 @@ SKIRT_SIDES = 8
 SKIRT_THICKNESS = 0.002
 
 
-class ScrewCapTask(StagedAssemblyTask):
+class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
     """Left holds the bottle, right screws the cap on clockwise until tight (see the module docstring)."""
 
     name = "screw_cap"
@@ -460,7 +460,7 @@ class ScrewCapTask(StagedAssemblyTask):
 
     # ----- scene -----
     def build(self, spec: mujoco.MjSpec) -> None:
-        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        c = self.config
         neck = spec.geom("bottle_neck")
         neck.size = [c.neck_radius_m, float(neck.size[1]), 0.0]
         # the collision capsule spans the same height: its round top is the lead-in
@@ -501,7 +501,7 @@ class ScrewCapTask(StagedAssemblyTask):
         self._slide_qadr, self._slide_dofadr = int(slide.qposadr[0]), int(slide.dofadr[0])
         self._weld = model.equality("cap_on_thread").id
         self._thread_pos = model.body_pos[self._thread_bid].copy()
-        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        c = self.config
         self._travel = c.turns_to_tighten * c.thread_pitch_m
         self._seated_z = float(self._thread_pos[2]) - self._travel
 
@@ -512,7 +512,7 @@ class ScrewCapTask(StagedAssemblyTask):
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> None:
-        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        c = self.config
         bottle = (rng.uniform(*c.bottle_x_range_m), rng.uniform(*c.bottle_y_range_m), 0.0)
         cap = (rng.uniform(*c.cap_x_range_m), rng.uniform(*c.cap_y_range_m), CAP_HALF_HEIGHT)
         self.place(data, self._held_qadr, self._held_dofadr, np.array(bottle), 0.0)
@@ -540,7 +540,7 @@ class ScrewCapTask(StagedAssemblyTask):
         return rel, bm.T @ data.xmat[self._part_bid].reshape(3, 3)
 
     def update_parts(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        c = self.config
         if self._engaged:
             if data.qpos[self._hinge_qadr] > c.disengage_rad:
                 self._set_weld(model, data, active=False, yaw=0.0)
@@ -570,7 +570,7 @@ class ScrewCapTask(StagedAssemblyTask):
         return float(rel[2] + CAP_HALF_HEIGHT - CAP_ROOF_THICKNESS - NECK_TOP_Z)
 
     def tight(self, data: mujoco.MjData) -> bool:
-        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        c = self.config
         return (
             self._engaged
             and self.turns(data) >= c.turns_to_tighten - c.turn_tolerance
@@ -578,7 +578,7 @@ class ScrewCapTask(StagedAssemblyTask):
         )
 
     def assembly_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[bool, bool, bool]:
-        c: ScrewCapConfig = self.config  # type: ignore[assignment]
+        c = self.config
         return self._engaged, self._engaged and self.turns(data) >= c.screw_start_turns, self.tight(data)
 
     # ----- observations, metrics -----
@@ -670,7 +670,7 @@ BASE_PLATE = 0.01
 PEG_HALF_LENGTH = 0.04
 
 
-class PegInHoleTask(StagedAssemblyTask):
+class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
     """Left holds the base, right inserts the peg into its hole (see the module docstring)."""
 
     name = "peg_in_hole"
@@ -684,7 +684,7 @@ class PegInHoleTask(StagedAssemblyTask):
     part_body = "peg"
 
     def build(self, spec: mujoco.MjSpec) -> None:
-        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        c = self.config
         side = 2 * c.peg_radius_m + c.hole_clearance_m
         if side / 2 > BASE_HALF_WIDTH - 0.008:
             raise ValueError("peg_radius_m + hole_clearance_m leave the base's walls under 8 mm thick")
@@ -707,14 +707,14 @@ class PegInHoleTask(StagedAssemblyTask):
         spec.geom("peg_band").size = [c.peg_radius_m + 0.0002, 0.003, 0.0]
 
     def bind_parts(self, model: mujoco.MjModel) -> None:
-        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        c = self.config
         self._hole_top = np.array([0.0, 0.0, BASE_PLATE + c.hole_depth_m])
         self._hole_half_side = c.peg_radius_m + c.hole_clearance_m / 2
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> None:
-        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        c = self.config
         base = np.array((rng.uniform(*c.base_x_range_m), rng.uniform(*c.base_y_range_m), 0.0))
         peg = np.array((rng.uniform(*c.peg_x_range_m), rng.uniform(*c.peg_y_range_m), PEG_HALF_LENGTH))
         self.place(data, self._held_qadr, self._held_dofadr, base, rng.uniform(*c.base_yaw_range_rad))
@@ -749,7 +749,7 @@ class PegInHoleTask(StagedAssemblyTask):
         return data.xpos[self._held_bid] + bm @ self._hole_top
 
     def assembly_conditions(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[bool, bool, bool]:
-        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        c = self.config
         tip, _ = self.peg_in_base(data)
         depth, lateral, tilt = self.insertion(data)
         upright = tilt <= c.align_tilt_rad
@@ -775,7 +775,7 @@ class PegInHoleTask(StagedAssemblyTask):
         )
 
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
-        c: PegInHoleConfig = self.config  # type: ignore[assignment]
+        c = self.config
         depth, lateral, tilt = self.insertion(data)
         return {
             "depth_m": depth,

@@ -2,13 +2,18 @@
 
 A task never steps physics and never touches the robot's actuators; it reads the state through
 ``(model, data)`` and the embodiment's named accessors.
+
+Per control step the env calls ``after_step`` (episode bookkeeping) and then ``step_result`` once: the
+metrics, reward terms and failure tags of that state, computed together so that a quantity they share
+(a fold score, a particle count) is measured once. The default ``step_result`` calls ``evaluate``,
+``reward_terms`` and ``failure_tags``, so a task (or plugin) that implements only those still works.
 """
 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, cast
 
 import mujoco
 import numpy as np
@@ -41,8 +46,29 @@ class TaskConfig:
                 raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
 
 
-class Task(abc.ABC):
-    """One manipulation task. Subclasses set the class attributes and implement the hooks."""
+@dataclass(frozen=True)
+class StepResult:
+    """What a task reports about one state: ``metrics`` (``evaluate``'s dict, always with ``success``),
+    ``reward_terms`` (the env's reward is their sum) and ``failure_tags`` (a subset of FAILURE_TAGS)."""
+
+    metrics: dict[str, Any]
+    reward_terms: dict[str, float]
+    failure_tags: list[str] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return bool(self.metrics["success"])
+
+    @property
+    def reward(self) -> float:
+        """Sum of the reward terms."""
+        return float(sum(self.reward_terms.values()))
+
+
+class Task[C: TaskConfig](abc.ABC):
+    """One manipulation task over its config type ``C``. Subclasses set the class attributes and implement
+    the hooks; ``config_cls`` must be ``C`` (e.g. ``class PourTask(Task[PourConfig])``,
+    ``config_cls = PourConfig``)."""
 
     #: registry name (snake_case) and gymnasium id stem (``sim_tasks/<gym_name>-v<version>``)
     name: ClassVar[str] = ""
@@ -56,8 +82,8 @@ class Task(abc.ABC):
     scene_file: ClassVar[str] = ""
     config_cls: ClassVar[type[TaskConfig]] = TaskConfig
 
-    def __init__(self, config: TaskConfig | None = None, **overrides: Any) -> None:
-        base = config or self.config_cls()
+    def __init__(self, config: C | None = None, **overrides: Any) -> None:
+        base: TaskConfig = config or self.config_cls()
         if overrides:
             fields = dict(base.__dict__)
             unknown = set(overrides) - set(fields)
@@ -65,7 +91,8 @@ class Task(abc.ABC):
                 raise ValueError(f"unknown {self.name} option(s): {', '.join(sorted(unknown))}")
             fields.update(overrides)
             base = self.config_cls(**fields)
-        self.config = base
+        # config_cls is C by the class contract (a ClassVar cannot name the type parameter)
+        self.config: C = cast(C, base)
 
     # ----- scene -----
     def build(self, spec: mujoco.MjSpec) -> None:  # noqa: B027 - optional hook
@@ -112,6 +139,17 @@ class Task(abc.ABC):
     def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
         """Failure modes observed so far this episode (subset of FAILURE_TAGS). Default: none."""
         return []
+
+    def step_result(self, model: mujoco.MjModel, data: mujoco.MjData) -> StepResult:
+        """Metrics, reward terms and failure tags of the current state, in one call.
+
+        The env calls it once per step (after ``after_step``) and once at reset. Override it to compute
+        what ``evaluate`` and ``reward_terms`` share only once; the result must equal what the three
+        separate methods return. Default: the three methods (reward terms first, as the env always did).
+        """
+        terms = self.reward_terms(model, data)
+        metrics = self.evaluate(model, data)
+        return StepResult(metrics=metrics, reward_terms=terms, failure_tags=self.failure_tags(model, data))
 
     # ----- state save / restore for the task's own episode variables -----
     def get_state(self) -> dict[str, Any]:

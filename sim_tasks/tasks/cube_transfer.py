@@ -57,7 +57,7 @@ class CubeTransferConfig(TaskConfig):
 _CUBE, _TABLE, _LEFT, _RIGHT = 1, 2, 4, 8
 
 
-class CubeTransferTask(Task):
+class CubeTransferTask(Task[CubeTransferConfig]):
     """Right arm picks the cube, hands it over; success when only the left gripper holds it in the air."""
 
     name = "cube_transfer"

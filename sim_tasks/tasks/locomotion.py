@@ -132,7 +132,7 @@ def to_heading(vec_xy: np.ndarray, yaw: float) -> np.ndarray:
     return np.array([c * vec_xy[0] + s * vec_xy[1], -s * vec_xy[0] + c * vec_xy[1]])
 
 
-class WalkTask(Task):
+class WalkTask[C: WalkConfig](Task[C]):
     """Track a commanded base velocity (vx, vy, yaw rate) on flat ground without falling."""
 
     name = "walk"
@@ -441,7 +441,7 @@ class WalkAndReachConfig(WalkConfig):
             raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
 
 
-class WalkAndReachTask(WalkTask):
+class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
     """Walk to a target 2-5 m ahead, then bring a hand within 5 cm of a point at table height."""
 
     name = "walk_and_reach"
@@ -598,7 +598,7 @@ class CarryConfig(WalkConfig):
             raise ValueError(f"drop_distance_m must be positive, got {self.drop_distance_m}")
 
 
-class CarryTask(WalkTask):
+class CarryTask(WalkTask[CarryConfig]):
     """Walk following the velocity command while carrying a box (0-10 kg) on the upturned palms.
 
     The episode starts with the arms in ``CARRY_ARM_QPOS`` (palms up, fingers forward) and the box resting

@@ -266,7 +266,7 @@ def yaw_of(mat: np.ndarray) -> float:
     return float(np.arctan2(mat[1, 0], mat[0, 0]))
 
 
-class PourTask(Task):
+class PourTask(Task[PourConfig]):
     """Right arm pours from the pitcher into the cup held by the left arm; both are put down after."""
 
     name = "pour"

@@ -309,7 +309,7 @@ def yaw_rotation(yaw: float) -> np.ndarray:
 _LEFT, _RIGHT = 1, 2
 
 
-class TowelFoldTask(Task):
+class TowelFoldTask(Task[TowelFoldConfig]):
     """Fold a flexcomp towel with both arms (half, triangle or quarter); see the module docstring."""
 
     name = "towel_fold"
