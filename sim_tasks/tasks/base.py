@@ -38,6 +38,13 @@ class TaskConfig:
         if self.control_hz <= 0:
             raise ValueError(f"control_hz must be positive, got {self.control_hz}")
 
+    def check_finite(self, *names: str) -> None:
+        """ValueError unless each named field is a finite number (reward scales)."""
+        for name in names:
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value}")
+
     def check_ranges(self, *names: str) -> None:
         """ValueError unless each named field is a (low, high) pair with low <= high."""
         for name in names:

@@ -35,7 +35,7 @@ particles start on a jittered lattice inside the pitcher.
 
 Reward (sum of terms): ``holding_pitcher`` 0.25 and ``holding_cup`` 0.25 while the gripper touches
 its container off the table, ``water_in_cup`` (fraction of particles in the cup), ``spill``
-(-2 x fraction spilled).
+(-2 x fraction spilled). The scales are config fields (``reward_<term>``; defaults as given).
 
 Metrics (``evaluate``): ``in_cup_ml``, ``spilled_ml``, ``poured_ml`` (left the pitcher),
 ``accuracy`` = in cup / (in cup + spilled) (0 when nothing has left the pitcher), ``spill_event``
@@ -66,7 +66,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
-from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.base import StepResult, Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 #: particle count and radius that the default pitcher fill was sized for
@@ -115,9 +115,17 @@ class PourConfig(TaskConfig):
     desync_tilt_rad: float = 0.45
     #: how far (m) beyond the cup's inner walls the lip may be and still count as above the mouth
     desync_margin_m: float = 0.01
+    # --- reward scales: each term is its scale times its quantity (see the module docstring)
+    reward_holding_pitcher: float = 0.25
+    reward_holding_cup: float = 0.25
+    reward_water_in_cup: float = 1.0
+    reward_spill: float = -2.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        self.check_finite(
+            "reward_holding_pitcher", "reward_holding_cup", "reward_water_in_cup", "reward_spill"
+        )
         self.check_ranges(
             "pitcher_x_range_m",
             "pitcher_y_range_m",
@@ -389,13 +397,24 @@ class PourTask(Task[PourConfig]):
         """The pitcher's pouring edge (top of the -y wall, outer face) in the pitcher frame."""
         return self._lip.copy()
 
+    #: the last classification and the qpos it was made from (see ``classify``)
+    _classified: tuple[bytes, np.ndarray, np.ndarray] | None = None
+
     def classify(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """Boolean masks (N,) of the particles in the pitcher and in the cup."""
+        """Boolean masks (N,) of the particles in the pitcher and in the cup (read-only arrays)."""
+        # A step asks for them four times (bookkeeping, reward, metrics, observation). They depend on qpos
+        # alone, so the last answer is reused while qpos is bit-identical: the same result as recomputing.
+        key = data.qpos.tobytes()
+        if self._classified is not None and self._classified[0] == key:
+            return self._classified[1], self._classified[2]
         pts = self.particle_positions(data)
         ppos, pmat = self.pitcher_pose(data)
         cpos, cmat = self.cup_pose(data)
         in_pitcher = self.pitcher.inside((pts - ppos) @ pmat)
         in_cup = self.cup.inside((pts - cpos) @ cmat) & ~in_pitcher
+        in_pitcher.flags.writeable = False
+        in_cup.flags.writeable = False
+        self._classified = (key, in_pitcher, in_cup)
         return in_pitcher, in_cup
 
     def _lip_above_cup(self, data: mujoco.MjData) -> bool:
@@ -473,15 +492,20 @@ class PourTask(Task[PourConfig]):
             self._tags.add("temporal_desync")
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
-        held = self._holding(data)
-        in_pitcher, in_cup = self.classify(data)
-        n = self.config.n_particles
+        return self._reward_terms(data, self._holding(data), *self.classify(data))
+
+    def _reward_terms(
+        self, data: mujoco.MjData, held: dict[str, bool], in_pitcher: np.ndarray, in_cup: np.ndarray
+    ) -> dict[str, float]:
+        c = self.config
+        n = c.n_particles
         spilled = n - int(in_pitcher.sum()) - int(in_cup.sum())
         return {
-            "holding_pitcher": 0.25 * float(held["pitcher"] and self.pitcher_pose(data)[0][2] > 0.02),
-            "holding_cup": 0.25 * float(held["cup"] and self.cup_pose(data)[0][2] > 0.02),
-            "water_in_cup": float(in_cup.sum()) / n,
-            "spill": -2.0 * spilled / n,
+            "holding_pitcher": c.reward_holding_pitcher
+            * float(held["pitcher"] and self.pitcher_pose(data)[0][2] > 0.02),
+            "holding_cup": c.reward_holding_cup * float(held["cup"] and self.cup_pose(data)[0][2] > 0.02),
+            "water_in_cup": c.reward_water_in_cup * float(in_cup.sum()) / n,
+            "spill": c.reward_spill * spilled / n,
         }
 
     def metrics_from_counts(self, in_pitcher: int, in_cup: int) -> dict[str, float]:
@@ -497,8 +521,18 @@ class PourTask(Task[PourConfig]):
         }
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        return self._metrics(data, *self.classify(data))
+
+    def step_result(self, model: mujoco.MjModel, data: mujoco.MjData) -> StepResult:
+        masks = self.classify(data)
+        return StepResult(
+            self._metrics(data, *masks),
+            self._reward_terms(data, self._holding(data), *masks),
+            self.failure_tags(model, data),
+        )
+
+    def _metrics(self, data: mujoco.MjData, in_pitcher: np.ndarray, in_cup: np.ndarray) -> dict[str, Any]:
         c = self.config
-        in_pitcher, in_cup = self.classify(data)
         m = self.metrics_from_counts(int(in_pitcher.sum()), int(in_cup.sum()))
         ppos, pmat = self.pitcher_pose(data)
         cpos, cmat = self.cup_pose(data)

@@ -92,7 +92,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
-from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.base import StepResult, Task, TaskConfig
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 FOLD_TYPES = ("half", "triangle", "quarter")
@@ -279,24 +279,30 @@ def rigid_align_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.nda
 
 def hull_area(points: np.ndarray) -> float:
     """Area of the convex hull of 2-D points (monotone chain)."""
-    pts = np.unique(np.round(points, 6), axis=0)
-    if len(pts) < 3:
+    # This runs every control step, so it avoids numpy's slow paths while computing exactly what the plain
+    # version did: the distinct points in lexicographic order (np.unique(axis=0) gives the same rows in
+    # the same order, 3x slower), and a chain on Python floats (the same IEEE double operations as on
+    # numpy scalars, an order of magnitude faster per cross product).
+    rounded = np.round(points, 6)
+    ordered = rounded[np.lexsort((rounded[:, 1], rounded[:, 0]))]
+    distinct = np.ones(len(ordered), dtype=bool)
+    distinct[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    rows: list[list[float]] = ordered[distinct].tolist()
+    if len(rows) < 3:
         return 0.0
 
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def chain(seq: list[list[float]]) -> list[list[float]]:
+        out: list[list[float]] = []
+        for p in seq:
+            while len(out) >= 2:
+                o, a = out[-2], out[-1]
+                if (a[0] - o[0]) * (p[1] - o[1]) - (a[1] - o[1]) * (p[0] - o[0]) > 0:
+                    break
+                out.pop()
+            out.append(p)
+        return out
 
-    lower: list[np.ndarray] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    hull = np.array(lower[:-1] + upper[:-1])
+    hull = np.array(chain(rows)[:-1] + chain(rows[::-1])[:-1])
     x, y = hull[:, 0], hull[:, 1]
     return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
@@ -712,14 +718,24 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         )
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
+        return self._reward_terms(self.fold_quality(data))
+
+    def _reward_terms(self, q: dict[str, float]) -> dict[str, float]:
         done_steps = self._fold_step
         hp = min(self._hand_phase.values())
         terms = {p: float(done_steps > 0 or hp >= i) for i, p in enumerate(PHASES) if i > 0}
-        terms["fold_score"] = self.fold_quality(data)["fold_score"]
+        terms["fold_score"] = q["fold_score"]
         return terms
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
+        return self._metrics(data, self.fold_quality(data))
+
+    def step_result(self, model: mujoco.MjModel, data: mujoco.MjData) -> StepResult:
+        # the fold quality (a Procrustes fit and a convex hull) feeds both the metrics and the reward
         q = self.fold_quality(data)
+        return StepResult(self._metrics(data, q), self._reward_terms(q), self.failure_tags(model, data))
+
+    def _metrics(self, data: mujoco.MjData, q: dict[str, float]) -> dict[str, Any]:
         return {
             "success": bool(q["fold_score"] >= self.config.success_score and self.released(data)),
             **q,
