@@ -43,7 +43,8 @@ Reward (terms returned as a dict and summed): ``lin_vel_tracking`` 1.5 exp(-|v_x
 ``action_rate`` -0.01 |a_t - a_t-1|^2 (joint targets), ``torque`` -3e-5 |tau|^2, ``termination`` -200 on a
 fall. walk_and_reach adds ``walk_progress`` (speed towards the walk target, m/s), ``reach``
 exp(-|hand - point| / 0.1) while within 0.5 m of the walk target, and ``arm_phase`` -0.01 |arm qvel|^2
-while farther away.
+while farther away. The scales and kernel widths are config fields (``reward_<term>``,
+``reward_tracking_sigma``, ``reward_reach_scale_m``; defaults as given).
 
 Falls: the pelvis below ``fall_height_m`` or tilted more than ``fall_tilt_rad`` ends the episode
 (``episode_failed``) and is reported as ``fallen``.
@@ -69,7 +70,7 @@ the walk-target distance covered over the step (it read the distance after the s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import mujoco
@@ -105,10 +106,25 @@ class WalkConfig(TaskConfig):
     warmup_s: float = 2.0
     tracking_window_s: float = 1.0
     success_tracking_mps: float = 0.15
+    # --- reward scales (the module docstring gives each term's formula)
+    reward_lin_vel_tracking: float = 1.5
+    reward_yaw_tracking: float = 0.8
+    #: width of the tracking kernels exp(-err^2 / sigma), (m/s)^2 and (rad/s)^2
+    reward_tracking_sigma: float = 0.25
+    reward_base_height: float = -0.8
+    reward_upright: float = -2.0
+    reward_arm_disturbance: float = -0.005
+    reward_com_stability: float = -0.2
+    reward_action_rate: float = -0.01
+    reward_torque: float = -3e-5
+    reward_termination: float = -200.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         self.check_ranges("vx_range", "vy_range", "yaw_rate_range", "command_change_s")
+        self.check_finite(*(f.name for f in fields(self) if f.name.startswith("reward_")))
+        if self.reward_tracking_sigma <= 0:
+            raise ValueError(f"reward_tracking_sigma must be positive, got {self.reward_tracking_sigma}")
         if self.arm_task not in ARM_TASKS:
             raise ValueError(f"arm_task must be one of {', '.join(ARM_TASKS)}, got {self.arm_task!r}")
         if self.push_mps < 0 or self.tracking_window_s <= 0 or self.warmup_s < 0:
@@ -341,16 +357,17 @@ class WalkTask[C: WalkConfig](Task[C]):
         com_vz = float(self.emb.sensor(data, "com_vel")[2])
         arm_acc = data.qacc[self._all_arm_v]
         fallen = self._fallen or self.is_fallen(data)
+        c = self.config
         return {
-            "lin_vel_tracking": 1.5 * float(np.exp(-lin_err / 0.25)),
-            "yaw_tracking": 0.8 * float(np.exp(-yaw_err / 0.25)),
-            "base_height": -0.8 * float(b["pos"][2] - NOMINAL_HEIGHT_M) ** 2,
-            "upright": -2.0 * float(np.sum(b["gravity"][:2] ** 2)),
-            "arm_disturbance": -0.005 * float(np.sum(arm_acc**2)),
-            "com_stability": -0.2 * abs(com_vz),
-            "action_rate": -0.01 * float(np.sum((self._cur_ctrl - self._prev_ctrl) ** 2)),
-            "torque": -3e-5 * float(np.sum(data.actuator_force[self._joint_act] ** 2)),
-            "termination": -200.0 if fallen else 0.0,
+            "lin_vel_tracking": c.reward_lin_vel_tracking * float(np.exp(-lin_err / c.reward_tracking_sigma)),
+            "yaw_tracking": c.reward_yaw_tracking * float(np.exp(-yaw_err / c.reward_tracking_sigma)),
+            "base_height": c.reward_base_height * float(b["pos"][2] - NOMINAL_HEIGHT_M) ** 2,
+            "upright": c.reward_upright * float(np.sum(b["gravity"][:2] ** 2)),
+            "arm_disturbance": c.reward_arm_disturbance * float(np.sum(arm_acc**2)),
+            "com_stability": c.reward_com_stability * abs(com_vz),
+            "action_rate": c.reward_action_rate * float(np.sum((self._cur_ctrl - self._prev_ctrl) ** 2)),
+            "torque": c.reward_torque * float(np.sum(data.actuator_force[self._joint_act] ** 2)),
+            "termination": c.reward_termination if fallen else 0.0,
         }
 
     def tracking_metrics(self) -> dict[str, float]:
@@ -433,10 +450,18 @@ class WalkAndReachConfig(WalkConfig):
     arrive_radius_m: float = 0.06
     success_radius_m: float = 0.05
     reach_gate_m: float = 0.5
+    # --- reward scales of the walk_and_reach terms (added to the walk terms)
+    reward_walk_progress: float = 1.0
+    reward_reach: float = 1.0
+    #: distance scale of the reach kernel exp(-|hand - point| / scale), m
+    reward_reach_scale_m: float = 0.1
+    reward_arm_phase: float = -0.01
 
     def __post_init__(self) -> None:
         super().__post_init__()
         self.check_ranges("target_distance_range_m", "lateral_offset_range_m")
+        if self.reward_reach_scale_m <= 0:
+            raise ValueError(f"reward_reach_scale_m must be positive, got {self.reward_reach_scale_m}")
         if self.success_radius_m <= 0 or self.approach_speed_mps <= 0 or self.approach_gain <= 0:
             raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
 
@@ -536,9 +561,11 @@ class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
         dist = self.walk_distance(data)
         near = dist < self.config.reach_gate_m
         arm_vel = data.qvel[self._all_arm_v]
-        terms["walk_progress"] = (self._prev_dist - self._dist) / self.dt
-        terms["reach"] = float(np.exp(-self.hand_distance(data) / 0.1)) if near else 0.0
-        terms["arm_phase"] = 0.0 if near else -0.01 * float(np.sum(arm_vel**2))
+        c = self.config
+        terms["walk_progress"] = c.reward_walk_progress * (self._prev_dist - self._dist) / self.dt
+        scale = c.reward_reach_scale_m
+        terms["reach"] = c.reward_reach * float(np.exp(-self.hand_distance(data) / scale)) if near else 0.0
+        terms["arm_phase"] = 0.0 if near else c.reward_arm_phase * float(np.sum(arm_vel**2))
         return terms
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
