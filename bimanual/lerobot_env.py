@@ -4,6 +4,9 @@ lerobot's CLIs import installed distributions named ``lerobot_env_*``; the tiny 
 distribution (installed by the set-up scripts) imports this module, so ``lerobot-eval`` and
 ``lerobot-train`` accept ``--env.type=bimanual --env.task=cube_transfer`` with no extra flags.
 ``--env.discover_packages_path=bimanual.lerobot_env`` does the same without it.
+
+Parsing the config builds no env: shapes, fps and the episode length come from
+``sim_tasks.env.describe`` (milliseconds, cached per task, embodiment and options).
 """
 
 from __future__ import annotations
@@ -36,10 +39,12 @@ class BimanualEnvConfig(EnvConfig):
     """A sim_tasks task for lerobot-eval / lerobot-train.
 
     ``cameras`` is comma-separated (e.g. ``top,left_wrist``); ``obs_type`` is ``state`` or
-    ``pixels_agent_pos``.
+    ``pixels_agent_pos``; ``embodiment`` names the robot (``--env.embodiment=h1_2``; default, and
+    after parsing: the task's first supported embodiment).
     """
 
     task: str | None = "cube_transfer"
+    embodiment: str | None = None
     fps: int = 50
     episode_length: int | None = None
     obs_type: str = "state"
@@ -52,36 +57,30 @@ class BimanualEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        from sim_tasks.env import BimanualEnv
+        from sim_tasks.env import describe
 
-        probe = BimanualEnv(
+        desc = describe(
             self.task,
+            embodiment=self.embodiment,
             task_options=self.task_options_dict,
             obs_type=self.obs_type,
             cameras=self.cameras,
             image_size=(self.image_height, self.image_width),
-            render_mode=None,
         )
-        self.fps = round(1.0 / probe.control_dt)
+        self.embodiment = desc.embodiment
+        self.fps = desc.fps
         if self.episode_length is None:
-            self.episode_length = probe.episode_steps
-        n_act = probe.action_space.shape[0]
+            self.episode_length = desc.episode_steps
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(n_act,)),
-            "agent_pos": PolicyFeature(
-                type=FeatureType.STATE, shape=probe.observation_space["agent_pos"].shape
-            ),
-            "environment_state": PolicyFeature(
-                type=FeatureType.ENV, shape=probe.observation_space["environment_state"].shape
-            ),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(desc.action_dim,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(desc.state_dim,)),
+            "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(desc.environment_state_dim,)),
         }
         self.features_map = {ACTION: ACTION, "agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
-        for cam in probe.cameras:
-            self.features[f"pixels/{cam}"] = PolicyFeature(
-                type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)
-            )
+        for cam in desc.cameras:
+            shape = (*desc.image_size, 3)
+            self.features[f"pixels/{cam}"] = PolicyFeature(type=FeatureType.VISUAL, shape=shape)
             self.features_map[f"pixels/{cam}"] = image_key(cam)
-        probe.close()
 
     @property
     def task_options_dict(self) -> dict:
@@ -109,6 +108,7 @@ class BimanualEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {
+            "embodiment": self.embodiment,
             "obs_type": self.obs_type,
             "cameras": self.cameras,
             "image_size": (self.image_height, self.image_width),

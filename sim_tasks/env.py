@@ -11,18 +11,24 @@ Observation (a ``spaces.Dict``):
 Action: absolute targets as the embodiment defines them (``embodiment.action_names``); values are
 clipped to the action space; NaN or inf raises ``ValueError``.
 
-``info`` after every step: ``is_success``, the task's metrics (``task.evaluate``), ``reward_terms``,
-``failure_tags``, ``physics_unstable`` and ``task_description``. A physics blow-up (non-finite state,
-runaway velocity, or MuJoCo's bad-acceleration warning) restores the last good state, ends the
-episode (``terminated=True``) and sets ``info["physics_unstable"] = True`` with a reason. Once the
-task's ``episode_failed()`` is True the episode ends too (``terminated=True``; a fallen humanoid).
+``info`` after every step: ``is_success``, the task's metrics, ``reward_terms``, ``failure_tags`` (all
+three from one ``task.step_result`` per step), ``physics_unstable`` and ``task_description``. A physics
+blow-up (non-finite state, runaway velocity, or MuJoCo's bad-acceleration warning) restores the last good
+state, ends the episode (``terminated=True``) and sets ``info["physics_unstable"] = True`` with a reason.
+Once the task's ``episode_failed()`` is True the episode ends too (``terminated=True``; a fallen humanoid).
+
+``describe(task, ...)`` returns what such an env looks like (names and sizes of the action, state and
+environment state, control rate, episode length, cameras) without compiling or binding a model, for
+configs that only need shapes (the lerobot env config).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -65,6 +71,194 @@ def parse_cameras(value: str | Sequence[str] | None) -> tuple[str, ...]:
     return cams
 
 
+def _make_task(task: str, task_options: dict[str, Any] | None) -> Task:
+    """The registered task ``task`` with its config overridden by ``task_options`` (JSON-serializable)."""
+    task_cls: type[Task] = TASKS.get(task)
+    options = dict(task_options or {})
+    json.dumps(options)  # options must be serializable (they travel to worker processes and configs)
+    for key, val in list(options.items()):
+        if isinstance(val, list):
+            options[key] = tuple(val)
+    return task_cls(**options)
+
+
+def _embodiment_name(task: str, task_cls: type[Task], embodiment: str | None) -> str:
+    name = embodiment or task_cls.supported_embodiments[0]
+    if name not in task_cls.supported_embodiments:
+        raise ValueError(
+            f"task {task!r} does not support embodiment {name!r} "
+            f"(supported: {', '.join(task_cls.supported_embodiments)})"
+        )
+    return name
+
+
+def _scene_spec(task: Task, embodiment: Embodiment) -> mujoco.MjSpec:
+    """The task's scene with the task's and the robot's edits, not compiled."""
+    spec = mujoco.MjSpec.from_file(str(asset_path(task.scene_file)))
+    task.build(spec)
+    embodiment.build(spec)
+    return spec
+
+
+def _control_period(control_hz: int, timestep: float) -> tuple[int, float]:
+    """(physics substeps per control step, the control period they make, s)."""
+    n_substeps = max(1, round(1.0 / control_hz / timestep))
+    return n_substeps, n_substeps * timestep
+
+
+def _select_cameras(
+    obs_type: str, cameras: str | Sequence[str] | None, available: Sequence[str]
+) -> tuple[str, ...]:
+    """The observed cameras (none for ``state``); ValueError for an unknown one or none with pixels."""
+    chosen = parse_cameras(cameras) if obs_type == "pixels_agent_pos" else ()
+    unknown = [c for c in chosen if c not in available]
+    if unknown:
+        raise ValueError(f"unknown camera(s) {', '.join(unknown)} (available: {', '.join(available)})")
+    if obs_type == "pixels_agent_pos" and not chosen:
+        raise ValueError("obs_type 'pixels_agent_pos' needs at least one camera")
+    return chosen
+
+
+@dataclass(frozen=True)
+class EnvDescription:
+    """What a ``BimanualEnv`` of these arguments looks like, from ``describe`` (no env built).
+
+    Sizes equal the env's spaces: ``action_space.shape == (action_dim,)``, ``agent_pos`` has
+    ``state_dim`` values, ``environment_state`` ``environment_state_dim``, and every camera in
+    ``cameras`` gives an ``image_size + (3,)`` uint8 image.
+    """
+
+    task: str
+    embodiment: str
+    gym_id: str
+    #: the language instruction (the env's ``task_description``)
+    description: str
+    #: the task options as given (overrides of the task config)
+    task_options: dict[str, Any]
+    action_names: tuple[str, ...]
+    state_names: tuple[str, ...]
+    environment_state_names: tuple[str, ...]
+    n_substeps: int
+    #: seconds per control step (the env's ``control_dt``)
+    control_dt: float
+    episode_steps: int
+    #: every camera of the scene and of the robot
+    available_cameras: tuple[str, ...]
+    obs_type: str
+    #: the cameras observed (empty for ``state``)
+    cameras: tuple[str, ...]
+    image_size: tuple[int, int]
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_names)
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def environment_state_dim(self) -> int:
+        return len(self.environment_state_names)
+
+    @property
+    def fps(self) -> int:
+        """Control steps per second, rounded (the env's ``metadata["render_fps"]``)."""
+        return round(1.0 / self.control_dt)
+
+
+class _Declared(NamedTuple):
+    """The part of a description fixed by (task, embodiment, options)."""
+
+    gym_id: str
+    description: str
+    action_names: tuple[str, ...]
+    state_names: tuple[str, ...]
+    environment_state_names: tuple[str, ...]
+    n_substeps: int
+    control_dt: float
+    episode_steps: int
+    available_cameras: tuple[str, ...]
+
+
+@functools.lru_cache(maxsize=256)
+def _declared(task: str, embodiment: str, options_json: str) -> _Declared:
+    """Read from the task config and the class declarations plus the uncompiled scene (for its cameras
+    and physics step); cached per (task, embodiment, options) in this process, since a config parse may
+    ask many times."""
+    from sim_tasks import gym_id
+
+    task_obj = _make_task(task, json.loads(options_json))
+    emb = EMBODIMENTS.get(embodiment)()
+    spec = _scene_spec(task_obj, emb)
+    n_substeps, control_dt = _control_period(task_obj.config.control_hz, spec.option.timestep)
+    try:
+        names = (
+            tuple(emb.action_names),
+            tuple(emb.state_names),
+            tuple(task_obj.environment_state_names),
+        )
+        cams = tuple(c.name for c in spec.cameras)
+    except (AttributeError, KeyError):
+        # a plugin whose names are only known once bound to a compiled model: build one env (cached)
+        options = json.loads(options_json)
+        env = BimanualEnv(task, embodiment=embodiment, render_mode=None, task_options=options)
+        names = (
+            tuple(env.embodiment.action_names),
+            tuple(env.embodiment.state_names),
+            tuple(env.task.environment_state_names),
+        )
+        cams, n_substeps, control_dt = env.available_cameras, env.n_substeps, env.control_dt
+        env.close()
+    steps = task_obj.config.episode_steps
+    return _Declared(gym_id(task), task_obj.description, *names, n_substeps, control_dt, steps, cams)
+
+
+def describe(
+    task: str,
+    embodiment: str | None = None,
+    task_options: dict[str, Any] | None = None,
+    obs_type: str = "state",
+    cameras: str | Sequence[str] | None = ("top",),
+    image_size: str | Sequence[int] = (240, 320),
+) -> EnvDescription:
+    """What ``BimanualEnv(task, embodiment, obs_type, cameras, image_size, task_options=...)`` would look
+    like, without compiling the scene or binding the task (milliseconds instead of a model build and,
+    for pour, settling its water); the same arguments raise the same errors as the env.
+
+    Sizes come from the embodiment's and task's name declarations and the task config; the cameras and
+    the physics step from the scene spec after the task's and robot's ``build`` (not compiled). A plugin
+    whose names need a bound model gets one env built instead. Results are cached per (task, embodiment,
+    options) in this process.
+    """
+    if obs_type not in OBS_TYPES:
+        raise ValueError(f"obs_type must be one of {', '.join(OBS_TYPES)}, got {obs_type!r}")
+    task_cls: type[Task] = TASKS.get(task)
+    options = dict(task_options or {})
+    options_json = json.dumps(options, sort_keys=True)  # serializable, as the env requires
+    emb_name = _embodiment_name(task, task_cls, embodiment)
+    d = _declared(task, emb_name, options_json)
+    size = parse_image_size(image_size)
+    chosen = _select_cameras(obs_type, cameras, d.available_cameras)
+    return EnvDescription(
+        task=task,
+        embodiment=emb_name,
+        gym_id=d.gym_id,
+        description=d.description,
+        task_options=options,
+        action_names=d.action_names,
+        state_names=d.state_names,
+        environment_state_names=d.environment_state_names,
+        n_substeps=d.n_substeps,
+        control_dt=d.control_dt,
+        episode_steps=d.episode_steps,
+        available_cameras=d.available_cameras,
+        obs_type=obs_type,
+        cameras=chosen,
+        image_size=size,
+    )
+
+
 class BimanualEnv(gym.Env):
     """A task (``sim_tasks.tasks``) performed by an embodiment (``sim_tasks.embodiments``).
 
@@ -95,45 +289,24 @@ class BimanualEnv(gym.Env):
             raise ValueError(f"obs_type must be one of {', '.join(OBS_TYPES)}, got {obs_type!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
-        task_cls: type[Task] = TASKS.get(task)
-        options = dict(task_options or {})
-        json.dumps(options)  # options must be serializable (they travel to worker processes and configs)
-        for key, val in list(options.items()):
-            if isinstance(val, list):
-                options[key] = tuple(val)
-        self.task: Task = task_cls(**options)
-        emb_name = embodiment or task_cls.supported_embodiments[0]
-        if emb_name not in task_cls.supported_embodiments:
-            raise ValueError(
-                f"task {task!r} does not support embodiment {emb_name!r} "
-                f"(supported: {', '.join(task_cls.supported_embodiments)})"
-            )
+        self.task: Task = _make_task(task, task_options)
+        emb_name = _embodiment_name(task, type(self.task), embodiment)
         self.embodiment: Embodiment = EMBODIMENTS.get(emb_name)()
 
-        spec = mujoco.MjSpec.from_file(str(asset_path(task_cls.scene_file)))
-        self.task.build(spec)
-        self.embodiment.build(spec)
-        self.model = spec.compile()
+        self.model = _scene_spec(self.task, self.embodiment).compile()
         self.data = mujoco.MjData(self.model)
         self.embodiment.bind(self.model)
         self.task.bind(self.model, self.embodiment)
 
-        control_dt = 1.0 / self.task.config.control_hz
-        self.n_substeps = max(1, round(control_dt / self.model.opt.timestep))
-        self.control_dt = self.n_substeps * self.model.opt.timestep
+        hz, timestep = self.task.config.control_hz, self.model.opt.timestep
+        self.n_substeps, self.control_dt = _control_period(hz, timestep)
         self._max_episode_steps = self.task.config.episode_steps
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.control_dt)}
 
         self.obs_type = obs_type
         self.image_size = parse_image_size(image_size)
-        all_cams = [self.model.camera(i).name for i in range(self.model.ncam)]
-        self.available_cameras = tuple(all_cams)
-        self.cameras = parse_cameras(cameras) if obs_type == "pixels_agent_pos" else ()
-        unknown = [c for c in self.cameras if c not in all_cams]
-        if unknown:
-            raise ValueError(f"unknown camera(s) {', '.join(unknown)} (available: {', '.join(all_cams)})")
-        if obs_type == "pixels_agent_pos" and not self.cameras:
-            raise ValueError("obs_type 'pixels_agent_pos' needs at least one camera")
+        self.available_cameras = tuple(self.model.camera(i).name for i in range(self.model.ncam))
+        self.cameras = _select_cameras(obs_type, cameras, self.available_cameras)
         self.render_mode = render_mode
         self._renderer: CameraRenderer | None = None
 
