@@ -6,12 +6,18 @@ Importing the package registers one gymnasium id per registered task, e.g.
 
 from __future__ import annotations
 
-import json
-import warnings
+import os
 
-import gymnasium as gym
+# Headless rendering by default (a user's MUJOCO_GL wins). MuJoCo reads the variable when it is first
+# imported, which registering the envs below does, so the default must be set before that.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
-from sim_tasks.registry import EMBODIMENTS, EXPERTS, TASKS
+import json  # noqa: E402
+import warnings  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+
+from sim_tasks.registry import EMBODIMENTS, EXPERTS, TASKS  # noqa: E402
 
 __all__ = ["EMBODIMENTS", "EXPERTS", "TASKS", "gym_id", "register_envs", "task_for_gym_id"]
 

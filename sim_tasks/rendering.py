@@ -1,14 +1,42 @@
-"""Offscreen camera rendering with settings that are cheap in software (EGL on llvmpipe) rendering."""
+"""Offscreen camera rendering with settings that are cheap in software (EGL on llvmpipe) rendering.
+
+Renderers left open (an env dropped without ``close()``) are closed at interpreter exit, before EGL's own
+exit hook terminates the display: otherwise ``mujoco.Renderer.__del__`` runs during the interpreter's
+teardown, after ``eglTerminate``, and prints an ``EGLError`` traceback.
+"""
 
 from __future__ import annotations
 
+import atexit
 import os
+import weakref
 
-import mujoco
-import numpy as np
-
-# Headless default; a user's explicit MUJOCO_GL (e.g. osmesa, glfw) wins.
+# Headless default; a user's explicit MUJOCO_GL (e.g. osmesa, glfw) wins. MuJoCo reads it when it is first
+# imported, so ``sim_tasks/__init__`` sets the same default before anything imports mujoco; this line
+# covers importing this module on its own.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+#: renderers not closed yet (weak: a dropped renderer is freed by the garbage collector as usual)
+_OPEN: weakref.WeakSet[CameraRenderer] = weakref.WeakSet()
+_exit_hook_registered = False
+
+
+def _close_open_renderers() -> None:
+    for renderer in list(_OPEN):
+        renderer.close()
+
+
+def _track(renderer: CameraRenderer) -> None:
+    global _exit_hook_registered
+    _OPEN.add(renderer)
+    if not _exit_hook_registered:
+        # Registered after the first GL context exists, hence after mujoco's EGL module registered its
+        # eglTerminate hook: atexit runs hooks last-in first-out, so the renderers close first.
+        atexit.register(_close_open_renderers)
+        _exit_hook_registered = True
 
 
 class CameraRenderer:
@@ -35,6 +63,7 @@ class CameraRenderer:
         # Site and tendon overlays are debugging aids; skip them.
         self._option.sitegroup[:] = 0
         self.height, self.width = height, width
+        _track(self)
 
     def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
         """An (H, W, 3) uint8 image from ``camera``."""
@@ -42,4 +71,6 @@ class CameraRenderer:
         return self._renderer.render().copy()
 
     def close(self) -> None:
+        """Free the GL context (idempotent)."""
         self._renderer.close()
+        _OPEN.discard(self)
