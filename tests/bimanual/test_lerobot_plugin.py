@@ -7,7 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import draccus
 import numpy as np
+import pytest
 import torch
 
 BIN = Path(sys.executable).parent
@@ -119,3 +121,22 @@ def test_lerobot_train_then_lerobot_eval(recorded, tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     info = json.loads((eval_dir / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
+
+
+def test_config_parse_builds_no_env_and_takes_an_embodiment(monkeypatch):
+    import sim_tasks.env
+    from bimanual.lerobot_env import BimanualEnvConfig
+
+    def no_env(*_a, **_k):
+        raise AssertionError("the env config built an env to read its features")
+
+    monkeypatch.setattr(sim_tasks.env.BimanualEnv, "__init__", no_env)
+    cfg = BimanualEnvConfig(task="pour", task_options='{"episode_steps": 123}')
+    assert cfg.embodiment == "aloha" and cfg.episode_length == 123 and cfg.fps == 50
+    assert cfg.features["environment_state"].shape == (15,) and cfg.gym_kwargs["embodiment"] == "aloha"
+    walk = draccus.parse(BimanualEnvConfig, args=["--task=walk", "--embodiment=h1_2", "--episode_length=40"])
+    assert walk.embodiment == "h1_2" and walk.features["action"].shape == (27,)
+    assert walk.gym_kwargs["embodiment"] == "h1_2" and walk.gym_kwargs["task_options"]["episode_steps"] == 40
+    assert BimanualEnvConfig(task="walk").embodiment == "h1_2"  # the task's first supported embodiment
+    with pytest.raises(ValueError, match="does not support embodiment"):
+        BimanualEnvConfig(task="cube_transfer", embodiment="h1_2")

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -182,3 +188,133 @@ def test_task_option_episode_length_is_not_cut_by_the_registration():
             break
     assert n == 320
     env.close()
+
+
+# ----- one task result per step -----
+@pytest.mark.parametrize("task", TASK_NAMES)
+def test_step_result_equals_the_separate_methods_and_the_info(task):
+    env = make(task)
+    obs, info = env.reset(seed=4)
+    a = hold_action(env, obs)
+    for _ in range(3):
+        _, reward, _, _, info = env.step(a)
+    t, m, d = env.task, env.model, env.data
+    result = t.step_result(m, d)
+    assert result.metrics == t.evaluate(m, d) and "success" in result.metrics
+    assert result.reward_terms == t.reward_terms(m, d) == info["reward_terms"]
+    assert result.failure_tags == t.failure_tags(m, d) == info["failure_tags"]
+    assert result.reward == reward
+    assert {k: info[k] for k in result.metrics} == result.metrics
+
+
+def test_env_asks_the_task_once_per_step(monkeypatch):
+    env = make("cube_transfer")
+    obs, _ = env.reset(seed=0)
+    calls: list[str] = []
+    for name in ("step_result", "evaluate", "reward_terms", "failure_tags"):
+        original = getattr(env.task, name)
+        monkeypatch.setattr(
+            env.task, name, lambda *a, _n=name, _f=original: calls.append(_n) or _f(*a)
+        )
+    env.step(hold_action(env, obs))
+    # the default step_result asks each method once; the env asks nothing else
+    assert sorted(calls) == ["evaluate", "failure_tags", "reward_terms", "step_result"]
+    calls.clear()
+    env.reset(seed=1)
+    assert calls.count("step_result") == 1 and calls.count("evaluate") == 1
+
+
+def test_a_task_that_only_implements_the_three_methods_still_works():
+    """Plugins written before step_result: the base class's default combines the three methods."""
+    from sim_tasks.tasks.base import StepResult, Task
+    from sim_tasks.tasks.cube_transfer import CubeTransferTask
+
+    assert CubeTransferTask.step_result is Task.step_result
+    env = make("cube_transfer")
+    env.reset(seed=0)
+    r = env.task.step_result(env.model, env.data)
+    assert isinstance(r, StepResult) and r.success is False and r.reward == sum(r.reward_terms.values())
+
+
+# ----- declared without building -----
+@pytest.mark.parametrize("task", TASK_NAMES)
+def test_describe_matches_a_built_env(task):
+    from sim_tasks.env import describe
+
+    state = describe(task)
+    cams = state.available_cameras
+    d = describe(task, obs_type="pixels_agent_pos", cameras=cams, image_size="24x40")
+    env = BimanualEnv(task, obs_type="pixels_agent_pos", cameras=cams, image_size=(24, 40), render_mode=None)
+    assert d.embodiment == env.embodiment.name == type(env.task).supported_embodiments[0]
+    assert d.gym_id == gym_id(task) and d.description == env.task_description
+    assert env.action_space.shape == (d.action_dim,) and d.action_names == tuple(env.embodiment.action_names)
+    assert env.observation_space["agent_pos"].shape == (d.state_dim,)
+    assert env.observation_space["environment_state"].shape == (d.environment_state_dim,)
+    assert d.environment_state_names == tuple(env.task.environment_state_names)
+    assert (d.n_substeps, d.control_dt, d.fps) == (env.n_substeps, env.control_dt, env.metadata["render_fps"])
+    assert d.episode_steps == env.episode_steps
+    assert d.available_cameras == env.available_cameras and d.cameras == env.cameras == cams
+    for cam in cams:
+        assert env.observation_space["pixels"][cam].shape == (*d.image_size, 3)
+    assert state.cameras == () and state.obs_type == "state"
+
+
+def test_describe_follows_task_options_and_compiles_nothing(monkeypatch):
+    from sim_tasks.env import describe
+
+    def no_compile(*_a, **_k):
+        raise AssertionError("describe compiled a model")
+
+    monkeypatch.setattr(mujoco.MjSpec, "compile", no_compile)
+    d = describe("towel_fold", task_options={"fold_type": "quarter", "resolution": 16})
+    assert d.episode_steps == 560 and d.environment_state_dim == 32
+    # a finer cloth runs a shorter physics step (auto_timestep) at the same 50 Hz control rate
+    assert d.n_substeps > 10 and d.fps == 50
+    assert describe("pour", task_options={"episode_steps": 77}).episode_steps == 77
+
+
+def test_describe_rejects_what_the_env_rejects():
+    from sim_tasks.env import describe
+
+    with pytest.raises(ValueError, match="obs_type"):
+        describe("cube_transfer", obs_type="rgbd")
+    with pytest.raises(ValueError, match="unknown camera"):
+        describe("cube_transfer", obs_type="pixels_agent_pos", cameras=("nope",))
+    with pytest.raises(ValueError, match="needs at least one camera"):
+        describe("cube_transfer", obs_type="pixels_agent_pos", cameras="none")
+    with pytest.raises(ValueError, match="image size"):
+        describe("cube_transfer", image_size="12x")
+    with pytest.raises(KeyError, match="unknown task"):
+        describe("fold_laundry")
+    with pytest.raises(ValueError, match="does not support embodiment"):
+        describe("cube_transfer", embodiment="h1_2")
+    with pytest.raises(ValueError, match="unknown cube_transfer option"):
+        describe("cube_transfer", task_options={"gravity": 1})
+
+
+# ----- rendering teardown -----
+def test_env_dropped_without_close_exits_without_a_traceback(tmp_path):
+    """A script that renders and forgets close() ends cleanly (EGL used to be torn down first)."""
+    script = tmp_path / "forget_close.py"
+    script.write_text(
+        "from sim_tasks.env import BimanualEnv\n"
+        "env = BimanualEnv(\n"
+        "    'cube_transfer', obs_type='pixels_agent_pos', cameras='top', image_size=(16, 16)\n"
+        ")\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "assert obs['pixels']['top'].std() > 1.0\n"
+        "kept = env.render()\n"
+        "print('rendered', kept.shape)\n"
+    )
+    repo = str(Path(__file__).resolve().parents[2])
+    child_env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    child_env["PYTHONPATH"] = os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH")) if p)
+    if child_env.get("MUJOCO_GL") == "egl":
+        # the package's own headless default must pick EGL when nothing is set
+        del child_env["MUJOCO_GL"]
+    res = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300, env=child_env
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "rendered (16, 16, 3)" in res.stdout
+    assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr, res.stderr[-3000:]

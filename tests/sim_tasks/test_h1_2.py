@@ -285,3 +285,35 @@ def test_expert_conditions_over_seeds(task, options, max_falls):
     results = [_run(env, expert, seed) for seed in range(10)]
     assert sum(r["fallen"] for r in results) <= max_falls
     assert sum(r["success"] for r in results) >= 10 - max_falls
+
+
+def _terms_after_steps(task: str, options: dict, steps: int = 8) -> dict:
+    env = BimanualEnv(task, task_options=options)
+    obs, _ = env.reset(seed=3)
+    hold = env.embodiment.action_from_state(obs["agent_pos"])
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(hold)
+    return info["reward_terms"]
+
+
+def test_locomotion_reward_scales_come_from_the_config():
+    base = _terms_after_steps("walk", {})
+    doubled = {"reward_lin_vel_tracking": 3.0, "reward_upright": -4.0, "reward_torque": -6e-5}
+    assert all(base[k.removeprefix("reward_")] != 0.0 for k in doubled)
+    scaled = _terms_after_steps("walk", doubled)
+    for term in base:
+        factor = 2.0 if f"reward_{term}" in doubled else 1.0
+        assert scaled[term] == pytest.approx(factor * base[term], rel=1e-12), term
+    env = BimanualEnv("walk", task_options={"reward_termination": -400.0})
+    obs, _ = env.reset(seed=0)
+    env.data.qpos[env.embodiment.base_qadr + 2] = 0.45  # a fall
+    _, _, _, _, info = env.step(env.embodiment.action_from_state(obs["agent_pos"]))
+    assert info["reward_terms"]["termination"] == -400.0
+    # a wider tracking kernel is less strict: the same velocity error gives a higher term
+    assert _terms_after_steps("walk", {"reward_tracking_sigma": 1.0})["yaw_tracking"] >= base["yaw_tracking"]
+    far = _terms_after_steps("walk_and_reach", {"reward_arm_phase": -0.02}, steps=4)
+    ref = _terms_after_steps("walk_and_reach", {}, steps=4)
+    assert ref["reach"] == far["reach"] == 0.0  # 2-5 m from the walk target: the reach term is off
+    assert far["arm_phase"] == pytest.approx(2.0 * ref["arm_phase"], rel=1e-12) and ref["arm_phase"] < 0
+    with pytest.raises(ValueError, match="reward_upright must be a finite number"):
+        BimanualEnv("walk", task_options={"reward_upright": float("inf")})

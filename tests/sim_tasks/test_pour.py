@@ -199,3 +199,34 @@ def test_expert_over_100_seeds(env):
     infos = [run_expert(env, seed) for seed in range(100)]
     assert sum(i["is_success"] for i in infos) >= 90
     assert np.mean([i["accuracy"] for i in infos]) >= 0.95
+
+
+# ----- per-step bookkeeping and reward scales -----
+def test_particles_are_classified_once_per_state(env):
+    env.reset(seed=0)
+    task = env.task
+    first = task.classify(env.data)
+    assert all(a is b for a, b in zip(first, task.classify(env.data), strict=True))  # same qpos: reused
+    with pytest.raises(ValueError):
+        first[0][0] = False  # shared masks are read-only
+    place_particles(env, 10, 5)  # new qpos: classified again
+    in_pitcher, in_cup = task.classify(env.data)
+    n = task.config.n_particles
+    assert (int(in_pitcher.sum()), int(in_cup.sum())) == (n - 15, 10)
+    result = task.step_result(env.model, env.data)
+    assert result.metrics == task.evaluate(env.model, env.data)
+    assert result.reward_terms == task.reward_terms(env.model, env.data)
+    assert result.reward_terms["spill"] == pytest.approx(-2.0 * 5 / n)
+    assert result.reward_terms["water_in_cup"] == pytest.approx(10 / n)
+
+
+def test_reward_scales_come_from_the_config():
+    env = gym.make(gym_id("pour"), task_options={"reward_spill": -4.0, "reward_water_in_cup": 0.5}).unwrapped
+    env.reset(seed=0)
+    place_particles(env, 10, 5)
+    n = env.task.config.n_particles
+    terms = env.task.reward_terms(env.model, env.data)
+    assert terms["spill"] == pytest.approx(-4.0 * 5 / n) and terms["water_in_cup"] == pytest.approx(5 / n)
+    with pytest.raises(ValueError, match="reward_spill must be a finite number"):
+        PourConfig(reward_spill=float("nan"))
+    env.close()

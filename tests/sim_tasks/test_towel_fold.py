@@ -264,3 +264,61 @@ def test_expert_success_over_100_seeds(fold_type):
         unstable += any(i["physics_unstable"] for i in infos)
     assert unstable == 0
     assert wins >= (90 if fold_type in ("half", "triangle") else 50), wins
+
+
+# ----- per-step bookkeeping -----
+def _plain_hull_area(points: np.ndarray) -> float:
+    """The monotone chain on numpy scalars, as hull_area was first written (the reference)."""
+    pts = np.unique(np.round(points, 6), axis=0)
+    if len(pts) < 3:
+        return 0.0
+
+    def cross(o, a, b):
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    lower: list = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    hull = np.array(lower[:-1] + upper[:-1])
+    x, y = hull[:, 0], hull[:, 1]
+    return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def test_hull_area_is_bit_identical_to_the_plain_chain():
+    rng = np.random.default_rng(3)
+    g = np.linspace(-0.15, 0.15, 9)
+    grid = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    cases = [np.zeros((0, 2)), np.zeros((2, 2)), np.ones((5, 2)), grid, np.round(rng.normal(size=(81, 2)), 2)]
+    for _ in range(200):
+        yaw = rng.uniform(0, 2 * np.pi)
+        rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        cases.append(grid @ rot.T + rng.normal(size=2) * 0.05)  # collinear rows: the degenerate case
+        folded = grid.copy()
+        folded[:, 1] = -np.abs(folded[:, 1])
+        cases.append(folded + rng.normal(size=folded.shape) * 1e-7)
+        cases.append(rng.normal(size=(int(rng.integers(3, 90)), 2)) * 0.1)
+    for pts in cases:
+        assert hull_area(pts) == _plain_hull_area(pts)
+
+
+def test_step_result_is_the_metrics_and_reward_of_one_fold_quality(env, monkeypatch):
+    env.reset(seed=1)
+    task = env.task
+    task.place_cloth(env.data, task.ideal_folded_xy())
+    env.set_state(env.get_state())  # mj_forward
+    calls = []
+    original = task.fold_quality
+    monkeypatch.setattr(task, "fold_quality", lambda data: calls.append(1) or original(data))
+    result = task.step_result(env.model, env.data)
+    assert len(calls) == 1
+    assert result.metrics == task.evaluate(env.model, env.data)
+    assert result.reward_terms == task.reward_terms(env.model, env.data)
+    assert result.metrics["fold_score"] == result.reward_terms["fold_score"] == pytest.approx(1.0, abs=1e-6)
+    assert result.success
