@@ -296,9 +296,10 @@ def hull_area(points: np.ndarray) -> float:
         for p in seq:
             while len(out) >= 2:
                 o, a = out[-2], out[-1]
-                if (a[0] - o[0]) * (p[1] - o[1]) - (a[1] - o[1]) * (p[0] - o[0]) > 0:
+                if (a[0] - o[0]) * (p[1] - o[1]) - (a[1] - o[1]) * (p[0] - o[0]) <= 0:
+                    out.pop()
+                else:
                     break
-                out.pop()
             out.append(p)
         return out
 

@@ -304,8 +304,11 @@ def test_hull_area_is_bit_identical_to_the_plain_chain():
         folded[:, 1] = -np.abs(folded[:, 1])
         cases.append(folded + rng.normal(size=folded.shape) * 1e-7)
         cases.append(rng.normal(size=(int(rng.integers(3, 90)), 2)) * 0.1)
+        with_nan = rng.normal(size=(30, 2))
+        with_nan[rng.integers(0, 30), rng.integers(0, 2)] = np.nan  # a blown-up vertex
+        cases.append(with_nan)
     for pts in cases:
-        assert hull_area(pts) == _plain_hull_area(pts)
+        np.testing.assert_array_equal(hull_area(pts), _plain_hull_area(pts))
 
 
 def test_step_result_is_the_metrics_and_reward_of_one_fold_quality(env, monkeypatch):
