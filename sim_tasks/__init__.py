@@ -8,17 +8,16 @@ from __future__ import annotations
 
 import os
 
-# Headless rendering by default. mujoco picks its GL backend when it is first imported, and every
-# sim_tasks module imports mujoco, so the default must be set here, before any of them; a user's
-# explicit MUJOCO_GL (osmesa, glfw) wins.
+# Headless rendering by default (a user's MUJOCO_GL wins). MuJoCo reads the variable when it is first
+# imported, which registering the envs below does, so the default must be set before that.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import json
-import warnings
+import json  # noqa: E402
+import warnings  # noqa: E402
 
-import gymnasium as gym
+import gymnasium as gym  # noqa: E402
 
-from sim_tasks.registry import EMBODIMENTS, EXPERTS, TASKS
+from sim_tasks.registry import EMBODIMENTS, EXPERTS, TASKS  # noqa: E402
 
 __all__ = ["EMBODIMENTS", "EXPERTS", "TASKS", "gym_id", "register_envs", "task_for_gym_id"]
 
