@@ -7,7 +7,9 @@ import os
 import shutil
 from pathlib import Path
 
-from bimanual.constants import RECORD_META_FILE, VIDEO_BACKEND
+from bimanual.constants import VIDEO_BACKEND
+from bimanual.dataset_store import fix_permissions, offline_hub, read_record_meta
+from bimanual.paths import contained_path, repo_id_error
 
 
 class HubError(Exception):
@@ -31,9 +33,8 @@ def dataset_card(root: Path, repo_id: str) -> str:
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     extra = ""
-    record_meta = root / "meta" / RECORD_META_FILE
-    if record_meta.is_file():
-        seeds = json.loads(record_meta.read_text())["episode_seeds"]
+    seeds = read_record_meta(root)["episode_seeds"]
+    if seeds:
         span = f"{min(seeds)}..{max(seeds)}"
         extra = f"Recorded with bimanual-record; episode seeds {span} ({len(seeds)} episodes)."
     card = create_lerobot_dataset_card(
@@ -46,13 +47,20 @@ def dataset_card(root: Path, repo_id: str) -> str:
 def push_local(root: Path, repo_id: str, hub_dir: Path) -> Path:
     """Copy the dataset to ``hub_dir/ORG/NAME`` (replacing an older copy atomically) with a dataset card.
 
-    ``LeRobotDataset(repo_id, root=hub_dir / repo_id)`` loads the result offline.
+    ``LeRobotDataset(repo_id, root=hub_dir / repo_id)`` loads the result offline. The copy never lands
+    outside ``hub_dir``: ``repo_id`` must be ORG/NAME and the path must resolve inside it (symlinks too).
+    Its files get the modes a plain create would (lerobot leaves videos 0600).
     """
     root, hub_dir = Path(root), Path(hub_dir)
+    why = repo_id_error(repo_id)
+    if why:
+        raise HubError(f"--repo-id {why}")
     _check_dataset(root)
     if hub_dir.exists() and not hub_dir.is_dir():
         raise HubError(f"hub directory {hub_dir} exists and is not a directory")
-    dest = hub_dir / repo_id
+    dest = contained_path(hub_dir, *repo_id.split("/"))
+    if dest is None:
+        raise HubError(f"--repo-id {repo_id!r} resolves outside the hub directory {hub_dir}")
     if dest.resolve() == root.resolve():
         raise HubError(f"hub copy {dest} would be the dataset itself")
     try:
@@ -68,8 +76,14 @@ def push_local(root: Path, repo_id: str, hub_dir: Path) -> Path:
     for stale in (staging, old):
         if stale.exists():
             shutil.rmtree(stale)
-    shutil.copytree(root, staging)
-    (staging / "README.md").write_text(dataset_card(staging, repo_id))
+    try:
+        shutil.copytree(root, staging)
+        with offline_hub():
+            (staging / "README.md").write_text(dataset_card(staging, repo_id))
+        fix_permissions(staging)
+    except OSError as exc:  # a full disk, say: leave no half copy behind
+        shutil.rmtree(staging, ignore_errors=True)
+        raise HubError(f"cannot copy {root} to {dest}: {exc.strerror or exc}") from None
     if dest.exists():
         os.rename(dest, old)
     os.rename(staging, dest)
@@ -88,6 +102,9 @@ def push_hub(root: Path, repo_id: str, private: bool = False) -> str:
         raise HubError("no Hugging Face token configured (run `hf auth login` or set HF_TOKEN)")
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    why = repo_id_error(repo_id)
+    if why:
+        raise HubError(f"--repo-id {why}")
     _check_dataset(Path(root))
     ds = LeRobotDataset(repo_id, root=root, video_backend=VIDEO_BACKEND)
     ds.push_to_hub(private=private, tags=["bimanual", "mujoco", "simulation"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tempfile
 from pathlib import Path
 
@@ -35,3 +36,27 @@ def check_writable(path: Path, flag: str, error: type[Exception]) -> None:
     reason = write_error(probe)
     if reason:
         raise error(f"{flag} {path} is not writable ({probe}: {reason})")
+
+
+#: a dataset / model id as the Hugging Face Hub spells it: ORG/NAME, no path tricks
+REPO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+def repo_id_error(repo_id: str) -> str | None:
+    """Why ``repo_id`` is not a usable ORG/NAME id (None if it is).
+
+    Each part starts with a letter or digit, so neither ``..`` nor an absolute path gets through.
+    """
+    if not REPO_ID_RE.match(repo_id or "") or ".." in repo_id:
+        return f"must look like ORG/NAME (letters, digits, '.', '_', '-'), got {repo_id!r}"
+    return None
+
+
+def contained_path(base: Path, *parts: str) -> Path | None:
+    """``base / parts`` if it resolves inside ``base`` (symlinks followed), else None."""
+    base = Path(base)
+    path = base.joinpath(*parts)
+    resolved_base = base.resolve()
+    if not path.resolve().is_relative_to(resolved_base) or path.resolve() == resolved_base:
+        return None
+    return path

@@ -1,64 +1,93 @@
 """Record scripted-expert demonstrations into a LeRobotDataset v3, crash-safely and in parallel.
 
-How a run survives ``kill -9``: every kept episode is written by a worker process into its own small
-LeRobotDataset (a *shard*), finalized, then renamed into place; the main process merges finished
-shards into the dataset at ``root`` with lerobot's ``aggregate_datasets``, writing the merged copy
-beside it and swapping it in with renames. A merged dataset carries ``meta/bimanual_record.json``
-(episode seeds, merged shard ids), so a merge interrupted at any point is finished or undone by the
-next run on the same root, and a finished shard is never merged twice nor lost. Upstream lerobot
-keeps a whole recording session unfinalized until the end and loses it on a hard kill.
-
-Layout next to ``root`` while recording: ``.<name>.bimanual/`` with ``lock``, ``shards/``,
-``merging/`` and ``previous/``; it is removed when a run ends cleanly.
+The recorder hands episode seeds to a pool of worker processes (:mod:`bimanual.record_worker`), each of
+which runs the expert, replays the kept episodes with rendering and writes each into a shard; the
+recorder merges finished shards into the dataset in seed order (:mod:`bimanual.dataset_store` holds the
+crash-safe store). A worker that dies (OOM, a renderer segfault, ``kill -9``) is replaced and its
+episode redone once; Ctrl-C, SIGTERM and SIGHUP stop the workers at once and keep every finished
+episode.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import fcntl
+import dataclasses
+import errno
 import json
+import math
 import multiprocessing as mp
 import os
-import queue
-import re
-import shutil
 import signal
+import threading
 import time
-import traceback
-from collections import Counter
+from collections import Counter, deque
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
+from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from bimanual.constants import (
-    ACTION,
-    DEFAULT_DATASETS_DIR,
-    EPISODE_SEED,
-    EVAL_SEED_START,
-    OBS_ENV_STATE,
-    OBS_STATE,
-    RECORD_META_FILE,
-    REWARD,
-    SUCCESS,
-    image_key,
+from bimanual.constants import DEFAULT_DATASETS_DIR, EVAL_SEED_START
+from bimanual.dataset_store import (
+    StoreError,
+    check_compatible,
+    check_intact,
+    check_root,
+    discard_scratch,
+    find_damage,
+    finished_shards,
+    has_dataset,
+    is_disk_full,
+    locked,
+    merge_shards,
+    read_record_meta,
+    recover,
+    shard_frames,
+    shard_name,
+    shard_seed,
+    total_episodes,
+    work_dir,
 )
-from bimanual.features import comparable, dataset_features
-from bimanual.paths import nearest_existing, write_error
+from bimanual.features import dataset_features
+from bimanual.paths import repo_id_error
+from bimanual.record_worker import worker_main
 
-REPO_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*$")
+__all__ = [
+    "RecordConfig",
+    "RecordError",
+    "RecordInterrupted",
+    "RecordSummary",
+    "plan_workers",
+    "read_record_meta",
+    "record",
+    "work_dir",
+]
+
 VCODECS = ("h264", "libsvtav1")
+#: largest image side: MuJoCo's offscreen buffer and the video encoders take this on every machine here
+MAX_IMAGE_SIDE = 4096
+#: resident memory of one worker: ~0.95 GB measured with three 240x320 cameras, ~0.9 GB state only (most
+#: of it is torch and lerobot, imported to write the shards)
+WORKER_BYTES = 1 << 30
 
 
 class RecordError(Exception):
-    """A bad recording request or an unusable output location (reported as a one-line error)."""
+    """A bad recording request or an unusable output location (reported as a one-line error).
+
+    ``exit_code`` is what the CLI exits with: 2 for a bad request, 1 for a run that failed midway.
+    """
+
+    def __init__(self, message: str, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 @dataclass(frozen=True)
 class RecordConfig:
-    """One recording run. ``root`` is the dataset directory itself (lerobot's ``root``)."""
+    """One recording run. ``root`` is the dataset directory itself (lerobot's ``root``).
+
+    ``embodiment`` None means the task's first supported embodiment.
+    """
 
     task: str
     repo_id: str
@@ -74,6 +103,7 @@ class RecordConfig:
     merge_every_s: float = 30.0
     max_attempts: int | None = None
     task_options: dict[str, Any] = field(default_factory=dict)
+    embodiment: str | None = None
 
     @property
     def dataset_root(self) -> Path:
@@ -85,373 +115,103 @@ class RecordConfig:
 
         if self.task not in TASKS:
             raise RecordError(f"unknown task {self.task!r} (known: {', '.join(TASKS.names())})")
+        self._validate_embodiment()
         if self.episodes < 1:
             raise RecordError(f"--episodes must be at least 1, got {self.episodes}")
         if self.workers < 1:
             raise RecordError(f"--workers must be at least 1, got {self.workers}")
-        if not REPO_ID_RE.match(self.repo_id):
-            raise RecordError(f"--repo-id must look like ORG/NAME, got {self.repo_id!r}")
+        why = repo_id_error(self.repo_id)
+        if why:
+            raise RecordError(f"--repo-id {why}")
         if len(self.image_size) != 2 or min(self.image_size) <= 0:
             raise RecordError(f"--image-size must be two positive integers HxW, got {self.image_size}")
+        if max(self.image_size) > MAX_IMAGE_SIDE:
+            h, w = self.image_size
+            raise RecordError(f"--image-size must be at most {MAX_IMAGE_SIDE} pixels a side, got {h}x{w}")
         if self.seed is not None and not 0 <= self.seed < EVAL_SEED_START:
             raise RecordError(f"--seed must be in [0, {EVAL_SEED_START}) (higher seeds are for evaluation)")
-        if self.noise_m < 0:
-            raise RecordError(f"--noise must be >= 0, got {self.noise_m}")
+        if not (math.isfinite(self.noise_m) and self.noise_m >= 0):
+            raise RecordError(f"--noise must be a finite number >= 0, got {self.noise_m}")
+        if not (math.isfinite(self.merge_every_s) and self.merge_every_s >= 0):
+            raise RecordError(f"--merge-every-s must be a finite number >= 0, got {self.merge_every_s}")
         if self.vcodec not in VCODECS:
             raise RecordError(f"--vcodec must be one of {', '.join(VCODECS)}, got {self.vcodec!r}")
         if self.max_attempts is not None and self.max_attempts < self.episodes:
             raise RecordError("--max-attempts must be at least --episodes")
-        check_root(self.dataset_root)
+        try:
+            check_root(self.dataset_root)
+        except StoreError as exc:
+            raise RecordError(str(exc)) from None
 
+    def _validate_embodiment(self) -> None:
+        from sim_tasks import EMBODIMENTS, TASKS
+        from sim_tasks.registry import UnknownNameError, expert_for
 
-def check_root(root: Path) -> None:
-    """Raise RecordError if ``root`` cannot hold a dataset (a file, not writable, not a dataset)."""
-    if root.exists() and not root.is_dir():
-        raise RecordError(f"root {root} exists and is not a directory")
-    if root.is_dir() and any(root.iterdir()) and not (root / "meta" / "info.json").is_file():
-        raise RecordError(
-            f"root {root} exists, is not empty and is not a LeRobotDataset; choose another --root"
+        supported = TASKS.get(self.task).supported_embodiments
+        if self.embodiment is not None:
+            if self.embodiment not in EMBODIMENTS:
+                raise RecordError(
+                    f"unknown embodiment {self.embodiment!r} (known: {', '.join(EMBODIMENTS.names())})"
+                )
+            if self.embodiment not in supported:
+                raise RecordError(
+                    f"task {self.task!r} does not support embodiment {self.embodiment!r} "
+                    f"(supported: {', '.join(supported)})"
+                )
+        try:
+            expert_for(self.task, self.embodiment)
+        except UnknownNameError as exc:
+            raise RecordError(str(exc)) from None
+
+    def resolved(self) -> RecordConfig:
+        """This config with the embodiment filled in (the task's first when none was asked for)."""
+        from sim_tasks import TASKS
+
+        return dataclasses.replace(
+            self, embodiment=self.embodiment or TASKS.get(self.task).supported_embodiments[0]
         )
-    probe = nearest_existing(root)
-    if not probe.is_dir():
-        raise RecordError(f"cannot create root {root}: {probe} is not a directory")
-    # The merge swaps copies next to the root, so its parent must take writes too.
-    target = root.parent if root.exists() else probe
-    reason = write_error(target)
-    if reason:
-        raise RecordError(f"root {root} is not writable ({target}: {reason})")
 
 
 @dataclass
 class RecordSummary:
-    """What a run did; ``dropped`` maps a reason to a count."""
+    """What a run did; ``dropped`` maps a reason to a count.
+
+    ``skipped_seeds``: seeds passed over because the dataset already held them; ``redone_seeds``:
+    episodes recorded again after their worker died; ``notes``: one-line remarks for the user
+    (workers capped, workers died).
+    """
 
     root: str
     repo_id: str
+    embodiment: str = ""
     kept: int = 0
     attempted: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
     kept_seeds: list[int] = field(default_factory=list)
+    skipped_seeds: list[int] = field(default_factory=list)
+    redone_seeds: list[int] = field(default_factory=list)
     frames_recorded: int = 0
     total_episodes: int = 0
     recovered_shards: int = 0
+    workers: int = 0
+    worker_deaths: int = 0
+    notes: list[str] = field(default_factory=list)
     elapsed_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-# ---------------------------------------------------------------------------------------------
-# bookkeeping on disk
-# ---------------------------------------------------------------------------------------------
+class RecordInterrupted(Exception):
+    """A run stopped by Ctrl-C or a termination signal, after keeping its finished episodes."""
 
-
-def work_dir(root: Path) -> Path:
-    """Sibling directory that holds the lock, shards and merge scratch space of ``root``."""
-    return root.parent / f".{root.name}.bimanual"
-
-
-def read_record_meta(root: Path) -> dict[str, Any]:
-    """Our bookkeeping of a dataset (seeds per episode, merged shards); empty if absent."""
-    path = root / "meta" / RECORD_META_FILE
-    if not path.is_file():
-        return {"episode_seeds": [], "shards": [], "next_seed": 0}
-    return json.loads(path.read_text())
-
-
-def _write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    os.replace(tmp, path)
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Atomically swap two paths with renameat2(RENAME_EXCHANGE); False where unsupported."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        at_fdcwd, rename_exchange = -100, 2
-        ok = libc.renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
-    except (OSError, AttributeError):
-        return False
-    return ok
-
-
-def recover(root: Path, wdir: Path) -> None:
-    """Finish or undo a merge that a crash interrupted, and drop half-written shards."""
-    merging, previous, shards = wdir / "merging", wdir / "previous", wdir / "shards"
-    merged_complete = (merging / "meta" / RECORD_META_FILE).is_file()
-    if not root.exists():
-        if merged_complete:
-            os.rename(merging, root)
-        elif previous.exists():
-            os.rename(previous, root)
-    for stale in (merging, previous):
-        if stale.exists():
-            shutil.rmtree(stale)
-    if shards.is_dir():
-        done = set(read_record_meta(root)["shards"]) if root.exists() else set()
-        for shard in shards.iterdir():
-            if shard.name.endswith(".tmp") or shard.name in done:
-                shutil.rmtree(shard, ignore_errors=True)
-
-
-def finished_shards(wdir: Path) -> list[Path]:
-    """Complete shards waiting to be merged, oldest first."""
-    shards = wdir / "shards"
-    if not shards.is_dir():
-        return []
-    return sorted(
-        (p for p in shards.iterdir() if p.is_dir() and not p.name.endswith(".tmp")), key=lambda p: p.name
-    )
-
-
-def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> None:
-    """Merge finished shards into ``root`` (created if missing) through a copy and an atomic swap."""
-    from lerobot.datasets.aggregate import aggregate_datasets
-
-    if not shards:
-        return
-    merging, previous = wdir / "merging", wdir / "previous"
-    if merging.exists():
-        shutil.rmtree(merging)
-    meta = read_record_meta(root) if root.exists() else {"episode_seeds": [], "shards": [], "next_seed": 0}
-    sources = ([root] if root.exists() else []) + shards
-    # lerobot's aggregation draws its own progress bars; keep the recorder's output to one bar.
-    with open(os.devnull, "w") as sink, contextlib.redirect_stderr(sink):
-        aggregate_datasets(
-            repo_ids=[repo_id] * len(sources), aggr_repo_id=repo_id, roots=sources, aggr_root=merging
-        )
-    seeds = list(meta["episode_seeds"])
-    variant: dict[str, Any] = {}
-    for shard in shards:
-        shard_meta = read_record_meta(shard)
-        seeds += shard_meta["episode_seeds"]
-        for key in ("task", "task_options"):
-            if key in shard_meta:
-                variant.setdefault(key, shard_meta[key])
-    meta = {
-        **variant,
-        **meta,
-        "episode_seeds": seeds,
-        "shards": list(meta["shards"]) + [s.name for s in shards],
-        "next_seed": max([meta.get("next_seed", 0), *(s + 1 for s in seeds)]),
-    }
-    # The marker is written last: a merged copy without it is incomplete and is discarded on recovery.
-    _write_json_atomic(merging / "meta" / RECORD_META_FILE, meta)
-    _fsync_dir(merging / "meta")
-    if root.exists():
-        if not _exchange(merging, root):
-            os.rename(root, previous)
-            os.rename(merging, root)
-        else:
-            os.rename(merging, previous)  # after the exchange, "merging" holds the old copy
-    else:
-        os.rename(merging, root)
-    _fsync_dir(root.parent)
-    if previous.exists():
-        shutil.rmtree(previous)
-    for shard in shards:
-        shutil.rmtree(shard, ignore_errors=True)
-
-
-@contextlib.contextmanager
-def locked(wdir: Path):
-    """Hold an exclusive lock on ``wdir`` (one recorder per root at a time)."""
-    wdir.mkdir(parents=True, exist_ok=True)
-    fh = open(wdir / "lock", "w")  # noqa: SIM115 - held for the whole run
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        fh.close()
-        raise RecordError(f"another bimanual-record is writing to {wdir.parent}") from None
-    try:
-        yield
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
+    def __init__(self, signum: int, summary: RecordSummary) -> None:
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+        self.signum, self.summary = signum, summary
 
 
 # ---------------------------------------------------------------------------------------------
-# episodes (run inside worker processes)
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass
-class Rollout:
-    """An expert episode run without rendering: its actions and how it ended."""
-
-    seed: int
-    actions: list[np.ndarray]
-    success: bool
-    unstable: str | None
-    info: dict[str, Any]
-
-
-def expert_rollout(env, expert_cls, seed: int, noise_m: float) -> Rollout:
-    """Run the task's expert for one episode on a state-only env."""
-    obs, info = env.reset(seed=seed)
-    expert = expert_cls(env, noise_m=noise_m)
-    expert.reset(env.np_random)
-    actions: list[np.ndarray] = []
-    ever_success = False
-    unstable = None
-    for _ in range(env.episode_steps):
-        action = expert.act(obs)
-        actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
-        ever_success |= bool(info["is_success"])
-        if info["physics_unstable"]:
-            unstable = info.get("physics_error", "physics unstable")
-            break
-        if terminated or truncated:
-            break
-    return Rollout(seed, actions, bool(info["is_success"]) and unstable is None, unstable, info)
-
-
-def drop_reason(r: Rollout) -> str:
-    if r.unstable:
-        return f"physics unstable ({r.unstable})"
-    tags = ",".join(r.info.get("failure_tags", [])) or "no tag"
-    return f"expert failed (final stage {r.info.get('stage', '?')}, {tags})"
-
-
-def write_episode_shard(
-    env, rollout: Rollout, repo_id: str, shard_dir: Path, vcodec: str, task_options: dict[str, Any]
-) -> int:
-    """Replay a rollout with rendering into a new one-episode LeRobotDataset; returns its frame count.
-
-    ``task_options`` (the task config overrides the env was built with) go into the shard's record
-    metadata, so that training and evaluation rebuild the same task variant.
-    """
-    from lerobot.configs.video import RGBEncoderConfig
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    tmp = shard_dir.with_name(shard_dir.name + ".tmp")
-    features = dataset_features(env)
-    ds = LeRobotDataset.create(
-        repo_id=repo_id,
-        fps=round(1.0 / env.control_dt),
-        features=features,
-        root=tmp,
-        robot_type=env.embodiment.name,
-        use_videos=bool(env.cameras),
-        rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
-        streaming_encoding=bool(env.cameras),
-    )
-    obs, _ = env.reset(seed=rollout.seed)
-    success = False
-    for action in rollout.actions:
-        next_obs, reward, _, _, info = env.step(action)
-        success = bool(info["is_success"])
-        frame = {
-            OBS_STATE: obs["agent_pos"],
-            OBS_ENV_STATE: obs["environment_state"],
-            ACTION: np.asarray(action, dtype=np.float32),
-            REWARD: np.array([reward], dtype=np.float32),
-            SUCCESS: np.array([success]),
-            EPISODE_SEED: np.array([rollout.seed], dtype=np.int64),
-            "task": env.task_description,
-        }
-        for cam in env.cameras:
-            frame[image_key(cam)] = obs["pixels"][cam]
-        ds.add_frame(frame)
-        obs = next_obs
-    if success != rollout.success:
-        ds.finalize()
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise RuntimeError(
-            f"seed {rollout.seed}: replay diverged from the expert run (non-deterministic physics)"
-        )
-    ds.save_episode()
-    ds.finalize()
-    _write_json_atomic(
-        tmp / "meta" / RECORD_META_FILE,
-        {
-            "episode_seeds": [rollout.seed],
-            "shards": [],
-            "next_seed": rollout.seed + 1,
-            "task": env.task.name,
-            "task_options": dict(task_options),
-        },
-    )
-    os.rename(tmp, shard_dir)
-    return len(rollout.actions)
-
-
-def _die_with_parent() -> None:
-    """Ask Linux to SIGTERM this worker when the recorder dies (even by SIGKILL)."""
-    with contextlib.suppress(Exception):
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
-def _worker(cfg: dict[str, Any], shard_root: str, run_id: str, tasks: mp.Queue, results: mp.Queue) -> None:
-    _die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
-    import logging
-
-    logging.disable(logging.WARNING)
-    import warnings
-
-    warnings.filterwarnings("ignore", message="Cannot enable progress bars")
-    from bimanual.runtime import quiet_ffmpeg
-
-    quiet_ffmpeg()
-    from sim_tasks import EXPERTS
-    from sim_tasks.env import BimanualEnv
-
-    try:
-        options = cfg["task_options"]
-        dry = BimanualEnv(cfg["task"], obs_type="state", task_options=options)
-        if cfg["cameras"]:
-            rec = BimanualEnv(
-                cfg["task"],
-                obs_type="pixels_agent_pos",
-                cameras=cfg["cameras"],
-                image_size=cfg["image_size"],
-                task_options=options,
-            )
-        else:
-            rec = dry
-        expert_cls = EXPERTS.get(cfg["task"])
-    except Exception as exc:  # report set-up failures instead of dying silently
-        results.put(("fatal", None, f"{type(exc).__name__}: {exc}"))
-        return
-    parent = os.getppid()
-    while True:
-        try:
-            seed = tasks.get(timeout=1.0)
-        except queue.Empty:
-            if os.getppid() != parent:
-                return
-            continue
-        if seed is None:
-            return
-        try:
-            rollout = expert_rollout(dry, expert_cls, seed, cfg["noise_m"])
-            if not rollout.success and not cfg["keep_failed"]:
-                results.put(("dropped", seed, drop_reason(rollout)))
-                continue
-            shard = Path(shard_root) / f"{run_id}-{seed:07d}"
-            n = write_episode_shard(rec, rollout, cfg["repo_id"], shard, cfg["vcodec"], cfg["task_options"])
-            results.put(("kept", seed, {"frames": n, "success": rollout.success}))
-        except Exception:
-            results.put(("error", seed, traceback.format_exc(limit=4)))
-
-
-# ---------------------------------------------------------------------------------------------
-# the recording run (main process)
+# checks before recording
 # ---------------------------------------------------------------------------------------------
 
 
@@ -461,47 +221,42 @@ def probe_features(cfg: RecordConfig) -> dict[str, dict[str, Any]]:
     The expert is built once on it too, so that an option the expert refuses (``--noise`` for one that
     takes none) fails here with one line, not in every worker.
     """
-    from sim_tasks import EXPERTS
     from sim_tasks.env import BimanualEnv
+    from sim_tasks.registry import expert_for
 
     try:
         env = BimanualEnv(
             cfg.task,
+            embodiment=cfg.embodiment,
             obs_type="pixels_agent_pos" if cfg.cameras else "state",
             cameras=cfg.cameras,
             image_size=cfg.image_size,
             task_options=cfg.task_options,
         )
-        EXPERTS.get(cfg.task)(env, noise_m=cfg.noise_m)
     except (ValueError, TypeError) as exc:
         raise RecordError(str(exc)) from None
     try:
+        expert_for(cfg.task, cfg.embodiment)(env, noise_m=cfg.noise_m)
         return dataset_features(env)
+    except (ValueError, TypeError) as exc:
+        raise RecordError(str(exc)) from None
     finally:
         env.close()
 
 
-def check_compatible(root: Path, features: dict[str, dict[str, Any]]) -> None:
-    """RecordError if ``root`` holds a dataset whose features differ from this run's."""
-    info_path = root / "meta" / "info.json"
-    if not info_path.is_file():
-        return
-    info = json.loads(info_path.read_text())
-    have, want = comparable(info["features"]), comparable(features)
-    if have != want:
-        diff = sorted(set(have.items()) ^ set(want.items()))
-        keys = sorted({k for k, _ in diff})
-        raise RecordError(
-            f"root {root} holds a dataset with other features ({', '.join(keys)} differ); "
-            "record it with the same task, cameras and image size, or choose another --root"
-        )
-
-
 def check_same_variant(root: Path, meta: dict[str, Any], cfg: RecordConfig) -> None:
-    """RecordError if ``root`` was recorded for another task or other task options than this run's."""
+    """RecordError if ``root`` was recorded for another task, embodiment or task options than this run's."""
     if "task" in meta and meta["task"] != cfg.task:
         raise RecordError(
             f"root {root} holds {meta['task']!r} demos, not {cfg.task!r}; choose another --root"
+        )
+    have_emb = meta.get("embodiment")
+    if have_emb is None and has_dataset(root):  # recorded before embodiments were stored
+        have_emb = json.loads((root / "meta" / "info.json").read_text()).get("robot_type")
+    if have_emb is not None and have_emb != cfg.embodiment:
+        raise RecordError(
+            f"root {root} holds demos of embodiment {have_emb!r}, this run records {cfg.embodiment!r}; "
+            "choose another --root"
         )
     have = meta.get("task_options")
     if have is not None and have != json.loads(json.dumps(cfg.task_options)):
@@ -511,129 +266,480 @@ def check_same_variant(root: Path, meta: dict[str, Any], cfg: RecordConfig) -> N
         )
 
 
-def record(cfg: RecordConfig, progress: bool = True, log=print) -> RecordSummary:
-    """Record ``cfg.episodes`` kept episodes into ``cfg.dataset_root`` (appending to what is there)."""
+def _mem_available() -> int | None:
+    """MemAvailable from /proc/meminfo in bytes (None where unknown)."""
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    return None
+
+
+def plan_workers(requested: int, episodes: int) -> tuple[int, str | None]:
+    """How many workers to start, and a one-line note when fewer than asked for.
+
+    No more than the episodes, the CPU cores this process may run on, and what fits in the available
+    memory at about a gigabyte a worker.
+    """
+    n = min(requested, episodes)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    per_worker = WORKER_BYTES
+    available = _mem_available()
+    by_memory = max(1, available // per_worker) if available is not None else n
+    cap = max(1, min(cores, by_memory))
+    if n <= cap:
+        return n, None
+    memory = f"{available / 2**30:.1f} GiB" if available is not None else "unknown"
+    return cap, (
+        f"note: --workers {requested} capped to {cap} ({cores} CPU cores, {memory} memory available, "
+        f"about {per_worker / 2**30:.1f} GiB per worker)"
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# worker pool (main process side)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Worker:
+    proc: Any
+    conn: Any
+    seed: int | None = None
+    progress: tuple[str, int, int] | None = None
+
+
+class WorkerPool:
+    """Worker processes, each with its own pipe and at most one episode at a time.
+
+    :meth:`poll` returns the workers' results as ``(kind, seed, data)`` (see
+    :mod:`bimanual.record_worker`), plus ``("died", seed, exitcode)`` for a worker that exited
+    without being asked; ``seed`` is the episode it held (None if idle). A dead worker leaves the pool.
+    """
+
+    def __init__(self, payload: dict[str, Any], shard_root: Path, run_id: str) -> None:
+        self._ctx = mp.get_context("spawn")
+        self._args = (payload, str(shard_root), run_id)
+        self.workers: list[_Worker] = []
+
+    def spawn(self) -> None:
+        parent, child = self._ctx.Pipe()
+        proc = self._ctx.Process(target=worker_main, args=(*self._args, child), daemon=True)
+        proc.start()
+        child.close()  # the worker's end lives in the worker: its death reads as end-of-file here
+        self.workers.append(_Worker(proc, parent))
+
+    def idle(self) -> list[_Worker]:
+        return [w for w in self.workers if w.seed is None]
+
+    def assign(self, worker: _Worker, seed: int) -> None:
+        worker.seed, worker.progress = seed, None
+        with contextlib.suppress(OSError):  # a worker that just died: poll() reports it with this seed
+            worker.conn.send(seed)
+
+    def poll(self, timeout: float) -> list[tuple[str, int | None, Any]]:
+        wait([w.conn for w in self.workers] + [w.proc.sentinel for w in self.workers], timeout)
+        events: list[tuple[str, int | None, Any]] = []
+        for w in list(self.workers):
+            while True:
+                try:
+                    if not w.conn.poll():
+                        break
+                    kind, seed, data = w.conn.recv()
+                except (EOFError, OSError):
+                    break
+                if kind == "progress":
+                    w.progress = data
+                    continue
+                if kind in ("kept", "dropped", "error", "disk_full"):
+                    w.seed, w.progress = None, None
+                if kind != "ready":
+                    events.append((kind, seed, data))
+            if w.proc.exitcode is not None:
+                events.append(("died", w.seed, w.proc.exitcode))
+                w.conn.close()
+                self.workers.remove(w)
+        return events
+
+    def stop(self, now: bool) -> None:
+        """Stop every worker. ``now``: kill them in the middle of their episodes (their half-written
+        shards are scratch). Otherwise they are idle: ask them to exit, and terminate them after a
+        moment (tearing down torch and the renderer takes seconds, and they hold nothing to save).
+        """
+        if not now:
+            for w in self.workers:
+                with contextlib.suppress(OSError):
+                    w.conn.send(None)
+            deadline = time.monotonic() + 0.5
+            for w in self.workers:
+                w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
+        for w in self.workers:
+            if w.proc.is_alive():
+                w.proc.terminate()
+        deadline = time.monotonic() + 3
+        for w in self.workers:
+            w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
+            if w.proc.is_alive():
+                w.proc.kill()
+                w.proc.join()
+            w.conn.close()
+        self.workers = []
+
+
+def _describe_exit(code: int) -> str:
+    if code < 0:
+        with contextlib.suppress(ValueError):
+            return f"killed by {signal.Signals(-code).name}"
+        return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+# ---------------------------------------------------------------------------------------------
+# the recording run
+# ---------------------------------------------------------------------------------------------
+
+
+class SeedPlan:
+    """Episode seeds in increasing order from ``start``, passing over seeds the dataset already holds."""
+
+    def __init__(self, start: int, used: set[int]) -> None:
+        self._next, self._used = start, used
+        self.skipped: list[int] = []
+
+    def take(self) -> int:
+        seed = self._next
+        while seed in self._used:
+            self.skipped.append(seed)
+            seed += 1
+        if seed >= EVAL_SEED_START:
+            raise RecordError(f"no recording seeds left below {EVAL_SEED_START} (they are for evaluation)")
+        self._next = seed + 1
+        return seed
+
+
+class _Recording:
+    """The main loop of one run: hand out seeds, collect results, redo episodes of dead workers,
+    merge finished shards in seed order, show progress."""
+
+    def __init__(
+        self,
+        cfg: RecordConfig,
+        root: Path,
+        wdir: Path,
+        run_id: str,
+        pool: WorkerPool,
+        plan: SeedPlan,
+        summary: RecordSummary,
+        say: Callable[[str], None],
+    ) -> None:
+        self.cfg, self.root, self.wdir, self.run_id = cfg, root, wdir, run_id
+        self.pool, self.plan, self.summary, self.say = pool, plan, summary, say
+        self.max_attempts = cfg.max_attempts or (3 * cfg.episodes + 10)
+        self.outstanding: set[int] = set()  # handed out (or waiting to be redone), not settled
+        self.redo: deque[int] = deque()
+        self.deaths: Counter[int] = Counter()
+        self.dropped: Counter[str] = Counter()
+        self.errors: list[str] = []
+        self.merged_new = 0
+        self.last_merge = time.monotonic()
+
+    # --- scheduling ---
+    def _may_start_new(self) -> bool:
+        n = len(self.outstanding)
+        return self.summary.kept + n < self.cfg.episodes and self.summary.attempted + n < self.max_attempts
+
+    def done(self) -> bool:
+        return not self.outstanding and not self._may_start_new()
+
+    def dispatch(self) -> None:
+        for worker in self.pool.idle():
+            if self.redo:
+                seed = self.redo.popleft()
+            elif self._may_start_new():
+                seed = self.plan.take()
+                self.outstanding.add(seed)
+            else:
+                return
+            self.pool.assign(worker, seed)
+
+    # --- results ---
+    def _settle(self, seed: int) -> None:
+        self.outstanding.discard(seed)
+        self.summary.attempted += 1
+
+    def _keep(self, seed: int, frames: int) -> None:
+        self._settle(seed)
+        self.summary.kept += 1
+        self.summary.kept_seeds.append(seed)
+        self.summary.frames_recorded += frames
+
+    def handle(self, kind: str, seed: int | None, data: Any) -> None:
+        if kind == "fatal":
+            raise RecordError(f"recording worker failed to start: {data}", exit_code=1)
+        if kind == "disk_full":
+            raise OSError(errno.ENOSPC, f"no space left (seed {seed}: {data})")
+        if kind == "died":
+            self._worker_died(seed, data)
+            return
+        assert seed is not None
+        if kind == "kept":
+            self._keep(seed, data["frames"])
+        elif kind == "dropped":
+            self._settle(seed)
+            self.dropped[data] += 1
+        else:
+            self._settle(seed)
+            self.dropped["error"] += 1
+            self.errors.append(f"seed {seed}: {data.strip().splitlines()[-1]}")
+            if len(self.errors) >= max(3, self.cfg.episodes):
+                raise RecordError(f"too many episode errors; last: {self.errors[-1]}", exit_code=1)
+
+    def _worker_died(self, seed: int | None, exitcode: int) -> None:
+        how = _describe_exit(exitcode)
+        self.summary.worker_deaths += 1
+        if self.summary.worker_deaths > 2 * self.summary.workers + 2:
+            raise RecordError(
+                f"recording workers keep dying ({self.summary.worker_deaths} so far, last {how})", exit_code=1
+            )
+        self.pool.spawn()
+        if seed is None:
+            self.say(f"a recording worker died ({how}); started another")
+            return
+        shard = self.wdir / "shards" / shard_name(self.run_id, seed)
+        if shard.is_dir():  # it died after its shard was in place: the episode is done
+            self._keep(seed, shard_frames(shard))
+            self.say(f"a recording worker died ({how}) after finishing seed {seed}; started another")
+            return
+        self.deaths[seed] += 1
+        if self.deaths[seed] == 1:
+            self.redo.appendleft(seed)
+            self.summary.redone_seeds.append(seed)
+            self.say(f"a recording worker died ({how}) on seed {seed}; started another, redoing that episode")
+        else:
+            self._settle(seed)
+            self.dropped[f"worker died twice ({how})"] += 1
+            self.say(f"a recording worker died ({how}) on seed {seed} again; dropped that episode")
+
+    # --- merging ---
+    def merge(self, final: bool) -> None:
+        """Merge finished shards: all of them at the end, else those below the lowest unsettled seed
+        (so that the dataset holds this run's episodes in seed order whatever order they finish in)."""
+        shards = finished_shards(self.wdir)
+        if not final:
+            bound = min(self.outstanding, default=EVAL_SEED_START)
+            shards = [s for s in shards if shard_seed(s) < bound]
+        merge_shards(self.root, self.cfg.repo_id, shards, self.wdir)
+        self.merged_new += len(shards)
+        self.last_merge = time.monotonic()
+
+    def maybe_merge(self) -> None:
+        if time.monotonic() - self.last_merge >= self.cfg.merge_every_s:
+            self.merge(final=False)
+
+    # --- progress ---
+    def status(self) -> str:
+        """The progress bar's postfix: what each worker is doing."""
+        busy = []
+        for w in sorted((w for w in self.pool.workers if w.seed is not None), key=lambda w: w.seed):
+            if w.progress is None:
+                busy.append(f"seed {w.seed} starting")
+            else:
+                phase, step, steps = w.progress
+                busy.append(f"seed {w.seed} {phase} {step}/{steps}")
+        n = len(self.pool.workers)
+        text = f"{n} worker{'s' if n != 1 else ''}" + (": " + ", ".join(busy) if busy else " idle")
+        dropped = sum(self.dropped.values())
+        return text + (f"; dropped {dropped}" if dropped else "")
+
+    def run(self, bar) -> None:
+        while not self.done():
+            self.dispatch()
+            for event in self.pool.poll(timeout=0.5):
+                self.handle(*event)
+            bar.n = self.summary.kept
+            bar.set_postfix_str(self.status(), refresh=False)
+            bar.refresh()
+            self.maybe_merge()
+
+
+class _Signalled(KeyboardInterrupt):
+    """A termination signal, raised in the main thread and handled like Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts() -> Iterator[None]:
+    """SIGTERM and SIGHUP stop the run like Ctrl-C (once: a repeat while stopping is ignored)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired = False
+
+    def handler(signum: int, frame) -> None:
+        nonlocal fired
+        if not fired:
+            fired = True
+            raise _Signalled(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _prepare_root(
+    cfg: RecordConfig, root: Path, wdir: Path, features: dict, summary: RecordSummary, log
+) -> dict[str, Any]:
+    """Under the lock: finish an interrupted merge, refuse a damaged dataset, merge an interrupted run's
+    finished episodes, then refuse a dataset of other features or another task variant.
+
+    Returns the dataset's record metadata. Nothing is recorded before these checks pass.
+    """
+    recover(root, wdir)
+    check_intact(root)
+    leftovers = []
+    for shard in finished_shards(wdir):
+        # Shards were recorded for this root, so they match it; one that does not is no use to anyone.
+        why = find_damage(shard)
+        if why is None and has_dataset(root):
+            try:
+                check_compatible(root, json.loads((shard / "meta" / "info.json").read_text())["features"])
+            except StoreError:
+                why = "features differ from the dataset's"
+        if why:
+            log(f"dropped an interrupted run's finished episode that cannot be merged ({shard.name}: {why})")
+            os.rename(shard, shard.with_name(shard.name + ".tmp"))  # scratch, removed at the end
+            continue
+        leftovers.append(shard)
+    if leftovers:
+        merge_shards(root, cfg.repo_id, leftovers, wdir)
+        summary.recovered_shards = len(leftovers)
+        log(f"recovered {len(leftovers)} finished episode(s) of an interrupted run into {root}")
+    check_compatible(root, features)
+    meta = read_record_meta(root)
+    check_same_variant(root, meta, cfg)
+    return meta
+
+
+def _worker_payload(cfg: RecordConfig) -> dict[str, Any]:
+    return {
+        "task": cfg.task,
+        "embodiment": cfg.embodiment,
+        "repo_id": cfg.repo_id,
+        "cameras": list(cfg.cameras),
+        "image_size": list(cfg.image_size),
+        "noise_m": cfg.noise_m,
+        "keep_failed": cfg.keep_failed,
+        "vcodec": cfg.vcodec,
+        "task_options": dict(cfg.task_options),
+    }
+
+
+def _record_episodes(
+    cfg: RecordConfig, root: Path, wdir: Path, meta: dict, summary: RecordSummary, progress: bool, log
+) -> int | None:
+    """Run the workers until ``cfg.episodes`` are kept (or the attempts run out), merging as they finish.
+
+    Whatever finished is merged also after an error or an interrupt; returns the signal number of an
+    interrupt (None when the run ended by itself).
+    """
     from tqdm import tqdm
 
+    start = cfg.seed if cfg.seed is not None else int(meta.get("next_seed", 0))
+    plan = SeedPlan(start, set(meta["episode_seeds"]))
+    shard_root = wdir / "shards"
+    shard_root.mkdir(exist_ok=True)
+    run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
+    pool = WorkerPool(_worker_payload(cfg), shard_root, run_id)
+    bar = tqdm(total=cfg.episodes, desc=f"recording {cfg.task}", unit="ep", disable=not progress)
+    say = bar.write if progress else log
+    rec = _Recording(cfg, root, wdir, run_id, pool, plan, summary, say)
+    interrupted, failed = None, True
+    try:
+        for _ in range(summary.workers):
+            pool.spawn()
+        bar.set_postfix_str(f"starting {summary.workers} worker{'s' if summary.workers != 1 else ''}")
+        rec.run(bar)
+        failed = False
+    except KeyboardInterrupt as exc:
+        interrupted = getattr(exc, "signum", signal.SIGINT)
+    finally:
+        pool.stop(now=failed)
+        bar.close()
+        summary.dropped = dict(rec.dropped)
+        summary.skipped_seeds = list(plan.skipped)
+        rec.merge(final=True)  # whatever finished is kept, also after Ctrl-C or an error
+    for line in rec.errors[:5]:
+        log(f"episode error: {line}")
+    return interrupted
+
+
+def _disk_full_message(root: Path, before: int, summary: RecordSummary) -> str:
+    now = total_episodes(root)
+    if now == before:
+        kept = f"the dataset is as it was before this run ({before} episodes)" if before else "nothing kept"
+    else:
+        kept = f"kept {now - before} new episode(s), the dataset now has {now}"
+    return f"no space left on the device of {root}: {kept}; scratch files removed"
+
+
+def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] = print) -> RecordSummary:
+    """Record ``cfg.episodes`` kept episodes into ``cfg.dataset_root`` (appending to what is there).
+
+    Raises RecordError for a bad request, a foreign or damaged root (before any episode is recorded)
+    and a full disk (the dataset is left whole); RecordInterrupted after Ctrl-C or SIGTERM, once the
+    finished episodes are merged.
+    """
     cfg.validate()
+    cfg = cfg.resolved()
     features = probe_features(cfg)
-    root = cfg.dataset_root
-    check_compatible(root, features)
-    wdir = work_dir(root)
+    root, wdir = cfg.dataset_root, work_dir(cfg.dataset_root)
+    summary = RecordSummary(root=str(root), repo_id=cfg.repo_id, embodiment=cfg.embodiment or "")
+    summary.workers, note = plan_workers(cfg.workers, cfg.episodes)
+    if note:
+        summary.notes.append(note)
+        log(note)
     start = time.monotonic()
-    summary = RecordSummary(root=str(root), repo_id=cfg.repo_id)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    with locked(wdir):
-        recover(root, wdir)
-        leftovers = finished_shards(wdir)
-        if leftovers:
-            for shard in leftovers:
-                check_compatible(shard, features)
-            merge_shards(root, cfg.repo_id, leftovers, wdir)
-            summary.recovered_shards = len(leftovers)
-            log(f"recovered {len(leftovers)} finished episode(s) of an interrupted run into {root}")
-        meta = read_record_meta(root)
-        check_same_variant(root, meta, cfg)
-        used = set(meta["episode_seeds"])
-        next_seed = cfg.seed if cfg.seed is not None else int(meta.get("next_seed", 0))
-
-        def seeds():
-            s = next_seed
-            while s < EVAL_SEED_START:
-                if s not in used:
-                    yield s
-                s += 1
-
-        seed_iter = seeds()
-        shard_root = wdir / "shards"
-        shard_root.mkdir(exist_ok=True)
-        run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
-        max_attempts = cfg.max_attempts or (3 * cfg.episodes + 10)
-        payload = {
-            "task": cfg.task,
-            "repo_id": cfg.repo_id,
-            "cameras": list(cfg.cameras),
-            "image_size": list(cfg.image_size),
-            "noise_m": cfg.noise_m,
-            "keep_failed": cfg.keep_failed,
-            "vcodec": cfg.vcodec,
-            "task_options": dict(cfg.task_options),
-        }
-        ctx = mp.get_context("spawn")
-        tasks: mp.Queue = ctx.Queue()
-        results: mp.Queue = ctx.Queue()
-        n_workers = min(cfg.workers, cfg.episodes)
-        procs = [
-            ctx.Process(target=_worker, args=(payload, str(shard_root), run_id, tasks, results), daemon=True)
-            for _ in range(n_workers)
-        ]
-        for p in procs:
-            p.start()
-        in_flight = 0
-        dropped: Counter[str] = Counter()
-        errors: list[str] = []
-        bar = tqdm(total=cfg.episodes, desc=f"recording {cfg.task}", unit="ep", disable=not progress)
-        last_merge = time.monotonic()
-
-        def dispatch() -> None:
-            nonlocal in_flight
-            while (
-                summary.kept + in_flight < cfg.episodes
-                and in_flight < 2 * n_workers
-                and summary.attempted + in_flight < max_attempts
-            ):
-                tasks.put(next(seed_iter))
-                in_flight += 1
-
-        try:
-            dispatch()
-            while in_flight > 0:
-                try:
-                    kind, seed, data = results.get(timeout=1.0)
-                except queue.Empty:
-                    if not any(p.is_alive() for p in procs):
-                        raise RecordError("all recording workers died unexpectedly") from None
-                    continue
-                if kind == "fatal":
-                    raise RecordError(f"recording worker failed to start: {data}")
-                in_flight -= 1
-                summary.attempted += 1
-                if kind == "kept":
-                    summary.kept += 1
-                    summary.kept_seeds.append(seed)
-                    summary.frames_recorded += data["frames"]
-                    bar.update(1)
-                elif kind == "dropped":
-                    dropped[data] += 1
-                else:
-                    dropped["error"] += 1
-                    errors.append(f"seed {seed}: {data.strip().splitlines()[-1]}")
-                    if len(errors) >= max(3, cfg.episodes):
-                        raise RecordError(f"too many episode errors; last: {errors[-1]}")
-                bar.set_postfix(dropped=sum(dropped.values()))
-                if time.monotonic() - last_merge >= cfg.merge_every_s:
-                    merge_shards(root, cfg.repo_id, finished_shards(wdir), wdir)
-                    last_merge = time.monotonic()
-                dispatch()
-        finally:
-            bar.close()
-            for _ in procs:
-                tasks.put(None)
-            for p in procs:
-                p.join(timeout=10)
-                if p.is_alive():
-                    p.terminate()
-            # Whatever finished is kept, also after Ctrl-C or an error.
-            merge_shards(root, cfg.repo_id, finished_shards(wdir), wdir)
-            summary.dropped = dict(dropped)
-            summary.elapsed_s = time.monotonic() - start
-        for line in errors[:5]:
-            log(f"episode error: {line}")
-    with contextlib.suppress(OSError):
-        shutil.rmtree(wdir / "shards")
-        (wdir / "lock").unlink()
-        wdir.rmdir()
-    if root.exists():
-        info = json.loads((root / "meta" / "info.json").read_text())
-        summary.total_episodes = int(info["total_episodes"])
+    before = total_episodes(root)
+    interrupted = None
+    try:
+        root.parent.mkdir(parents=True, exist_ok=True)
+        with locked(wdir), _signals_as_interrupts():
+            disk_full = False
+            try:
+                meta = _prepare_root(cfg, root, wdir, features, summary, log)
+                interrupted = _record_episodes(cfg, root, wdir, meta, summary, progress, log)
+            except KeyboardInterrupt as exc:  # before the workers started, or during the final merge
+                interrupted = getattr(exc, "signum", signal.SIGINT)
+            except OSError as exc:
+                disk_full = is_disk_full(exc)
+                if not disk_full:
+                    raise
+            finally:
+                # Finished shards survive an error for the next run, but not a full disk: there they
+                # would fill it again.
+                discard_scratch(wdir, keep_finished=not disk_full)
+            if disk_full:
+                raise RecordError(_disk_full_message(root, before, summary), exit_code=1)
+    except StoreError as exc:
+        raise RecordError(str(exc)) from None
+    except OSError as exc:
+        if is_disk_full(exc):  # before the lock was ours: at most an empty lock file of ours is there
+            with contextlib.suppress(OSError):
+                (wdir / "lock").unlink()
+                wdir.rmdir()
+            raise RecordError(_disk_full_message(root, before, summary), exit_code=1) from None
+        raise
+    summary.elapsed_s = time.monotonic() - start
+    summary.total_episodes = total_episodes(root)
+    if interrupted is not None:
+        raise RecordInterrupted(interrupted, summary)
     return summary

@@ -1,0 +1,223 @@
+"""The part of bimanual-record that runs inside worker processes: expert rollouts and episode shards.
+
+A worker talks to the recorder over its own pipe (no queue shared between workers, so a worker killed
+in the middle of a message cannot block the others). The recorder sends an episode seed, or None to
+stop; the worker answers with ``(kind, seed, data)`` messages:
+
+========== ======================================================================
+kind       data
+========== ======================================================================
+ready      None: envs and expert built
+progress   ``(phase, step, steps)``: phase ``rollout`` (the expert, no rendering) or ``writing`` (the
+           replay that renders and writes a kept episode), a few a second
+kept       ``{"frames": n, "success": bool}``: the episode's shard is in place
+dropped    the reason (expert failed, physics unstable)
+error      a short traceback
+disk_full  the error message (no space left or quota exceeded)
+fatal      why the worker could not start (seed None)
+========== ======================================================================
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bimanual.constants import ACTION, EPISODE_SEED, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS, image_key
+from bimanual.dataset_store import is_disk_full, shard_name, shard_writer
+from bimanual.features import dataset_features
+
+#: ``on_step(phase, step, steps)``, called after every env step of a rollout or a replay
+StepCallback = Callable[[str, int, int], None]
+
+
+@dataclass
+class Rollout:
+    """An expert episode run without rendering: its actions and how it ended."""
+
+    seed: int
+    actions: list[np.ndarray]
+    success: bool
+    unstable: str | None
+    info: dict[str, Any]
+
+
+def expert_rollout(
+    env, expert_cls, seed: int, noise_m: float, on_step: StepCallback | None = None
+) -> Rollout:
+    """Run the task's expert for one episode on a state-only env."""
+    obs, info = env.reset(seed=seed)
+    expert = expert_cls(env, noise_m=noise_m)
+    expert.reset(env.np_random)
+    actions: list[np.ndarray] = []
+    unstable = None
+    steps = env.episode_steps
+    for step in range(steps):
+        action = expert.act(obs)
+        actions.append(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        if on_step is not None:
+            on_step("rollout", step + 1, steps)
+        if info["physics_unstable"]:
+            unstable = info.get("physics_error", "physics unstable")
+            break
+        if terminated or truncated:
+            break
+    return Rollout(seed, actions, bool(info["is_success"]) and unstable is None, unstable, info)
+
+
+def drop_reason(r: Rollout) -> str:
+    """Why a rollout is not kept, as the summary groups it."""
+    if r.unstable:
+        return f"physics unstable ({r.unstable})"
+    tags = ",".join(r.info.get("failure_tags", [])) or "no tag"
+    return f"expert failed (final stage {r.info.get('stage', '?')}, {tags})"
+
+
+def write_episode_shard(
+    env,
+    rollout: Rollout,
+    repo_id: str,
+    shard_dir: Path,
+    vcodec: str,
+    record_meta: dict[str, Any],
+    on_step: StepCallback | None = None,
+) -> int:
+    """Replay a rollout with rendering into a new one-episode shard; returns its frame count.
+
+    ``record_meta`` (task, embodiment, task options: what the env was built with) goes into the
+    shard's record metadata with the episode's seed, so that training and evaluation rebuild the same
+    task variant.
+    """
+    meta = {**record_meta, "episode_seeds": [rollout.seed], "shards": [], "next_seed": rollout.seed + 1}
+    with shard_writer(
+        shard_dir,
+        repo_id=repo_id,
+        fps=round(1.0 / env.control_dt),
+        features=dataset_features(env),
+        robot_type=env.embodiment.name,
+        vcodec=vcodec,
+        record_meta=meta,
+    ) as ds:
+        obs, _ = env.reset(seed=rollout.seed)
+        success = False
+        steps = len(rollout.actions)
+        for step, action in enumerate(rollout.actions):
+            next_obs, reward, _, _, info = env.step(action)
+            success = bool(info["is_success"])
+            frame = {
+                OBS_STATE: obs["agent_pos"],
+                OBS_ENV_STATE: obs["environment_state"],
+                ACTION: np.asarray(action, dtype=np.float32),
+                REWARD: np.array([reward], dtype=np.float32),
+                SUCCESS: np.array([success]),
+                EPISODE_SEED: np.array([rollout.seed], dtype=np.int64),
+                "task": env.task_description,
+            }
+            for cam in env.cameras:
+                frame[image_key(cam)] = obs["pixels"][cam]
+            ds.add_frame(frame)
+            obs = next_obs
+            if on_step is not None:
+                on_step("writing", step + 1, steps)
+        if success != rollout.success:
+            raise RuntimeError(
+                f"seed {rollout.seed}: replay diverged from the expert run (non-deterministic physics)"
+            )
+        ds.save_episode()
+    return len(rollout.actions)
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGTERM this worker when the recorder dies (even by SIGKILL)."""
+    with contextlib.suppress(Exception):
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def _quiet_worker() -> None:
+    """Headless, offline and quiet: the recorder draws the only progress bar."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ["HF_HUB_OFFLINE"] = "1"  # a worker only writes local shards; never ask the Hub
+    os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+    import logging
+    import warnings
+
+    logging.disable(logging.WARNING)
+    warnings.filterwarnings("ignore", message="Cannot enable progress bars")
+    from bimanual.runtime import quiet_ffmpeg
+
+    quiet_ffmpeg()
+
+
+class _Throttle:
+    """Send step progress at most every ``period_s`` (and always the last step of a phase)."""
+
+    def __init__(self, send: Callable[[tuple], None], seed: int, period_s: float = 0.5) -> None:
+        self.send, self.seed, self.period_s, self.last = send, seed, period_s, 0.0
+
+    def __call__(self, phase: str, step: int, steps: int) -> None:
+        now = time.monotonic()
+        if now - self.last >= self.period_s or step == steps:
+            self.last = now
+            self.send(("progress", self.seed, (phase, step, steps)))
+
+
+def worker_main(cfg: dict[str, Any], shard_root: str, run_id: str, conn) -> None:
+    """Entry point of a worker process: build the envs once, then record the seeds the recorder sends."""
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the recorder handles Ctrl-C and stops the workers
+    _quiet_worker()
+    from sim_tasks.env import BimanualEnv
+    from sim_tasks.registry import expert_for
+
+    try:
+        common = {"embodiment": cfg["embodiment"], "task_options": cfg["task_options"]}
+        dry = BimanualEnv(cfg["task"], obs_type="state", **common)
+        if cfg["cameras"]:
+            rec = BimanualEnv(
+                cfg["task"],
+                obs_type="pixels_agent_pos",
+                cameras=cfg["cameras"],
+                image_size=cfg["image_size"],
+                **common,
+            )
+        else:
+            rec = dry
+        expert_cls = expert_for(cfg["task"], cfg["embodiment"])
+    except Exception as exc:  # report set-up failures instead of dying silently
+        conn.send(("fatal", None, f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ready", None, None))
+    record_meta = {k: cfg[k] for k in ("task", "embodiment", "task_options")}
+    while True:
+        try:
+            seed = conn.recv()
+        except (EOFError, OSError):  # the recorder is gone
+            return
+        if seed is None:
+            return
+        try:
+            on_step = _Throttle(conn.send, seed)
+            rollout = expert_rollout(dry, expert_cls, seed, cfg["noise_m"], on_step)
+            if not rollout.success and not cfg["keep_failed"]:
+                conn.send(("dropped", seed, drop_reason(rollout)))
+                continue
+            shard = Path(shard_root) / shard_name(run_id, seed)
+            n = write_episode_shard(rec, rollout, cfg["repo_id"], shard, cfg["vcodec"], record_meta, on_step)
+            conn.send(("kept", seed, {"frames": n, "success": rollout.success}))
+        except Exception as exc:
+            if is_disk_full(exc):
+                conn.send(("disk_full", seed, f"{type(exc).__name__}: {exc}"))
+            else:
+                conn.send(("error", seed, traceback.format_exc(limit=4)))
