@@ -221,12 +221,19 @@ def check_intact(root: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def is_disk_full(exc: BaseException) -> bool:
-    """Whether ``exc`` is (or was caused by) a full disk or an exhausted quota."""
-    while exc is not None:
+def is_disk_full(exc: BaseException | None) -> bool:
+    """Whether ``exc`` is (or was caused by) a full disk or an exhausted quota.
+
+    Some writers (pyarrow, PyAV) raise errors without an errno that only say so in their message.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
         if isinstance(exc, OSError) and exc.errno in DISK_FULL_ERRNOS:
             return True
-        exc = exc.__cause__ or exc.__context__  # type: ignore[assignment]
+        if any(os.strerror(code) in str(exc) for code in DISK_FULL_ERRNOS):
+            return True
+        exc = exc.__cause__ or exc.__context__
     return False
 
 

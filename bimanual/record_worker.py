@@ -155,6 +155,13 @@ def _quiet_worker() -> None:
 
     logging.disable(logging.WARNING)
     warnings.filterwarnings("ignore", message="Cannot enable progress bars")
+    import threading
+
+    from tqdm import tqdm
+
+    # tqdm's default lock is a multiprocessing semaphore, registered with the recorder's resource
+    # tracker; a worker stopped mid-episode would leave it to be reported as "leaked" at exit.
+    tqdm.set_lock(threading.RLock())
     from bimanual.runtime import quiet_ffmpeg
 
     quiet_ffmpeg()
