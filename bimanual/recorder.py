@@ -643,6 +643,11 @@ def _worker_payload(cfg: RecordConfig) -> dict[str, Any]:
     }
 
 
+def _preload_merge() -> None:
+    with contextlib.suppress(Exception):
+        import lerobot.datasets.aggregate  # noqa: F401
+
+
 def _record_episodes(
     cfg: RecordConfig, root: Path, wdir: Path, meta: dict, summary: RecordSummary, progress: bool, log
 ) -> int | None:
@@ -666,6 +671,8 @@ def _record_episodes(
     try:
         for _ in range(summary.workers):
             pool.spawn()
+        # Import the merge's lerobot modules while the workers start, not when Ctrl-C asks for a merge.
+        threading.Thread(target=_preload_merge, daemon=True).start()
         bar.set_postfix_str(f"starting {summary.workers} worker{'s' if summary.workers != 1 else ''}")
         rec.run(bar)
         failed = False

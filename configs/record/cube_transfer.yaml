@@ -1,6 +1,7 @@
 # bimanual-record preset: cube transfer demos as in the ACT paper's sim task (50 episodes, 3 cameras).
 # Use with `bimanual-record --config configs/record/cube_transfer.yaml`; command-line flags override keys.
 task: cube_transfer
+embodiment: aloha
 episodes: 50
 workers: 2
 repo_id: local/cube_transfer

@@ -2,6 +2,7 @@
 # Use with `bimanual-record --config configs/record/peg_in_hole.yaml`; command-line flags override keys.
 # Waypoint noise stays 0: the hole's clearance is 1.5 mm a side.
 task: peg_in_hole
+embodiment: aloha
 episodes: 50
 workers: 2
 repo_id: local/peg_in_hole

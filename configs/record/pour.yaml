@@ -1,6 +1,7 @@
 # bimanual-record preset: pouring demos (50 episodes, 3 cameras). 60 water particles by default.
 # Use with `bimanual-record --config configs/record/pour.yaml`; command-line flags override keys.
 task: pour
+embodiment: aloha
 episodes: 50
 workers: 2
 repo_id: local/pour

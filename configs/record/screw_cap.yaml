@@ -3,6 +3,7 @@
 # Waypoint noise stays 0: the cap's skirt clears the neck by 1.2 mm, so noise above ~1 mm on the
 # carry targets makes the cap land on the rim instead of the thread.
 task: screw_cap
+embodiment: aloha
 episodes: 50
 workers: 2
 repo_id: local/screw_cap

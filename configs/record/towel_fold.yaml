@@ -2,6 +2,7 @@
 # Use with `bimanual-record --config configs/record/towel_fold.yaml`; command-line flags override keys,
 # e.g. `--task-option fold_type='"triangle"'` (and another --repo-id / --root) for the triangle fold.
 task: towel_fold
+embodiment: aloha
 episodes: 50
 workers: 2
 repo_id: local/towel_fold

@@ -2,6 +2,7 @@
 # by default (the policy learns from proprioception + the locomotion observation); add --cameras head for images.
 # Use with `bimanual-record --config configs/record/walk.yaml`; command-line flags override keys.
 task: walk
+embodiment: h1_2
 episodes: 50
 workers: 2
 repo_id: local/walk

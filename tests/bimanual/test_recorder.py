@@ -41,7 +41,8 @@ def test_round_trip_with_stock_lerobot(recorded):
     # seeds are kept per episode (frame feature and our metadata) and match what the summary said
     seeds = sorted({int(ds[i][EPISODE_SEED]) for i in (0, ds.num_frames - 1)})
     assert seeds == sorted(recorded["summary"].kept_seeds) == [10, 11]
-    assert sorted(read_record_meta(recorded["root"])["episode_seeds"]) == [10, 11]
+    assert read_record_meta(recorded["root"])["episode_seeds"] == [10, 11]  # in seed order
+    assert read_record_meta(recorded["root"])["embodiment"] == "aloha"
     # only successful episodes are kept: the last frame of each episode is a success
     lengths = list(ds.meta.episodes["length"])
     assert lengths == [300, 300]
@@ -72,11 +73,12 @@ def test_resume_appends_new_seeds(tmp_path):
         task="cube_transfer", repo_id="me/resume", root=root, workers=1, cameras=(), image_size=(32, 32)
     )
     record(RecordConfig(episodes=1, **kw), progress=False)
-    second = record(RecordConfig(episodes=2, **kw), progress=False)
+    second = record(RecordConfig(episodes=2, seed=0, **kw), progress=False)
+    assert second.skipped_seeds == [0] and second.kept_seeds == [1, 2]  # seed 0 was taken: said so
     ds = load(root, "me/resume")
     assert ds.num_episodes == 3 and second.total_episodes == 3
     seeds = read_record_meta(root)["episode_seeds"]
-    assert sorted(seeds) == [0, 1, 2] and len(set(seeds)) == 3
+    assert seeds == [0, 1, 2]
     # a clashing run (other features) is refused and changes nothing
     with pytest.raises(RecordError, match="other features"):
         record(RecordConfig(episodes=1, **{**kw, "cameras": ("top",)}), progress=False)
@@ -168,15 +170,23 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
         (["--task", "cube_transfer", "--episodes", "1", "--seed", "2000000"], "--seed"),
         (["--task", "cube_transfer"], "required"),
         (["--task", "walk", "--episodes", "1", "--noise", "0.003"], "no waypoint noise"),
+        (["--task", "cube_transfer", "--episodes", "1", "--noise", "nan"], "--noise must be a finite"),
+        (["--task", "cube_transfer", "--episodes", "1", "--noise", "inf"], "--noise must be a finite"),
+        (["--task", "cube_transfer", "--episodes", "1", "--merge-every-s", "-1"], "--merge-every-s"),
+        (["--task", "cube_transfer", "--episodes", "1", "--repo-id", ""], "ORG/NAME"),
+        (["--task", "cube_transfer", "--episodes", "1", "--image-size", "100000x100000"], "at most 4096"),
+        (["--task", "cube_transfer", "--episodes", "1", "--embodiment", "h1_2"], "does not support"),
+        (["--task", "cube_transfer", "--episodes", "1", "--embodiment", "r2d2"], "unknown embodiment"),
     ],
 )
 def test_bad_input_one_line_error_nothing_written(tmp_path, args, message):
     root = tmp_path / "out" / "ds"
     res = run_cli(*args, "--root", str(root), cwd=tmp_path)
-    assert res.returncode != 0
+    assert res.returncode == 2
     lines = [line for line in res.stderr.strip().splitlines() if line]
     assert len(lines) == 1 and message in lines[0], res.stderr
     assert not (tmp_path / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no scratch (.<root>.bimanual) either
 
 
 def test_bad_roots(tmp_path):
