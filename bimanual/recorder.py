@@ -1,11 +1,11 @@
 """Record scripted-expert demonstrations into a LeRobotDataset v3, crash-safely and in parallel.
 
-The recorder hands episode seeds to a pool of worker processes (:mod:`bimanual.record_worker`), each of
-which runs the expert, replays the kept episodes with rendering and writes each into a shard; the
-recorder merges finished shards into the dataset in seed order (:mod:`bimanual.dataset_store` holds the
-crash-safe store). A worker that dies (OOM, a renderer segfault, ``kill -9``) is replaced and its
-episode redone once; Ctrl-C, SIGTERM and SIGHUP stop the workers at once and keep every finished
-episode.
+The recorder hands episode seeds to a pool of worker processes (:mod:`bimanual.record_pool`), each of
+which runs the expert, replays the kept episodes with rendering and writes each into a shard
+(:mod:`bimanual.record_worker`); the recorder merges finished shards into the dataset in seed order
+(:mod:`bimanual.dataset_store` holds the crash-safe store). A worker that dies (OOM, a renderer
+segfault, ``kill -9``) is replaced and its episode redone once; Ctrl-C, SIGTERM and SIGHUP stop the
+workers at once and keep every finished episode.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import dataclasses
 import errno
 import json
 import math
-import multiprocessing as mp
 import os
 import signal
 import threading
@@ -23,7 +22,6 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
-from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +48,7 @@ from bimanual.dataset_store import (
 )
 from bimanual.features import dataset_features
 from bimanual.paths import repo_id_error
-from bimanual.record_worker import worker_main
+from bimanual.record_pool import WorkerPool, describe_exit, plan_workers
 
 __all__ = [
     "RecordConfig",
@@ -66,9 +64,6 @@ __all__ = [
 VCODECS = ("h264", "libsvtav1")
 #: largest image side: MuJoCo's offscreen buffer and the video encoders take this on every machine here
 MAX_IMAGE_SIDE = 4096
-#: resident memory of one worker: ~0.95 GB measured with three 240x320 cameras, ~0.9 GB state only (most
-#: of it is torch and lerobot, imported to write the shards)
-WORKER_BYTES = 1 << 30
 
 
 class RecordError(Exception):
@@ -266,137 +261,6 @@ def check_same_variant(root: Path, meta: dict[str, Any], cfg: RecordConfig) -> N
         )
 
 
-def _mem_available() -> int | None:
-    """MemAvailable from /proc/meminfo in bytes (None where unknown)."""
-    with contextlib.suppress(OSError, ValueError, IndexError):
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    return None
-
-
-def plan_workers(requested: int, episodes: int) -> tuple[int, str | None]:
-    """How many workers to start, and a one-line note when fewer than asked for.
-
-    No more than the episodes, the CPU cores this process may run on, and what fits in the available
-    memory at about a gigabyte a worker.
-    """
-    n = min(requested, episodes)
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    per_worker = WORKER_BYTES
-    available = _mem_available()
-    by_memory = max(1, available // per_worker) if available is not None else n
-    cap = max(1, min(cores, by_memory))
-    if n <= cap:
-        return n, None
-    memory = f"{available / 2**30:.1f} GiB" if available is not None else "unknown"
-    return cap, (
-        f"note: --workers {requested} capped to {cap} ({cores} CPU cores, {memory} memory available, "
-        f"about {per_worker / 2**30:.1f} GiB per worker)"
-    )
-
-
-# ---------------------------------------------------------------------------------------------
-# worker pool (main process side)
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass
-class _Worker:
-    proc: Any
-    conn: Any
-    seed: int | None = None
-    progress: tuple[str, int, int] | None = None
-
-
-class WorkerPool:
-    """Worker processes, each with its own pipe and at most one episode at a time.
-
-    :meth:`poll` returns the workers' results as ``(kind, seed, data)`` (see
-    :mod:`bimanual.record_worker`), plus ``("died", seed, exitcode)`` for a worker that exited
-    without being asked; ``seed`` is the episode it held (None if idle). A dead worker leaves the pool.
-    """
-
-    def __init__(self, payload: dict[str, Any], shard_root: Path, run_id: str) -> None:
-        self._ctx = mp.get_context("spawn")
-        self._args = (payload, str(shard_root), run_id)
-        self.workers: list[_Worker] = []
-
-    def spawn(self) -> None:
-        parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=worker_main, args=(*self._args, child), daemon=True)
-        proc.start()
-        child.close()  # the worker's end lives in the worker: its death reads as end-of-file here
-        self.workers.append(_Worker(proc, parent))
-
-    def idle(self) -> list[_Worker]:
-        return [w for w in self.workers if w.seed is None]
-
-    def assign(self, worker: _Worker, seed: int) -> None:
-        worker.seed, worker.progress = seed, None
-        with contextlib.suppress(OSError):  # a worker that just died: poll() reports it with this seed
-            worker.conn.send(seed)
-
-    def poll(self, timeout: float) -> list[tuple[str, int | None, Any]]:
-        wait([w.conn for w in self.workers] + [w.proc.sentinel for w in self.workers], timeout)
-        events: list[tuple[str, int | None, Any]] = []
-        for w in list(self.workers):
-            while True:
-                try:
-                    if not w.conn.poll():
-                        break
-                    kind, seed, data = w.conn.recv()
-                except (EOFError, OSError):
-                    break
-                if kind == "progress":
-                    w.progress = data
-                    continue
-                if kind in ("kept", "dropped", "error", "disk_full"):
-                    w.seed, w.progress = None, None
-                if kind != "ready":
-                    events.append((kind, seed, data))
-            if w.proc.exitcode is not None:
-                events.append(("died", w.seed, w.proc.exitcode))
-                w.conn.close()
-                self.workers.remove(w)
-        return events
-
-    def stop(self, now: bool) -> None:
-        """Stop every worker. ``now``: kill them in the middle of their episodes (their half-written
-        shards are scratch). Otherwise they are idle: ask them to exit, and terminate them after a
-        moment (tearing down torch and the renderer takes seconds, and they hold nothing to save).
-        """
-        if not now:
-            for w in self.workers:
-                with contextlib.suppress(OSError):
-                    w.conn.send(None)
-            deadline = time.monotonic() + 0.5
-            for w in self.workers:
-                w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
-        for w in self.workers:
-            if w.proc.is_alive():
-                w.proc.terminate()
-        deadline = time.monotonic() + 3
-        for w in self.workers:
-            w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
-            if w.proc.is_alive():
-                w.proc.kill()
-                w.proc.join()
-            w.conn.close()
-        self.workers = []
-
-
-def _describe_exit(code: int) -> str:
-    if code < 0:
-        with contextlib.suppress(ValueError):
-            return f"killed by {signal.Signals(-code).name}"
-        return f"killed by signal {-code}"
-    return f"exit code {code}"
-
-
 # ---------------------------------------------------------------------------------------------
 # the recording run
 # ---------------------------------------------------------------------------------------------
@@ -498,7 +362,7 @@ class _Recording:
                 raise RecordError(f"too many episode errors; last: {self.errors[-1]}", exit_code=1)
 
     def _worker_died(self, seed: int | None, exitcode: int) -> None:
-        how = _describe_exit(exitcode)
+        how = describe_exit(exitcode)
         self.summary.worker_deaths += 1
         if self.summary.worker_deaths > 2 * self.summary.workers + 2:
             raise RecordError(
@@ -689,7 +553,7 @@ def _record_episodes(
     return interrupted
 
 
-def _disk_full_message(root: Path, before: int, summary: RecordSummary) -> str:
+def _disk_full_message(root: Path, before: int) -> str:
     now = total_episodes(root)
     if now == before:
         kept = f"the dataset is as it was before this run ({before} episodes)" if before else "nothing kept"
@@ -715,7 +579,9 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
         summary.notes.append(note)
         log(note)
     start = time.monotonic()
-    before = total_episodes(root)
+    before = 0
+    with contextlib.suppress(OSError, ValueError, KeyError):  # a damaged root is reported under the lock
+        before = total_episodes(root)
     interrupted = None
     try:
         root.parent.mkdir(parents=True, exist_ok=True)
@@ -735,7 +601,7 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
                 # would fill it again.
                 discard_scratch(wdir, keep_finished=not disk_full)
             if disk_full:
-                raise RecordError(_disk_full_message(root, before, summary), exit_code=1)
+                raise RecordError(_disk_full_message(root, before), exit_code=1)
     except StoreError as exc:
         raise RecordError(str(exc)) from None
     except OSError as exc:
@@ -743,7 +609,7 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
             with contextlib.suppress(OSError):
                 (wdir / "lock").unlink()
                 wdir.rmdir()
-            raise RecordError(_disk_full_message(root, before, summary), exit_code=1) from None
+            raise RecordError(_disk_full_message(root, before), exit_code=1) from None
         raise
     summary.elapsed_s = time.monotonic() - start
     summary.total_episodes = total_episodes(root)

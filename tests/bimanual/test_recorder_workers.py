@@ -14,7 +14,8 @@ import pytest
 
 from bimanual.constants import EPISODE_SEED
 from bimanual.dataset_store import check_intact, finished_shards, read_record_meta, total_episodes, work_dir
-from bimanual.recorder import RecordConfig, RecordError, check_same_variant, plan_workers
+from bimanual.record_pool import plan_workers
+from bimanual.recorder import RecordConfig, RecordError, check_same_variant
 
 BIN = Path(sys.executable).parent
 SHORT = ["--task", "cube_transfer", "--cameras", "none", "--episode-steps", "40", "--keep-failed", "--quiet"]
@@ -95,7 +96,7 @@ def test_sigterm_keeps_finished_episodes(tmp_path):
 
 def test_workers_capped_by_cores_and_memory(monkeypatch):
     monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: set(range(64)))
-    monkeypatch.setattr("bimanual.recorder._mem_available", lambda: 3 * 2**30 + 5)
+    monkeypatch.setattr("bimanual.record_pool._mem_available", lambda: 3 * 2**30 + 5)
     n, note = plan_workers(1000, 50)
     assert n == 3 and note.startswith("note: --workers 1000 capped to 3") and "3.0 GiB" in note
     assert plan_workers(2, 50) == (2, None)
