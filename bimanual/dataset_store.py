@@ -49,12 +49,17 @@ class StoreError(Exception):
 def read_record_meta(root: Path) -> dict[str, Any]:
     """Our bookkeeping of a dataset or shard (seeds per episode, merged shards, task variant).
 
-    A dataset without the file (or a root without a dataset) gives empty bookkeeping.
+    A dataset without the file (or a root without a dataset) gives empty bookkeeping; an unreadable file
+    is a StoreError naming it.
     """
     path = Path(root) / "meta" / RECORD_META_FILE
     if not path.is_file():
         return {"episode_seeds": [], "shards": [], "next_seed": 0}
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        why = _first_line(exc)
+        raise StoreError(f"dataset at {root} is damaged: {path} is not readable ({why})") from None
 
 
 def write_record_meta(root: Path, meta: dict[str, Any]) -> None:
@@ -165,6 +170,10 @@ def find_damage(root: Path) -> str | None:
             return f"{rel(path)} is not a readable parquet file ({_first_line(exc)})"
         return None
 
+    try:
+        read_record_meta(root)
+    except StoreError:
+        return f"meta/{RECORD_META_FILE} is not readable JSON"
     tasks = root / "meta" / "tasks.parquet"
     if why := unreadable_parquet(tasks):
         return why

@@ -100,13 +100,19 @@ def test_push_through_a_symlink_out_of_the_hub_is_refused(recorded, tmp_path):
 
 @pytest.mark.parametrize(
     ("damage", "named"),
-    [("delete_video", f"{VIDEO} is missing"), ("truncate_data", f"{DATA} is not a readable parquet file")],
+    [
+        ("delete_video", f"{VIDEO} is missing"),
+        ("truncate_data", f"{DATA} is not a readable parquet file"),
+        ("corrupt_info", "meta/info.json is not a readable dataset description"),
+    ],
 )
 def test_damaged_dataset_refused_before_recording(recorded, tmp_path, monkeypatch, damage, named):
     root = tmp_path / "ds"
     shutil.copytree(recorded["root"], root)
     if damage == "delete_video":
         (root / VIDEO).unlink()
+    elif damage == "corrupt_info":
+        (root / "meta" / "info.json").write_text("{")
     else:
         path = root / DATA
         path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
