@@ -46,6 +46,9 @@ TYPICAL_TAG_SHARES = {
 LATENCY_BARS = {"act": ("p50", 8.0), "act_sync": ("p50", 8.0), "diffusion": ("p95", 25.0)}
 #: most minutes a matrix cell may train on 2 CPU cores
 TRAIN_MINUTES_BAR = 45.0
+#: bimanual-record flags of the --quick smoke runs: episodes cut to 40 control steps, where the experts do
+#: not finish, so failed demos are kept
+QUICK_RECORD_FLAGS = ("--keep-failed", "--episode-steps", "40")
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,20 @@ def parse_variants(text: str) -> list[Variant]:
 def positive(value: int | None, flag: str) -> None:
     if value is not None and value < 1:
         raise BenchError(f"{flag} must be at least 1, got {value}")
+
+
+def check_run_sizes(out: Path, want: dict[str, Any]) -> None:
+    """Remember a run's sizes in ``out/bench_sizes.json``; BenchError when a resumed run asks for others
+    (finished steps are skipped by their files, which would then mix two sizes in one table)."""
+    path = Path(out) / "bench_sizes.json"
+    want = json.loads(json.dumps(want))
+    if path.is_file():
+        have = json.loads(path.read_text())
+        if have != want:
+            raise BenchError(f"{out} was run with {have}, not {want}; use another --out for other sizes")
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(want, indent=1))
 
 
 def run_logged(cmd: list[str], log: Path, env: dict[str, str] | None = None) -> float:

@@ -44,14 +44,8 @@ import bench_common as bc
 PROG = "bench_matrix.py"
 POLICIES = ("act", "diffusion", "act_sync")
 DEFAULT_TASKS = ",".join(bc.VARIANTS)
-#: --quick: a smoke run of the whole pipeline. Episodes are cut to 40 control steps, where the experts
-#: do not finish, so failed demos are kept.
-QUICK = {
-    "demos": 2,
-    "steps": 2,
-    "eval_episodes": 2,
-    "record_flags": ("--keep-failed", "--episode-steps", "40"),
-}
+#: --quick: a smoke run of the whole pipeline (episodes of 40 steps, failed demos kept)
+QUICK = {"demos": 2, "steps": 2, "eval_episodes": 2, "record_flags": bc.QUICK_RECORD_FLAGS}
 OTHER_TAGS = "other"
 
 
