@@ -213,9 +213,7 @@ def success_rows(cells: list[Cell]) -> list[list[str]]:
             train = info.get("train") or {}
             minutes = train["train_time_s"] / 60 if "train_time_s" in train else None
             st = c.state()
-            load = (
-                f"{st['load_start'][0]:.1f} / {st['load_end'][0]:.1f}" if "load_start" in st else "-"
-            )
+            load = f"{st['load_start'][0]:.1f} / {st['load_end'][0]:.1f}" if "load_start" in st else "-"
             lat_text, p50, p95 = bc.latency_cell(lat)
             which, lat_bar = bc.LATENCY_BARS.get(c.policy, ("p50", None))
             lat_value = p50 if which == "p50" else p95
