@@ -15,12 +15,17 @@ ResNets. The ResNet-18s start from ImageNet weights only when torchvision's cach
 (``pretrained_backbone_weights`` is null otherwise; these machines cannot download them), and Diffusion
 then keeps BatchNorm (lerobot refuses GroupNorm over pretrained weights).
 
-Sizing for one H100 with 16 CPU cores (an estimate: not run on a GPU yet): 50 demos recorded by 14
-workers (~1 min), 3000 steps at batch 32 with 12 data-loader workers and mixed precision (~5 min if the
-loader serves ~10 batches/s: three h264 frames a sample for ACT, six for Diffusion), 50 evaluation
-episodes (seeds from 1,000,000) in 10 envs in worker processes (~2 min) and 3 episodes at batch 1 for
-the chunk latency. Prints each phase's time, success with its 95% Wilson interval, steps/s and latency;
-writes OUT/pixels.json and a bimanual-report.
+Sizing for one H100 with 16 CPU cores (an estimate: not run on a GPU yet). Video decoding feeds the
+GPU: one sample of the three 240x320 h264 cameras took 26 ms to decode (ACT, one frame a camera) and 35
+ms (Diffusion, two) on the 2-core development machine under load 5, so 12 loader workers at that rate
+serve ~14 (ACT) and ~11 (Diffusion) batches of 32 a second: 3000 steps in ~4-5 min (ResNet-18 over
+96-192 images a step at mixed precision takes a few ms on an H100; the loader sets the pace). Then 50
+demos recorded by 14 workers (~1 min), 50 evaluation episodes (seeds from 1,000,000) in 10 envs in
+worker processes (~2 min), 3 episodes at batch 1 for the chunk latency. Prints each phase's time,
+success with its 95% Wilson interval, steps/s (over the whole training call, start-up included) and
+latency; writes OUT/pixels.json and a bimanual-report.
+
+``--smoke`` took 2.2 min (ACT) and 2.1 min (Diffusion) on the 2-core machine under load 5.
 """
 
 from __future__ import annotations
