@@ -130,8 +130,14 @@ def plan(args: argparse.Namespace, out: Path) -> list[Cell]:
     return cells
 
 
+def every_cell(out: Path) -> list[Cell]:
+    """Every task variant x policy the matrix knows, in table order."""
+    return [Cell(v, p, out) for v in bc.VARIANTS.values() for p in POLICIES]
+
+
 def check_sizes(cells: list[Cell], want: dict[str, Any]) -> None:
-    """BenchError when a cell in the output directory was started with other sizes."""
+    """BenchError when a cell in the output directory was started with other sizes (a table mixing them
+    would compare unlike runs)."""
     for c in cells:
         have = c.state().get("sizes")
         if have is not None and have != want:
@@ -380,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
     want = sizes(args)
     try:
         cells = plan(args, out)
-        check_sizes(cells, want)
+        check_sizes(every_cell(out), want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
     if args.dry_run:
@@ -404,8 +410,10 @@ def main(argv: list[str] | None = None) -> int:
             )
             if state["status"] != "done":
                 failed.append(c)
+    # the tables and the report cover every finished cell in the directory, not only this call's
+    shown = [c for c in every_cell(out) if c in cells or c.done()]
     try:
-        finish(cells, out, want)
+        finish(shown, out, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc), code=1)
     if failed:
