@@ -18,7 +18,7 @@ so the report's demos column is right.
 
 Run time on the 2-core machine, idle (cube transfer ACT, preset 20k steps): recording 100 state-only
 demos ~2 min, four trainings of ~20-25 min each (the step count, not the demo count, sets the time),
-four evaluations of 100 episodes ~2 min each: about 1.5-2 hours; ``--quick`` ~3 min.
+four evaluations of 100 episodes ~2 min each: about 1.5-2 hours; ``--quick`` took 2.9 min under load 7.
 """
 
 from __future__ import annotations

@@ -12,8 +12,10 @@ screw_cap, peg_in_hole; policies act, diffusion (act_sync where a task has a pre
 demos once per task (seeds 0..), train the preset ``configs/train/<task>_<policy>.yaml``, evaluate on
 ``--eval-episodes`` seeds from 1,000,000 (batch 10), time chunks at batch 1 on 3 more episodes; the
 expert is evaluated on the same seeds. The run resumes: a cell whose eval_info.json (and latency
-eval_info.json) exist is skipped, and a killed cell restarts where bench_policies left it. An output
-directory remembers the sizes (--demos, --steps, --eval-episodes) it was started with and refuses others.
+eval_info.json) exist is skipped, and a killed cell restarts where bench_policies left it. A cell
+remembers the sizes (--demos, --steps, --eval-episodes) it was started with and refuses to resume with
+others; cells of different sizes may share a directory (e.g. ``--tasks towel_fold --steps 8000``), and
+the table shows each cell's demos / steps.
 
 At the end: OUT/report/ (one bimanual-report over every cell: success, CIs, failures, task metrics such as
 pour's accuracy / spill / drops, loss curves, videos) and OUT/matrix.md + matrix.json with the tables
@@ -23,9 +25,11 @@ load (1-minute load average at the start and end of each cell), chunk latency at
 <= 8 ms and Diffusion p95 <= 25 ms, the failure-mode shares (each failed episode counts once, split over
 its tags) next to the product's typical shares, and each task's headline metrics.
 
-Run time on the 2-core machine, idle (state mode; train time dominates, 20k-30k steps a cell): about
-20-35 min per cell to train plus 2-10 min to evaluate 100 episodes (towel and pour are the slow envs):
-the 12 cells take roughly 6-8 hours; ``--quick`` takes 2-4 min per cell.
+Run time on the 2-core machine (state mode; training dominates, the presets' 20k-30k steps a cell):
+cube transfer trained in 22-24 min a policy (README, 20k/25k steps), the towel's ACT 32 min for 8k steps
+(so ~80 min at the preset's 20k: pass ``--steps`` to stay inside 45 min), plus 2-10 min to evaluate 100
+episodes (towel and pour are the slow envs). All 12 cells: roughly 8-12 hours. ``--quick``: ~2 min a
+cell (measured under load 4-7).
 """
 
 from __future__ import annotations
@@ -136,8 +140,8 @@ def every_cell(out: Path) -> list[Cell]:
 
 
 def check_sizes(cells: list[Cell], want: dict[str, Any]) -> None:
-    """BenchError when a cell in the output directory was started with other sizes (a table mixing them
-    would compare unlike runs)."""
+    """BenchError when a cell of this call was started with other sizes (its finished steps would be
+    skipped, mixing two sizes in one cell). Other cells may differ: the table shows each cell's sizes."""
     for c in cells:
         have = c.state().get("sizes")
         if have is not None and have != want:
@@ -206,12 +210,12 @@ def success_rows(cells: list[Cell]) -> list[list[str]]:
     for variant in variants_of(cells):
         expert = _info(cells[0].out / variant.name / "eval_expert")
         if expert is not None:
-            rows.append([variant.name, "expert", bc.success_cell(expert), *["-"] * 9])
+            rows.append([variant.name, "expert", bc.success_cell(expert), *["-"] * 10])
         for c in (c for c in cells if c.variant == variant):
             info, lat = _info(c.eval_dir), _info(c.latency_dir)
             if info is None:
                 status = c.state().get("status", "not run")
-                rows.append([variant.name, c.policy, status, *["-"] * 9])
+                rows.append([variant.name, c.policy, status, *["-"] * 10])
                 continue
             typical = variant.typical.get(c.policy)
             bar = variant.bar.get(c.policy)
@@ -231,6 +235,7 @@ def success_rows(cells: list[Cell]) -> list[list[str]]:
                     bc.pct(typical, 0),
                     f">= {bc.pct(bar, 0)}" if bar is not None else "-",
                     bc.verdict(None if bar is None else lo >= bar - 1e-12),
+                    f"{train.get('demos', '-')} / {train.get('steps', '-')}",
                     "-" if minutes is None else f"{minutes:.1f}",
                     bc.verdict(None if minutes is None else minutes <= bc.TRAIN_MINUTES_BAR),
                     load,
@@ -249,6 +254,7 @@ SUCCESS_HEADER = [
     "typical",
     "bar (CI low)",
     "success bar",
+    "demos / steps",
     "train min",
     f"<= {bc.TRAIN_MINUTES_BAR:g} min",
     "load start / end",
@@ -317,12 +323,11 @@ def metric_rows(cells: list[Cell]) -> list[tuple[str, list[str], list[list[str]]
 def summarize(cells: list[Cell], out: Path, want: dict[str, Any], report_md: Path | None) -> str:
     """The tables as markdown (printed and written to OUT/matrix.md)."""
     lines = [
-        f"# Policy matrix: {want['demos']} demos, "
-        f"{'preset' if not want['steps'] else want['steps']} steps, {want['eval_episodes']} episodes per cell"
-        + (" (--quick)" if want["quick"] else ""),
+        "# Policy matrix" + (" (--quick)" if want["quick"] else ""),
         "",
-        "Success with its 95% Wilson interval (evaluation seeds from 1,000,000); bar: the interval's lower "
-        "end >= the figure. Load: 1-minute load average at the cell's start / end (2 cores).",
+        "Success with its 95% Wilson interval (evaluation seeds from 1,000,000; the episodes are in the "
+        "report); bar: the interval's lower end >= the figure. Load: 1-minute load average at the cell's "
+        "start / end (2 cores).",
         "",
         bc.markdown_table(SUCCESS_HEADER, success_rows(cells)),
         "",
@@ -371,7 +376,7 @@ def finish(cells: list[Cell], out: Path, want: dict[str, Any]) -> Path | None:
         dirs += [c.eval_dir for c in mine if (c.eval_dir / bc.EVAL_INFO).is_file()]
     report_md = None
     if dirs:
-        title = f"Policy matrix, state mode, {want['demos']} demos, {want['eval_episodes']} episodes per cell"
+        title = "Policy matrix, state mode" + (" (--quick)" if want["quick"] else "")
         report_md = bc.report(dirs, out / "report", title, out / "report.log")
     text = summarize(cells, out, want, report_md)
     (out / "matrix.md").write_text(text)
@@ -386,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     want = sizes(args)
     try:
         cells = plan(args, out)
-        check_sizes(every_cell(out), want)
+        check_sizes(cells, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
     if args.dry_run:

@@ -20,8 +20,9 @@ scores above every ACT seed. With three seeds each, that ordering has probabilit
 difference" (exact rank test), so a holding verdict is significant at 5% one-sided. Writes
 OUT/seeds.md, OUT/seeds.json and one bimanual-report over every evaluation (OUT/report/).
 
-Run time on the 2-core machine, idle: 18 trainings at the presets' 20k steps (20-35 min each) plus 18
-evaluations of 100 episodes: roughly 9-12 hours; ``--steps 8000`` about halves it; ``--quick`` ~6 min.
+Run time on the 2-core machine: 18 trainings at the presets' 20k steps (cube ~24 min each, towel ~80,
+pour untimed) plus 18 evaluations of 100 episodes: roughly 12-16 hours; ``--steps 8000`` brings it to
+~6 hours. ``--quick --tasks cube_transfer`` took 4.5 min under load 5.
 """
 
 from __future__ import annotations

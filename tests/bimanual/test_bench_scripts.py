@@ -100,7 +100,7 @@ def _write_eval(path: Path, task: str, ptype: str, episodes: list[dict], p50=2.0
             "per_step": {"p50": 0.1, "p95": 0.2, "n": 1},
             "per_chunk": {"p50": p50, "p95": p95, "n": 9},
         },
-        "train": {"train_time_s": train_s} if ptype != "expert" else {},
+        "train": {"train_time_s": train_s, "demos": 50, "steps": 20000} if ptype != "expert" else {},
         "episodes": [{"seed": 1_000_000 + i, "steps": 10, **e} for i, e in enumerate(episodes)],
         "videos": [],
     }
@@ -148,7 +148,7 @@ def test_matrix_tables_from_constructed_results(bench, tmp_path):
     act = dict(zip(bm.SUCCESS_HEADER, rows[("cube_transfer", "act")], strict=True))
     assert act["success (95% CI)"] == "96.0% (90.2-98.4%)" and act["typical"] == "85%"
     assert act["success bar"] == "met" and act["latency"] == "met" and act["load start / end"] == "1.5 / 2.2"
-    assert act["train min"] == "10.0" and act["<= 45 min"] == "met"
+    assert act["train min"] == "10.0" and act["<= 45 min"] == "met" and act["demos / steps"] == "50 / 20000"
     dp = dict(zip(bm.SUCCESS_HEADER, rows[("cube_transfer", "diffusion")], strict=True))
     assert dp["success bar"] == "NOT met" and dp["latency bar"] == "p95 <= 25" and dp["latency"] == "NOT met"
     pour_act = dict(zip(bm.SUCCESS_HEADER, rows[("pour", "act")], strict=True))
