@@ -21,8 +21,23 @@ DEFAULT_DATASETS_DIR = "datasets"
 
 #: our bookkeeping file inside a dataset's meta/ (recording seeds and merged shards)
 RECORD_META_FILE = "bimanual_record.json"
+#: bimanual-train's run metadata, in the run's output dir
+TRAIN_META_FILE = "bimanual_train.json"
+#: bimanual-eval's result, in the eval's output dir
+EVAL_INFO_FILE = "eval_info.json"
+
+#: lerobot's checkpoint layout: RUN/checkpoints/<NNNNNN or last>/pretrained_model
+CHECKPOINTS_DIR = "checkpoints"
+LAST_CHECKPOINT = "last"
+PRETRAINED_MODEL_DIR = "pretrained_model"
 
 
 def image_key(camera: str) -> str:
     """Dataset feature key of a camera, e.g. ``top`` -> ``observation.images.top``."""
     return f"{OBS_IMAGES}.{camera}"
+
+
+def camera_of(key: str) -> str | None:
+    """The camera of an image feature key (``observation.images.top`` -> ``top``); None for other keys."""
+    prefix = OBS_IMAGES + "."
+    return key[len(prefix) :] if key.startswith(prefix) and len(key) > len(prefix) else None

@@ -1,15 +1,21 @@
-"""bimanual-eval: roll a checkpoint out in its task's env and write ``eval_info.json`` (+ videos).
+"""bimanual-eval: roll a checkpoint (or the task's scripted expert) out; write ``eval_info.json`` + videos.
 
 Seeds come from ``EVAL_SEED_START`` upwards, disjoint from recording seeds. Several envs run at
-once (a gymnasium vector env, processes with ``async_envs``) and the policy acts on the whole batch.
-Success of an episode: the env reported ``is_success`` at any step. The success rate comes with a
-95% Wilson score interval; latency is measured around ``select_action`` (per step) and around the
-policy's ``predict_action_chunk`` (per chunk, when the policy actually runs its network).
+once (a gymnasium vector env, processes with ``async_envs``) and the actor (a policy, or one expert
+per env) acts on the whole batch; policy and expert go through the same episode loop (``_rollouts``)
+and the same result builder (``_result``). Success of an episode: the env reported ``is_success`` at
+any step. The success rate comes with a 95% Wilson score interval; latency is measured around the
+actor's step (per step) and, for a policy, around its ``predict_action_chunk`` (per chunk, when the
+policy actually runs its network; an expert has no chunks and its result has no ``per_chunk``).
+
+The env is rebuilt from the training run: task, embodiment and task options from its
+``bimanual_train.json`` (found through lerobot's checkpoint layout, ``bimanual.artifacts.Checkpoint``),
+the observation setup (state, or which cameras at what size) from the policy's input features.
 """
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 import time
 from collections import Counter
@@ -19,9 +25,29 @@ from typing import Any
 
 import numpy as np
 
-from bimanual.constants import EVAL_SEED_START, OBS_IMAGES
+from bimanual.artifacts import (
+    EVAL_INFO_FILE,
+    ArtifactError,
+    CameraSetup,
+    Checkpoint,
+    EvalInfo,
+    TaskSpec,
+    TrainMeta,
+)
+from bimanual.constants import ACTION, EVAL_SEED_START, OBS_ENV_STATE, OBS_STATE
+from bimanual.runtime import best_device, set_torch_threads
 
-EVAL_INFO_FILE = "eval_info.json"
+__all__ = [
+    "EVAL_INFO_FILE",
+    "EvalConfig",
+    "EvalError",
+    "evaluate",
+    "evaluate_expert",
+    "load_policy",
+    "percentiles_ms",
+    "summarize",
+    "wilson_interval",
+]
 
 
 class EvalError(Exception):
@@ -53,9 +79,9 @@ def percentiles_ms(samples_s: list[float]) -> dict[str, float | int]:
 
 @dataclass
 class EvalConfig:
-    """One evaluation run."""
+    """One evaluation run (of ``policy_path``, or of the task's expert with ``evaluate_expert``)."""
 
-    policy_path: Path
+    policy_path: Path | None
     output_dir: Path
     task: str | None = None
     n_episodes: int = 50
@@ -68,6 +94,10 @@ class EvalConfig:
     episode_length: int | None = None
     #: task config overrides as a JSON object; None: the ones the training demos were recorded with
     task_options: str | None = None
+    #: robot; None: the one the policy was trained with (else the task's first supported one)
+    embodiment: str | None = None
+    #: torch threads; None: ``bimanual.runtime.default_threads()``
+    threads: int | None = None
 
     def validate(self) -> None:
         if self.n_episodes < 1:
@@ -80,6 +110,8 @@ class EvalConfig:
             raise EvalError("--videos must be >= 0")
         if self.episode_length is not None and self.episode_length < 1:
             raise EvalError(f"--episode_length must be at least 1, got {self.episode_length}")
+        if self.threads is not None and self.threads < 1:
+            raise EvalError(f"--threads must be at least 1, got {self.threads}")
         out = Path(self.output_dir)
         if out.exists() and not out.is_dir():
             raise EvalError(f"--output_dir {out} exists and is not a directory")
@@ -89,22 +121,14 @@ class EvalConfig:
         if (out / EVAL_INFO_FILE).exists():
             raise EvalError(f"--output_dir {out} already holds an {EVAL_INFO_FILE}; choose another directory")
 
-
-def _observation_setup(policy_cfg) -> dict[str, Any]:
-    """Env kwargs that produce what the policy was trained on (state or cameras at their size)."""
-    cams, size = [], None
-    for key, feat in policy_cfg.input_features.items():
-        if key.startswith(OBS_IMAGES + "."):
-            cams.append(key.split(".", 2)[2])
-            size = (int(feat.shape[1]), int(feat.shape[2]))
-    if cams:
-        return {
-            "obs_type": "pixels_agent_pos",
-            "cameras": ",".join(cams),
-            "image_height": size[0],
-            "image_width": size[1],
-        }
-    return {"obs_type": "state"}
+    def options(self) -> dict[str, Any] | None:
+        """``task_options`` parsed (None when not given)."""
+        if self.task_options is None:
+            return None
+        try:
+            return TaskSpec.parse_options(self.task_options)
+        except ArtifactError as exc:
+            raise EvalError(str(exc)) from None
 
 
 def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
@@ -135,22 +159,6 @@ def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
     return policy, pre, post, cfg
 
 
-class _ChunkTimer:
-    """Times the policy's ``predict_action_chunk`` calls (the steps where it runs its network)."""
-
-    def __init__(self, policy) -> None:
-        self.samples: list[float] = []
-        inner = policy.predict_action_chunk
-
-        def timed(*args, **kwargs):
-            t = time.perf_counter()
-            out = inner(*args, **kwargs)
-            self.samples.append(time.perf_counter() - t)
-            return out
-
-        policy.predict_action_chunk = timed
-
-
 def write_video(path: Path, frames: list[np.ndarray], fps: int) -> None:
     """Encode RGB frames as an H.264 mp4 with PyAV."""
     import av
@@ -177,141 +185,6 @@ def _metric_value(value: Any) -> float | None:
     if isinstance(value, (int, float, np.integer, np.floating)):
         return float(value)
     return None
-
-
-def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
-    """Run the evaluation; writes ``output_dir/eval_info.json`` and returns its content."""
-    import torch
-    from lerobot.envs.utils import preprocess_observation
-    from tqdm import tqdm
-
-    from bimanual.lerobot_env import BimanualEnvConfig
-    from bimanual.train import checkpoint_dir, default_device, run_meta_for_checkpoint
-
-    cfg.validate()
-    try:
-        ckpt = checkpoint_dir(Path(cfg.policy_path))
-    except FileNotFoundError as exc:
-        raise EvalError(str(exc)) from None
-    train_meta = run_meta_for_checkpoint(ckpt)
-    task = cfg.task or train_meta.get("task")
-    if task is None:
-        raise EvalError("the checkpoint does not say its task; pass --task=NAME")
-    device = cfg.device or default_device()
-    policy, pre, post, pcfg = load_policy(ckpt, device, cfg.temporal_ensemble_coeff)
-    obs_setup = _observation_setup(pcfg)
-    if cfg.task_options is not None:
-        options_json = cfg.task_options
-    elif cfg.task is None or cfg.task == train_meta.get("task"):
-        options_json = json.dumps(train_meta.get("task_options") or {}, sort_keys=True)
-    else:
-        options_json = ""
-    try:
-        env_cfg = BimanualEnvConfig(
-            task=task, episode_length=cfg.episode_length, task_options=options_json, **obs_setup
-        )
-    except (KeyError, ValueError) as exc:
-        raise EvalError(str(exc).strip("'\"")) from None
-    n_state = env_cfg.features["agent_pos"].shape
-    want_state = pcfg.input_features.get("observation.state")
-    if want_state is not None and tuple(want_state.shape) != tuple(n_state):
-        raise EvalError(
-            f"policy expects observation.state {tuple(want_state.shape)}, task {task!r} gives {n_state}"
-        )
-    if tuple(pcfg.output_features["action"].shape) != tuple(env_cfg.features["action"].shape):
-        raise EvalError(
-            f"policy actions {tuple(pcfg.output_features['action'].shape)} do not fit task {task!r}"
-        )
-
-    out_dir = Path(cfg.output_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(cfg.seed_start)  # diffusion sampling noise: same seeds, same rollouts
-    n_envs = min(cfg.batch_size, cfg.n_episodes)
-    vec = env_cfg.create_envs(n_envs, use_async_envs=cfg.async_envs)[env_cfg.type][0]
-    timer = _ChunkTimer(policy)
-    step_times: list[float] = []
-    episodes: list[dict[str, Any]] = []
-    videos: list[str] = []
-    fps = env_cfg.fps
-    max_steps = env_cfg.episode_length
-    bar = tqdm(total=cfg.n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
-    try:
-        for batch_start in range(0, cfg.n_episodes, n_envs):
-            n = min(n_envs, cfg.n_episodes - batch_start)
-            seeds = [cfg.seed_start + batch_start + i for i in range(n_envs)]
-            obs, info = vec.reset(seed=seeds)
-            policy.reset()
-            done = np.zeros(n_envs, dtype=bool)
-            success = np.zeros(n_envs, dtype=bool)
-            steps = np.zeros(n_envs, dtype=int)
-            final: list[dict[str, Any] | None] = [None] * n_envs
-            record = len(videos) < cfg.videos
-            frames: list[np.ndarray] = []
-            for _ in range(max_steps):
-                batch = preprocess_observation(obs)
-                batch["task"] = list(vec.call("task_description"))
-                batch = pre(batch)
-                t = time.perf_counter()
-                with torch.inference_mode():
-                    action = policy.select_action(batch)
-                step_times.append(time.perf_counter() - t)
-                action = post(action).to("cpu").numpy()
-                if not np.all(np.isfinite(action)):
-                    raise EvalError("the policy produced NaN or inf actions")
-                obs, _, terminated, truncated, info = vec.step(action)
-                if record and not done[0]:
-                    frames.append(vec.call("render")[0])
-                ended = (terminated | truncated) & ~done
-                step_info = info.get("final_info", info) if np.any(ended) else info
-                is_succ = np.asarray(info.get("is_success", np.zeros(n_envs, bool)), dtype=bool)
-                if "final_info" in info:
-                    fin = np.asarray(info["final_info"].get("is_success", np.zeros(n_envs, bool)), dtype=bool)
-                    is_succ = is_succ | (fin & ended)
-                success |= is_succ & ~done
-                steps += ~done
-                for i in np.flatnonzero(ended):
-                    final[i] = _env_info(step_info, i)
-                done |= ended
-                if done.all():
-                    break
-            for i in range(n_envs):
-                if final[i] is None:
-                    final[i] = _env_info(info, i)
-            for i in range(n):
-                episodes.append(episode_record(final[i] or {}, seeds[i], bool(success[i]), int(steps[i])))
-            if record and frames:
-                path = out_dir / "videos" / f"episode_{batch_start:04d}_seed_{seeds[0]}.mp4"
-                write_video(path, frames, fps)
-                videos.append(str(path.relative_to(out_dir)))
-            bar.update(n)
-            bar.set_postfix(success=f"{np.mean([e['success'] for e in episodes]):.0%}")
-    finally:
-        bar.close()
-        vec.close()
-
-    result = {
-        "task": task,
-        "task_options": env_cfg.task_options_dict,
-        "policy": {
-            "type": pcfg.type,
-            "path": str(ckpt),
-            "obs_mode": train_meta.get("obs_mode", "pixels" if obs_setup["obs_type"] != "state" else "state"),
-            "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
-        },
-        "overall": summarize(episodes),
-        "latency_ms": {
-            "per_step": percentiles_ms(step_times),
-            "per_chunk": percentiles_ms(timer.samples),
-            "batch_size": n_envs,
-            "device": device,
-        },
-        "seeds": [cfg.seed_start, cfg.seed_start + cfg.n_episodes - 1],
-        "train": train_meta,
-        "videos": videos,
-        "episodes": episodes,
-    }
-    (out_dir / EVAL_INFO_FILE).write_text(json.dumps(result, indent=1))
-    return result
 
 
 def episode_record(final_info: dict[str, Any], seed: int, success: bool, steps: int) -> dict[str, Any]:
@@ -350,90 +223,351 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+# ----- what the env is -----
+
+
+@dataclass(frozen=True)
+class _EnvSetup:
+    """The evaluation env: task spec, observation setup, episode length, rate and feature shapes."""
+
+    spec: TaskSpec
+    cams: CameraSetup
+    episode_length: int
+    fps: int
+    shapes: dict[str, tuple[int, ...]]
+    available_cameras: tuple[str, ...]
+
+
+def _probe(spec: TaskSpec, cams: CameraSetup, episode_length: int | None) -> _EnvSetup:
+    """Build the task's env once (no rendering) to read its rate, length and feature shapes."""
+    from sim_tasks.env import BimanualEnv
+
+    try:
+        env = BimanualEnv(**spec.env_kwargs(), obs_type="state", render_mode=None)
+    except (KeyError, ValueError) as exc:
+        raise EvalError(str(exc).strip("'\"")) from None
+    try:
+        setup = _EnvSetup(
+            spec=spec,
+            cams=cams,
+            episode_length=episode_length or env.episode_steps,
+            fps=round(1.0 / env.control_dt),
+            shapes={
+                OBS_STATE: tuple(env.observation_space["agent_pos"].shape),
+                OBS_ENV_STATE: tuple(env.observation_space["environment_state"].shape),
+                ACTION: tuple(env.action_space.shape),
+            },
+            available_cameras=tuple(env.available_cameras),
+        )
+    finally:
+        env.close()
+    unknown = [c for c in cams.cameras if c not in setup.available_cameras]
+    if unknown:
+        raise EvalError(
+            f"the policy reads camera(s) {', '.join(unknown)}, which task {spec.name!r} on "
+            f"{spec.embodiment!r} does not have (cameras: {', '.join(setup.available_cameras)})"
+        )
+    return setup
+
+
+def _vector_env(setup: _EnvSetup, n_envs: int, use_async: bool):
+    """``n_envs`` copies of the env (worker processes with ``use_async``), auto-reset in the same step."""
+    import gymnasium as gym
+
+    from bimanual.lerobot_env import make_sim_env
+    from sim_tasks import gym_id
+
+    length = setup.episode_length
+    kwargs = {
+        **setup.cams.env_kwargs(),
+        "embodiment": setup.spec.embodiment,
+        "max_episode_steps": length,
+        # the task's own length too: the env truncates there, and tasks whose success needs a full
+        # episode (walking) judge it by that length
+        "task_options": {**setup.spec.options, "episode_steps": length},
+    }
+    factory = functools.partial(make_sim_env, gym_id(setup.spec.name), kwargs)
+    mode = gym.vector.AutoresetMode.SAME_STEP
+    if use_async and n_envs > 1:
+        return gym.vector.AsyncVectorEnv([factory] * n_envs, context="forkserver", autoreset_mode=mode)
+    return gym.vector.SyncVectorEnv([factory] * n_envs, autoreset_mode=mode)
+
+
+def _check_policy_fits(pcfg, setup: _EnvSetup, trained: TaskSpec | None) -> None:
+    """EvalError naming both tasks and shapes when the policy's features are not the env's."""
+    inputs = pcfg.input_features
+    pairs = [(k, tuple(inputs[k].shape)) for k in (OBS_STATE, OBS_ENV_STATE) if k in inputs]
+    pairs.append((ACTION, tuple(pcfg.output_features[ACTION].shape)))
+    spec = setup.spec
+    for key, have in pairs:
+        want = setup.shapes[key]
+        if have != want:
+            origin = f"trained on {trained.name!r} ({trained.embodiment})" if trained else "in the checkpoint"
+            raise EvalError(
+                f"the policy {origin} has {key} of shape {have}, task {spec.name!r} ({spec.embodiment}) "
+                f"gives {want}; evaluate it on the task it was trained on"
+            )
+
+
+# ----- who acts -----
+
+
+class _ChunkTimer:
+    """Times the policy's ``predict_action_chunk`` calls (the steps where it runs its network)."""
+
+    def __init__(self, policy) -> None:
+        self.samples: list[float] = []
+        inner = policy.predict_action_chunk
+
+        def timed(*args, **kwargs):
+            t = time.perf_counter()
+            out = inner(*args, **kwargs)
+            self.samples.append(time.perf_counter() - t)
+            return out
+
+        policy.predict_action_chunk = timed
+
+
+class _PolicyActor:
+    """A lerobot policy acting on a whole batch of envs at once."""
+
+    def __init__(self, policy, pre, post) -> None:
+        self.policy, self.pre, self.post = policy, pre, post
+        self.timer = _ChunkTimer(policy)
+        self.step_times: list[float] = []
+
+    @property
+    def chunk_times(self) -> list[float] | None:
+        return self.timer.samples
+
+    def reset(self, vec) -> None:
+        self.policy.reset()
+
+    def act(self, obs: dict[str, Any], vec, active: np.ndarray) -> np.ndarray:
+        import torch
+        from lerobot.envs.utils import preprocess_observation
+
+        batch = preprocess_observation(obs)
+        batch["task"] = list(vec.call("task_description"))
+        batch = self.pre(batch)
+        t = time.perf_counter()
+        with torch.inference_mode():
+            action = self.policy.select_action(batch)
+        self.step_times.append(time.perf_counter() - t)
+        return self.post(action).to("cpu").numpy()
+
+
+def _sub_obs(obs: Any, i: int) -> Any:
+    """Env ``i``'s observation out of a vector env's batched one."""
+    if isinstance(obs, dict):
+        return {k: _sub_obs(v, i) for k, v in obs.items()}
+    return obs[i]
+
+
+class _ExpertActor:
+    """One scripted expert per env (it plans from its env's state, so the envs run in this process)."""
+
+    chunk_times = None  # an expert predicts no chunks
+
+    def __init__(self, expert_cls: type) -> None:
+        self.expert_cls = expert_cls
+        self.experts: list[Any] = []
+        self.last: list[np.ndarray | None] = []
+        self.step_times: list[float] = []
+
+    def reset(self, vec) -> None:
+        self.experts = []
+        for sub in vec.envs:
+            env = sub.unwrapped
+            expert = self.expert_cls(env)
+            expert.reset(env.np_random)  # right after the env's reset, as the recorder does
+            self.experts.append(expert)
+        self.last = [None] * len(self.experts)
+
+    def act(self, obs: dict[str, Any], vec, active: np.ndarray) -> np.ndarray:
+        t = time.perf_counter()
+        for i, expert in enumerate(self.experts):
+            # an env whose episode ended was auto-reset: hold its last action instead of asking an
+            # expert whose plan belongs to the finished episode
+            if active[i] or self.last[i] is None:
+                self.last[i] = np.asarray(expert.act(_sub_obs(obs, i)))
+        self.step_times.append(time.perf_counter() - t)
+        return np.stack(self.last)
+
+
+# ----- the episode loop and the result, shared by policies and experts -----
+
+
+def _render_first(vec) -> np.ndarray:
+    """A frame of env 0 (only env 0 renders in-process; worker processes are asked all at once)."""
+    import gymnasium as gym
+
+    if isinstance(vec, gym.vector.SyncVectorEnv):
+        return vec.envs[0].render()
+    return vec.call("render")[0]
+
+
+def _rollouts(
+    vec, actor, cfg: EvalConfig, setup: _EnvSetup, out_dir: Path, n_envs: int, desc: str, progress: bool
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """``cfg.n_episodes`` episodes in batches of ``n_envs``: one record per episode, and video paths."""
+    from tqdm import tqdm
+
+    episodes: list[dict[str, Any]] = []
+    videos: list[str] = []
+    bar = tqdm(total=cfg.n_episodes, desc=desc, unit="ep", disable=not progress)
+    try:
+        for batch_start in range(0, cfg.n_episodes, n_envs):
+            n = min(n_envs, cfg.n_episodes - batch_start)
+            seeds = [cfg.seed_start + batch_start + i for i in range(n_envs)]
+            obs, info = vec.reset(seed=seeds)
+            actor.reset(vec)
+            done = np.zeros(n_envs, dtype=bool)
+            success = np.zeros(n_envs, dtype=bool)
+            steps = np.zeros(n_envs, dtype=int)
+            final: list[dict[str, Any] | None] = [None] * n_envs
+            record = len(videos) < cfg.videos
+            frames: list[np.ndarray] = []
+            for _ in range(setup.episode_length):
+                action = actor.act(obs, vec, ~done)
+                if not np.all(np.isfinite(action)):
+                    raise EvalError("the policy produced NaN or inf actions")
+                obs, _, terminated, truncated, info = vec.step(action)
+                if record and not done[0]:
+                    frames.append(_render_first(vec))
+                ended = (terminated | truncated) & ~done
+                step_info = info.get("final_info", info) if np.any(ended) else info
+                is_succ = np.asarray(info.get("is_success", np.zeros(n_envs, bool)), dtype=bool)
+                if "final_info" in info:
+                    fin = np.asarray(info["final_info"].get("is_success", np.zeros(n_envs, bool)), dtype=bool)
+                    is_succ = is_succ | (fin & ended)
+                success |= is_succ & ~done
+                steps += ~done
+                for i in np.flatnonzero(ended):
+                    final[i] = _env_info(step_info, i)
+                done |= ended
+                if done.all():
+                    break
+            for i in range(n_envs):
+                if final[i] is None:
+                    final[i] = _env_info(info, i)
+            for i in range(n):
+                episodes.append(episode_record(final[i] or {}, seeds[i], bool(success[i]), int(steps[i])))
+            if record and frames:
+                path = out_dir / "videos" / f"episode_{batch_start:04d}_seed_{seeds[0]}.mp4"
+                write_video(path, frames, setup.fps)
+                videos.append(str(path.relative_to(out_dir)))
+            bar.update(n)
+            bar.set_postfix(success=f"{np.mean([e['success'] for e in episodes]):.0%}")
+    finally:
+        bar.close()
+        vec.close()
+    return episodes, videos
+
+
+def _run(
+    cfg: EvalConfig,
+    setup: _EnvSetup,
+    actor,
+    policy_info: dict[str, Any],
+    device: str,
+    train_meta: TrainMeta | None,
+    progress: bool,
+) -> dict[str, Any]:
+    """Roll ``actor`` out on the evaluation seeds and write ``eval_info.json``; returns its content."""
+    n_envs = min(cfg.batch_size, cfg.n_episodes)
+    try:
+        vec = _vector_env(setup, n_envs, cfg.async_envs)
+    except (KeyError, ValueError) as exc:
+        raise EvalError(str(exc).strip("'\"")) from None
+    out_dir = Path(cfg.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    desc = f"eval {setup.spec.name}" + (" expert" if policy_info["type"] == "expert" else "")
+    episodes, videos = _rollouts(vec, actor, cfg, setup, out_dir, n_envs, desc, progress)
+    latency: dict[str, Any] = {"per_step": percentiles_ms(actor.step_times)}
+    if actor.chunk_times is not None:
+        latency["per_chunk"] = percentiles_ms(actor.chunk_times)
+    latency.update(batch_size=n_envs, device=device)
+    info = EvalInfo(
+        task=setup.spec,
+        policy=policy_info,
+        overall=summarize(episodes),
+        latency_ms=latency,
+        seeds=[cfg.seed_start, cfg.seed_start + cfg.n_episodes - 1],
+        train=train_meta.to_dict() if train_meta is not None else {},
+        videos=videos,
+        episodes=episodes,
+    )
+    info.write(out_dir)
+    return info.to_dict()
+
+
+def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
+    """Evaluate the policy at ``cfg.policy_path``: writes ``output_dir/eval_info.json``, returns it."""
+    import torch
+
+    cfg.validate()
+    if cfg.policy_path is None:
+        raise EvalError("give --policy.path=DIR (or evaluate the scripted expert with --expert)")
+    try:
+        ckpt = Checkpoint.locate(Path(cfg.policy_path))
+        train_meta = ckpt.train_meta()
+    except ArtifactError as exc:
+        raise EvalError(str(exc)) from None
+    trained = train_meta.task if train_meta is not None else None
+    name = cfg.task or (trained.name if trained else None)
+    if name is None:
+        raise EvalError("the checkpoint does not say its task; pass --task=NAME")
+    same_task = trained is not None and name == trained.name
+    options = cfg.options()
+    if options is None:
+        options = trained.options if same_task else {}
+    try:
+        spec = TaskSpec.resolve(name, cfg.embodiment or (trained.embodiment if same_task else None), options)
+    except ArtifactError as exc:
+        raise EvalError(str(exc)) from None
+    set_torch_threads(cfg.threads)
+    device = cfg.device or best_device()
+    policy, pre, post, pcfg = load_policy(ckpt.model_dir, device, cfg.temporal_ensemble_coeff)
+    try:
+        cams = CameraSetup.from_policy_features(pcfg.input_features)
+    except ValueError as exc:
+        raise EvalError(str(exc)) from None
+    setup = _probe(spec, cams, cfg.episode_length)
+    _check_policy_fits(pcfg, setup, trained)
+    torch.manual_seed(cfg.seed_start)  # diffusion sampling noise: same seeds, same rollouts
+    policy_info = {
+        "type": pcfg.type,
+        "path": str(ckpt.model_dir),
+        "obs_mode": train_meta.obs_mode if train_meta else ("pixels" if cams.cameras else "state"),
+        "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
+    }
+    return _run(cfg, setup, _PolicyActor(policy, pre, post), policy_info, device, train_meta, progress)
+
+
 def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     """The task's scripted expert on the evaluation seeds, written like a policy's ``eval_info.json``.
 
-    The baseline row of a report: same seeds, metrics, failure tags and videos as ``evaluate``;
-    ``policy_path`` is ignored, ``task`` is required, latency is the expert's ``act`` time.
+    The baseline row of a report: same seeds, episode loop, metrics, failure tags and videos as
+    ``evaluate``; ``policy_path`` is ignored, ``task`` is required; ``embodiment`` picks the robot
+    (default: the task's first), its expert from ``sim_tasks.registry.expert_for``. Latency is the
+    experts' ``act`` time per step; there is no per-chunk latency.
     """
-    from tqdm import tqdm
-
-    from sim_tasks import EXPERTS
-    from sim_tasks.env import BimanualEnv
+    from sim_tasks.registry import expert_for
 
     cfg.validate()
     if cfg.task is None:
         raise EvalError("--expert needs --task=NAME")
-    options = _parse_options(cfg.task_options)
-    env_options = {**options, **({"episode_steps": cfg.episode_length} if cfg.episode_length else {})}
+    if cfg.async_envs and cfg.batch_size > 1:
+        raise EvalError("--async_envs is for policies: a scripted expert plans from its env in this process")
     try:
-        expert_cls = EXPERTS.get(cfg.task)
-        env = BimanualEnv(cfg.task, obs_type="state", task_options=env_options)
-    except (KeyError, ValueError) as exc:
+        spec = TaskSpec.resolve(cfg.task, cfg.embodiment, cfg.options() or {})
+        expert_cls = expert_for(spec.name, spec.embodiment)
+    except (ArtifactError, KeyError) as exc:
         raise EvalError(str(exc).strip("'\"")) from None
-    max_steps = env.episode_steps
-    fps = round(1.0 / env.control_dt)
-    out_dir = Path(cfg.output_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    episodes: list[dict[str, Any]] = []
-    videos: list[str] = []
-    act_times: list[float] = []
-    bar = tqdm(total=cfg.n_episodes, desc=f"eval {cfg.task} expert", unit="ep", disable=not progress)
-    try:
-        for k in range(cfg.n_episodes):
-            seed = cfg.seed_start + k
-            obs, info = env.reset(seed=seed)
-            expert = expert_cls(env)
-            expert.reset(env.np_random)
-            record = len(videos) < cfg.videos
-            frames, success, steps = [], False, 0
-            for _ in range(max_steps):
-                t = time.perf_counter()
-                action = expert.act(obs)
-                act_times.append(time.perf_counter() - t)
-                obs, _, terminated, truncated, info = env.step(action)
-                steps += 1
-                success |= bool(info["is_success"])
-                if record:
-                    frames.append(env.render())
-                if terminated or truncated:
-                    break
-            episodes.append(episode_record(info, seed, success, steps))
-            if record and frames:
-                path = out_dir / "videos" / f"episode_{k:04d}_seed_{seed}.mp4"
-                write_video(path, frames, fps)
-                videos.append(str(path.relative_to(out_dir)))
-            bar.update(1)
-            bar.set_postfix(success=f"{np.mean([e['success'] for e in episodes]):.0%}")
-    finally:
-        bar.close()
-        env.close()
-    lat = percentiles_ms(act_times)
-    result = {
-        "task": cfg.task,
-        "task_options": options,
-        "policy": {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None},
-        "overall": summarize(episodes),
-        "latency_ms": {"per_step": lat, "per_chunk": lat, "batch_size": 1, "device": "cpu"},
-        "seeds": [cfg.seed_start, cfg.seed_start + cfg.n_episodes - 1],
-        "train": {},
-        "videos": videos,
-        "episodes": episodes,
-    }
-    (out_dir / EVAL_INFO_FILE).write_text(json.dumps(result, indent=1))
-    return result
-
-
-def _parse_options(text: str | None) -> dict[str, Any]:
-    if not text or not text.strip():
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError:
-        raise EvalError(f"--task_options must be a JSON object, got {text!r}") from None
-    if not isinstance(value, dict):
-        raise EvalError(f"--task_options must be a JSON object, got {text!r}")
-    return value
+    setup = _probe(spec, CameraSetup(), cfg.episode_length)
+    policy_info = {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None}
+    return _run(cfg, setup, _ExpertActor(expert_cls), policy_info, "cpu", None, progress)
 
 
 def _env_info(info: dict[str, Any], i: int) -> dict[str, Any]:

@@ -10,14 +10,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bimanual.evaluate import EVAL_INFO_FILE
+from bimanual.artifacts import EVAL_INFO_FILE, ArtifactError, EvalInfo
 
 
 class ReportError(Exception):
     """No usable eval results, or a result file that is not what bimanual-eval writes."""
 
 
-REQUIRED = ("task", "policy", "overall", "latency_ms")
+REQUIRED = EvalInfo.REQUIRED
 
 
 @dataclass
@@ -74,12 +74,9 @@ def find_runs(paths: list[Path]) -> list[Run]:
     runs = []
     for f in files:
         try:
-            info = json.loads(f.read_text())
-        except json.JSONDecodeError as exc:
-            raise ReportError(f"{f} is not valid JSON ({exc.msg})") from None
-        missing = [k for k in REQUIRED if k not in info]
-        if missing:
-            raise ReportError(f"{f} is not a bimanual-eval result (missing {', '.join(missing)})")
+            info = EvalInfo.read(f).to_dict()
+        except ArtifactError as exc:
+            raise ReportError(str(exc)) from None
         # "eval" alone says little (bimanual-train runs keep theirs in <run>/eval): name it by the run.
         name = f.parent.name if f.parent.name != "eval" else f.parent.parent.name
         runs.append(Run(name=name, path=f, info=info))
@@ -111,7 +108,7 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
         o, lat, tr = r.info["overall"], r.info["latency_ms"], r.info.get("train", {})
         lo, hi = o["success_ci95"]
         tags = ", ".join(f"{t} {_fmt_pct(s)}" for t, s in o.get("failure_tags", {}).items()) or "-"
-        chunk = lat.get("per_chunk", {})
+        chunk = lat.get("per_chunk")  # none for a scripted expert: it predicts no chunks
         rows.append(
             [
                 r.task,
@@ -121,7 +118,7 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
                 f"{_fmt_pct(lo)} - {_fmt_pct(hi)}",
                 str(o["n_episodes"]),
                 tags,
-                f"{chunk.get('p50', float('nan')):.1f} / {chunk.get('p95', float('nan')):.1f}",
+                f"{chunk['p50']:.1f} / {chunk['p95']:.1f}" if chunk else "-",
                 f"{lat.get('per_step', {}).get('p50', float('nan')):.2f}",
                 f"{tr['train_time_s'] / 60:.1f}" if "train_time_s" in tr else "-",
                 str(tr.get("demos", "-")),

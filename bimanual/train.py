@@ -2,36 +2,48 @@
 
 One place decides defaults (``DEFAULTS`` and ``policy_defaults`` below); a preset in
 ``configs/train/<task>_<policy>.yaml`` states only its differences, and ``--a.b=value`` flags (lerobot's
-names) override both. The merged config is written as a YAML file and handed to lerobot's
-``lerobot-train`` entry point (``--config_path``), so checkpoints, resume, logging and multi-GPU
-(``accelerate launch``) behave exactly as upstream.
+names) override both. The merged config is decoded into lerobot's ``TrainPipelineConfig`` and handed to
+lerobot's ``train`` function, so checkpoints, resume, logging and multi-GPU (``accelerate launch``)
+behave exactly as upstream.
 
 Observation modes:
 * ``state``: ``observation.state`` + ``observation.environment_state`` (images in the dataset are not
   fed to the policy); compact model sizes that train on a CPU.
 * ``pixels``: ``observation.state`` + every camera in the dataset; meant for GPUs.
+
+The run's ``bimanual_train.json`` (``bimanual.artifacts.TrainMeta``: task spec with the dataset's
+embodiment, observation mode, dataset) is written when training starts, resumed runs included, and
+its train time is brought up to date when a run ends.
 """
 
 from __future__ import annotations
 
 import copy
-import json
+import dataclasses
 import logging
-import os
 import sys
-import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, VIDEO_BACKEND
+from bimanual.artifacts import (
+    ArtifactError,
+    CameraSetup,
+    Checkpoint,
+    RecordMeta,
+    TaskSpec,
+    TrainMeta,
+    verify_dataset,
+)
+from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, VIDEO_BACKEND
 from bimanual.paths import check_writable
+from bimanual.runtime import best_device, set_torch_threads
 
 POLICY_TYPES = ("act", "act_sync", "diffusion")
 OBS_MODES = ("state", "pixels")
-TRAIN_META_FILE = "bimanual_train.json"
 
 #: settings every run gets unless a preset or flag says otherwise (offline-safe, CPU-friendly)
 DEFAULTS: dict[str, Any] = {
@@ -58,16 +70,6 @@ def imagenet_weights_available() -> bool:
 
     ckpt_dir = Path(torch.hub.get_dir()) / "checkpoints"
     return any(ckpt_dir.glob("resnet18-*.pth"))
-
-
-def default_device() -> str:
-    import torch
-
-    if torch.cuda.is_available():
-        return "cuda"
-    if getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():
-        return "mps"
-    return "cpu"
 
 
 def training_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
@@ -200,43 +202,60 @@ def load_preset(path: Path) -> dict[str, Any]:
 
 
 def dataset_info(root: Path) -> dict[str, Any]:
-    info_path = Path(root) / "meta" / "info.json"
-    if not info_path.is_file():
-        raise TrainError(f"--dataset.root {root} is not a finalized LeRobotDataset (no meta/info.json)")
-    return json.loads(info_path.read_text())
+    """The dataset's ``meta/info.json`` after checking every file it points at (TrainError naming a
+    missing or damaged one)."""
+    try:
+        return verify_dataset(Path(root))
+    except ArtifactError as exc:
+        raise TrainError(f"--dataset.root {exc}" if "is not a finalized" in str(exc) else str(exc)) from None
 
 
-def recorded_variant(root: Path) -> tuple[str | None, dict[str, Any]]:
-    """(task, task options) a dataset was recorded with by bimanual-record; (None, {}) if unknown."""
-    from bimanual.recorder import read_record_meta
+def recorded_spec(root: Path, task: str, embodiment: str | None = None) -> TaskSpec:
+    """The task spec a dataset was recorded with: its task options and embodiment from
+    ``meta/bimanual_record.json`` (no file: no options, the task's default embodiment, or ``embodiment``)."""
+    try:
+        meta = RecordMeta.read(Path(root))
+        recorded = meta.task_spec
+    except ArtifactError as exc:
+        raise TrainError(str(exc)) from None
+    if recorded is not None and recorded.name != task:
+        raise TrainError(f"dataset {root} holds {recorded.name!r} demos, not {task!r}")
+    if recorded is not None and embodiment is not None and meta.embodiment not in (None, embodiment):
+        raise TrainError(
+            f"dataset {root} was recorded with embodiment {meta.embodiment!r}, not {embodiment!r}"
+        )
+    try:
+        return TaskSpec.resolve(
+            task,
+            embodiment or (recorded.embodiment if recorded else None),
+            recorded.options if recorded else {},
+        )
+    except ArtifactError as exc:
+        raise TrainError(str(exc)) from None
 
-    meta = read_record_meta(Path(root))
-    return meta.get("task"), dict(meta.get("task_options") or {})
 
-
-def check_dataset_matches_task(
-    info: dict[str, Any], task: str, task_options: dict[str, Any] | None = None
-) -> None:
+def check_dataset_matches_task(info: dict[str, Any], spec: TaskSpec) -> None:
     """TrainError when the dataset's state/action/env-state features are not the task's."""
     from bimanual.features import dataset_features
     from sim_tasks.env import BimanualEnv
 
     try:
-        env = BimanualEnv(task, obs_type="state", render_mode=None, task_options=task_options)
+        env = BimanualEnv(**spec.env_kwargs(), obs_type="state", render_mode=None)
     except (KeyError, ValueError) as exc:
         raise TrainError(str(exc).strip("'\"")) from None
     want = dataset_features(env)
+    env.close()
     have = info["features"]
     for key in (OBS_STATE, OBS_ENV_STATE, ACTION):
         if key not in have:
-            raise TrainError(f"dataset has no {key!r} feature; was it recorded for task {task!r}?")
+            raise TrainError(f"dataset has no {key!r} feature; was it recorded for task {spec.name!r}?")
         if (
             tuple(have[key]["shape"]) != tuple(want[key]["shape"])
             or have[key].get("names") != want[key]["names"]
         ):
             raise TrainError(
-                f"dataset feature {key!r} (shape {tuple(have[key]['shape'])}) does not match task {task!r} "
-                f"(shape {tuple(want[key]['shape'])})"
+                f"dataset feature {key!r} (shape {tuple(have[key]['shape'])}) does not match task "
+                f"{spec.name!r} on {spec.embodiment!r} (shape {tuple(want[key]['shape'])})"
             )
 
 
@@ -247,36 +266,78 @@ def input_features(info: dict[str, Any], obs_mode: str) -> dict[str, dict[str, A
     if obs_mode == "state":
         out[OBS_ENV_STATE] = {"type": "ENV", "shape": list(feats[OBS_ENV_STATE]["shape"])}
         return out
-    cams = [
-        k for k, f in feats.items() if k.startswith(OBS_IMAGES + ".") and f["dtype"] in ("video", "image")
-    ]
-    if not cams:
+    try:
+        cams = CameraSetup.from_dataset_features(feats)
+    except ValueError as exc:
+        raise TrainError(str(exc)) from None
+    if not cams.cameras:
         raise TrainError("obs_mode 'pixels' needs a dataset with cameras (record without --cameras none)")
-    for key in cams:
+    for key in cams.feature_keys:
         h, w, c = feats[key]["shape"]
         out[key] = {"type": "VISUAL", "shape": [c, h, w]}
     return out
 
 
+def _check_run_numbers(cfg: dict[str, Any]) -> None:
+    """TrainError for step counts and sizes lerobot would accept and then fail on (or silently skip)."""
+    for key in ("steps", "batch_size"):
+        value = cfg.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise TrainError(f"--{key} must be a positive integer, got {value!r}")
+    for key in ("save_freq", "log_freq"):
+        value = cfg.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise TrainError(f"--{key} must be an integer >= 0, got {value!r}")
+
+
 # ----- building the run -----
 
+#: bimanual-train's own flags (the rest are lerobot-train's)
+OWN_VALUE_FLAGS = ("config", "task", "embodiment", "obs_mode", "threads")
 
-def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(lerobot TrainPipelineConfig as a dict, our run metadata) from bimanual-train arguments."""
-    import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
 
-    preset_path = None
+def split_own_flags(argv: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """(bimanual's own flags, the remaining lerobot flags). ``--resume`` and ``--verbose`` are switches."""
+    own: dict[str, Any] = {"resume": False, "verbose": False}
     rest = []
     for arg in argv:
-        if arg.startswith("--config="):
-            preset_path = Path(arg.split("=", 1)[1])
+        key, sep, value = arg[2:].partition("=") if arg.startswith("--") else ("", "", "")
+        if key in ("resume", "verbose"):
+            if sep and value.lower() not in ("true", "false"):
+                raise TrainError(f"--{key} is a switch (or --{key}=true|false), got {arg!r}")
+            own[key] = not sep or value.lower() == "true"
+        elif key in OWN_VALUE_FLAGS and key != "task":
+            # --task stays with the overrides: a preset's ``task:`` key is the same setting
+            if not sep or value == "":
+                raise TrainError(f"--{key} needs a value (--{key}=VALUE)")
+            own[key] = value
         else:
             rest.append(arg)
+    if "threads" in own:
+        try:
+            own["threads"] = int(own["threads"])
+        except ValueError:
+            raise TrainError(f"--threads must be a positive integer, got {own['threads']!r}") from None
+        if own["threads"] < 1:
+            raise TrainError(f"--threads must be a positive integer, got {own['threads']}")
+    return own, rest
+
+
+def build_config(argv: list[str]) -> tuple[dict[str, Any], TrainMeta]:
+    """(lerobot TrainPipelineConfig as a dict, the run's metadata) from bimanual-train arguments."""
+    import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
+
+    own, rest = split_own_flags(argv)
+    if own["resume"]:
+        raise TrainError("build_config builds new runs; resume with train(['--resume', '--output_dir=DIR'])")
     over = parse_overrides(rest)
-    preset = load_preset(preset_path) if preset_path else {}
+    preset = load_preset(Path(own["config"])) if "config" in own else {}
     merged_user = deep_merge(preset, over)
     task = merged_user.pop("task", None)
-    obs_mode = merged_user.pop("obs_mode", "state")
+    obs_mode = own.get("obs_mode", merged_user.pop("obs_mode", "state"))
+    merged_user.pop("obs_mode", None)
+    embodiment = own.get("embodiment", merged_user.pop("embodiment", None))
+    merged_user.pop("embodiment", None)
     if task is None:
         raise TrainError("no task given (set task: in the preset or pass --task=NAME)")
     if obs_mode not in OBS_MODES:
@@ -297,19 +358,23 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
         )
     base = deep_merge(
         deep_merge(DEFAULTS, training_defaults(policy_type, obs_mode)),
-        {"policy": {**policy_defaults(policy_type, obs_mode), "device": default_device()}},
+        {"policy": {**policy_defaults(policy_type, obs_mode), "device": best_device()}},
     )
     cfg = deep_merge(base, merged_user)
+    _check_run_numbers(cfg)
     if not cfg.get("use_policy_training_preset", True) and isinstance(cfg.get("optimizer"), dict):
         opt = cfg["optimizer"]
         for key, policy_key in (("lr", "optimizer_lr"), ("weight_decay", "optimizer_weight_decay")):
             if key not in opt and policy_key in cfg["policy"]:
                 opt[key] = cfg["policy"][policy_key]
     info = dataset_info(Path(ds["root"]))
-    recorded_task, task_options = recorded_variant(Path(ds["root"]))
-    if recorded_task is not None and recorded_task != task:
-        raise TrainError(f"dataset {ds['root']} holds {recorded_task!r} demos, not {task!r}")
-    check_dataset_matches_task(info, task, task_options)
+    spec = recorded_spec(Path(ds["root"]), task, embodiment)
+    check_dataset_matches_task(info, spec)
+    if policy_type == "act_sync":
+        # the arm layout comes from the robot that recorded the demos (ALOHA's indices are wrong elsewhere)
+        pol = cfg["policy"]
+        if pol.get("left_arm_indices") is None and pol.get("right_arm_indices") is None:
+            pol.setdefault("embodiment", spec.embodiment)
     cfg["policy"]["input_features"] = input_features(info, obs_mode)
     cfg["policy"]["output_features"] = {
         ACTION: {"type": "ACTION", "shape": list(info["features"][ACTION]["shape"])}
@@ -317,32 +382,61 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
     cfg["dataset"]["root"] = str(cfg["dataset"]["root"])
     cfg["output_dir"] = str(out_dir)
     if cfg.get("env_eval_freq", 0) > 0 and "env" not in cfg:
-        cfg["env"] = env_section(task, obs_mode, info, task_options)
-    meta = {
-        "task": task,
-        "obs_mode": obs_mode,
-        "policy_type": policy_type,
-        "dataset_repo_id": ds["repo_id"],
-        "dataset_root": str(ds["root"]),
-        "task_options": task_options,
-        "demos": int(info["total_episodes"]),
-        "frames": int(info["total_frames"]),
-    }
+        cfg["env"] = env_section(spec, obs_mode, info)
+    meta = TrainMeta(
+        task=spec,
+        obs_mode=obs_mode,
+        policy_type=policy_type,
+        dataset_repo_id=str(ds["repo_id"]),
+        dataset_root=str(ds["root"]),
+        demos=int(info["total_episodes"]),
+        frames=int(info["total_frames"]),
+        steps=int(cfg["steps"]),
+        batch_size=int(cfg["batch_size"]),
+    )
     return cfg, meta
 
 
-def env_section(
-    task: str, obs_mode: str, info: dict[str, Any], task_options: dict[str, Any] | None = None
-) -> dict[str, Any]:
+def env_section(spec: TaskSpec, obs_mode: str, info: dict[str, Any]) -> dict[str, Any]:
     """The lerobot env config (``--env.type=bimanual``) that matches a run's observation mode."""
-    env: dict[str, Any] = {"type": "bimanual", "task": task, "obs_type": "state"}
-    if task_options:
-        env["task_options"] = json.dumps(task_options, sort_keys=True)
+    from bimanual.lerobot_env import BimanualEnvConfig
+
+    env: dict[str, Any] = {"type": "bimanual", "task": spec.name, "obs_type": "state"}
+    if "embodiment" in {f.name for f in dataclasses.fields(BimanualEnvConfig)}:
+        env["embodiment"] = spec.embodiment
+    elif TaskSpec.resolve(spec.name).embodiment != spec.embodiment:
+        raise TrainError(
+            f"env evaluation during training cannot build embodiment {spec.embodiment!r} (the lerobot env "
+            "config has no embodiment setting); pass --env_eval_freq=0 and evaluate with bimanual-eval"
+        )
+    if spec.options:
+        env["task_options"] = spec.options_json
     if obs_mode == "pixels":
-        cams = [k.split(".", 2)[2] for k in info["features"] if k.startswith(OBS_IMAGES + ".")]
-        h, w, _ = info["features"][f"{OBS_IMAGES}.{cams[0]}"]["shape"]
-        env.update(obs_type="pixels_agent_pos", cameras=",".join(cams), image_height=h, image_width=w)
+        env.update(CameraSetup.from_dataset_features(info["features"]).lerobot_env_kwargs())
     return env
+
+
+def pipeline_config(cfg: dict[str, Any]):
+    """lerobot's ``TrainPipelineConfig`` decoded from a merged config dict (TrainError for a bad value)."""
+    import draccus
+    from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.utils.import_utils import register_third_party_plugins
+
+    import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
+
+    register_third_party_plugins()  # what lerobot-train's main() does before parsing: other plugins' types
+    try:
+        return draccus.decode(TrainPipelineConfig, copy.deepcopy(cfg))
+    except Exception as exc:  # noqa: BLE001 - draccus and the configs' __post_init__ raise several types
+        raise TrainError(f"invalid training config: {_first_line(exc)}") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]
+
+
+# ----- running lerobot's trainer -----
 
 
 class _LossOnProgressBar(logging.Filter):
@@ -359,84 +453,182 @@ class _LossOnProgressBar(logging.Filter):
         return True
 
 
-def run_lerobot_train(args: list[str]) -> None:
-    """Call lerobot's ``lerobot-train`` main with ``args`` as its command line."""
+class _QuietConfigDump(logging.Filter):
+    """Drops lerobot's pretty-printed dump of the whole training config (~135 lines) from the log."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        msg = record.msg
+        return not (isinstance(msg, str) and msg.startswith("{") and msg.count("\n") > 10)
+
+
+def _progress_from_run_step(total_steps: int):
+    """lerobot's ``tqdm``, except that its training bar counts the run's steps (``200/400`` when resuming
+    at step 200), not the steps left (``0/200``)."""
+    from tqdm import tqdm
+
+    def make(*args, **kwargs):
+        if kwargs.get("desc") == "Training" and kwargs.get("total") is not None:
+            kwargs["initial"] = max(0, total_steps - int(kwargs["total"]))
+            kwargs["total"] = total_steps
+        return tqdm(*args, **kwargs)
+
+    return make
+
+
+def run_lerobot_train(
+    pipeline, *, resume_from: Path | None = None, on_start=None, verbose: bool = False
+) -> None:
+    """Run lerobot's ``train`` on a ``TrainPipelineConfig``.
+
+    lerobot 0.6.1's ``train`` (under ``parser.wrap()``) takes a config object as is. What it still reads
+    from ``sys.argv`` is in ``TrainPipelineConfig.validate()``: ``--policy.path`` / ``--reward_model.path``
+    and, on resume, ``--config_path`` (the checkpoint it loads); so ``sys.argv`` holds exactly that for the
+    call, and nothing of bimanual-train's own command line. ``on_start`` runs once lerobot's checks have
+    passed (when it asks for the datasets).
+    """
     from lerobot.scripts import lerobot_train
 
-    import bimanual.policies.act_sync  # noqa: F401  (registers --policy.type=act_sync)
     from bimanual.frame_cache import wrap_dataset_factory
 
-    argv = sys.argv
+    root = pipeline.dataset.root
     # Workaround: lerobot 0.6.1 serves frames at 3-7 ms each (and decodes videos a state policy never
     # reads); state-only policies train from an in-memory copy of the numeric columns instead. The same
     # wrapper floors near-zero normalization spreads before lerobot builds its normalizers.
     make_datasets = lerobot_train.make_train_eval_datasets
-    lerobot_train.make_train_eval_datasets = wrap_dataset_factory(make_datasets)
-    sys.argv = ["lerobot-train", *args]
-    # A logger-level filter: lerobot's init_logging() replaces the root handlers, not the logger's filters.
-    loss_filter = _LossOnProgressBar()
+    wrapped = wrap_dataset_factory(make_datasets)
+
+    def make(cfg):
+        if on_start is not None:
+            on_start()
+        try:
+            return wrapped(cfg)
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise TrainError(f"cannot load the dataset at {root}: {_first_line(exc)}") from None
+
+    argv, tqdm_fn = sys.argv, lerobot_train.tqdm
+    lerobot_train.make_train_eval_datasets = make
+    lerobot_train.tqdm = _progress_from_run_step(int(pipeline.steps))
+    sys.argv = ["lerobot-train"] + ([f"--config_path={resume_from}"] if resume_from else [])
+    # Logger-level filters: lerobot's init_logging() replaces the root handlers, not the logger's filters.
+    filters: list[logging.Filter] = [_LossOnProgressBar()] + ([] if verbose else [_QuietConfigDump()])
     root_logger = logging.getLogger()
-    root_logger.addFilter(loss_filter)
+    for f in filters:
+        root_logger.addFilter(f)
     try:
-        lerobot_train.main()
+        with warnings.catch_warnings():
+            # lerobot re-enables datasets' progress bars after each parquet load, which warns when they
+            # were disabled by HF_DATASETS_DISABLE_PROGRESS_BARS (as the CLIs and tests do)
+            warnings.filterwarnings("ignore", message="Cannot enable progress bars")
+            lerobot_train.train(pipeline)
     finally:
         sys.argv = argv
         lerobot_train.make_train_eval_datasets = make_datasets
-        root_logger.removeFilter(loss_filter)
+        lerobot_train.tqdm = tqdm_fn
+        for f in filters:
+            root_logger.removeFilter(f)
 
 
-def train(argv: list[str]) -> Path:
-    """Run one training (or resume one with ``--resume --output_dir=DIR``); returns the output dir."""
-    if "--resume" in argv or "--resume=true" in argv:
-        rest = [a for a in argv if a not in ("--resume", "--resume=true")]
-        over = parse_overrides(rest)
-        out_dir = Path(over.pop("output_dir", "") or "")
-        if not str(out_dir):
-            raise TrainError("--resume needs --output_dir=DIR of the run to continue")
-        ckpt_cfg = out_dir / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-        if not ckpt_cfg.is_file():
-            raise TrainError(f"no checkpoint to resume in {out_dir} (missing {ckpt_cfg})")
-        extra = [a for a in rest if not a.startswith("--output_dir=")]
-        start = time.monotonic()
-        run_lerobot_train([f"--config_path={ckpt_cfg}", "--resume=true", *extra])
-        _update_train_meta(out_dir, time.monotonic() - start)
-        return out_dir
-    cfg, meta = build_config(argv)
-    out_dir = Path(cfg["output_dir"])
-    with tempfile.TemporaryDirectory(prefix="bimanual-train-") as tmp:
-        cfg_path = Path(tmp) / "train_config.yaml"
-        cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-        start = time.monotonic()
-        run_lerobot_train([f"--config_path={cfg_path}"])
-        elapsed = time.monotonic() - start
-    meta.update(train_time_s=elapsed, steps=int(cfg["steps"]), batch_size=int(cfg["batch_size"]))
-    (out_dir / TRAIN_META_FILE).write_text(json.dumps(meta, indent=1))
+def _meta_of_unrecorded_run(run_dir: Path, pipeline) -> TrainMeta:
+    """The train meta of a run that has a checkpoint but no ``bimanual_train.json`` (one killed before
+    bimanual wrote it at the end, as earlier versions did), rebuilt from its train config and dataset."""
+    root = Path(pipeline.dataset.root)
+    info = dataset_info(root)
+    record = RecordMeta.read(root)
+    spec = record.task_spec
+    if spec is None:
+        raise TrainError(
+            f"{run_dir} has no bimanual_train.json and its dataset {root} names no task; "
+            "train it again with bimanual-train"
+        )
+    cams = CameraSetup.from_policy_features(pipeline.policy.input_features)
+    return TrainMeta(
+        task=spec,
+        obs_mode="pixels" if cams.cameras else "state",
+        policy_type=pipeline.policy.type,
+        dataset_repo_id=str(pipeline.dataset.repo_id),
+        dataset_root=str(root),
+        demos=int(info["total_episodes"]),
+        frames=int(info["total_frames"]),
+    )
+
+
+def _resume(own: dict[str, Any], rest: list[str]) -> Path:
+    from lerobot.configs.train import TrainPipelineConfig
+
+    over = parse_overrides(rest)
+    out_dir = Path(str(over.pop("output_dir", "") or ""))
+    if not str(out_dir) or str(out_dir) == ".":
+        raise TrainError("--resume needs --output_dir=DIR of the run to continue")
+    ckpt_cfg = Checkpoint.last_train_config(out_dir)
+    if not ckpt_cfg.is_file():
+        raise TrainError(f"no checkpoint to resume in {out_dir} (missing {ckpt_cfg})")
+    for key in ("config", "embodiment", "obs_mode"):
+        if key in own:
+            raise TrainError(f"--{key} cannot change on --resume (the run keeps its own)")
+    if "task" in over:
+        raise TrainError("--task cannot change on --resume (the run keeps its own)")
+    extra = [a for a in rest if not a.startswith("--output_dir=")]
+    import bimanual.policies.act_sync  # noqa: F401  (registers act_sync checkpoints)
+
+    try:
+        pipeline = TrainPipelineConfig.from_pretrained(ckpt_cfg, cli_args=["--resume=true", *extra])
+    except SystemExit:
+        raise TrainError(f"invalid overrides for resuming {out_dir}: {' '.join(extra)}") from None
+    except Exception as exc:  # noqa: BLE001 - draccus raises several types for bad overrides
+        raise TrainError(f"cannot resume {out_dir}: {_first_line(exc)}") from None
+    # the run is where the user says it is, even if it was moved since its config was saved
+    pipeline.output_dir = out_dir
+    _check_run_numbers({k: getattr(pipeline, k) for k in ("steps", "batch_size", "save_freq", "log_freq")})
+    done = Checkpoint.last_step(out_dir)
+    if done is not None and pipeline.steps <= done:
+        raise TrainError(
+            f"{out_dir} is already at step {done}; pass a larger --steps to train further (e.g. {done * 2})"
+        )
+    try:
+        meta = TrainMeta.find(out_dir)
+    except ArtifactError as exc:
+        raise TrainError(str(exc)) from None
+    if meta is None:
+        meta = _meta_of_unrecorded_run(out_dir, pipeline)
+    else:
+        dataset_info(Path(pipeline.dataset.root))
+    meta.steps, meta.batch_size = int(pipeline.steps), int(pipeline.batch_size)
+    meta.write(out_dir)
+    _run_timed(pipeline, meta, out_dir, resume_from=ckpt_cfg, verbose=own["verbose"])
     return out_dir
 
 
-def _update_train_meta(out_dir: Path, elapsed: float) -> None:
-    path = out_dir / TRAIN_META_FILE
-    if path.is_file():
-        meta = json.loads(path.read_text())
-        meta["train_time_s"] = float(meta.get("train_time_s", 0.0)) + elapsed
-        path.write_text(json.dumps(meta, indent=1))
+def _run_timed(pipeline, meta: TrainMeta, out_dir: Path, *, resume_from: Path | None, verbose: bool) -> None:
+    """Run lerobot's trainer and add the wall time to the meta's ``train_time_s`` (also after Ctrl-C)."""
+    start = time.monotonic()
+    started = [resume_from is not None]  # a resumed run's meta is already on disk
+
+    def write_meta() -> None:
+        # a new run's output dir must not exist when lerobot checks its config; write right after
+        out_dir.mkdir(parents=True, exist_ok=True)
+        meta.write(out_dir)
+        started[0] = True
+
+    try:
+        run_lerobot_train(pipeline, resume_from=resume_from, on_start=write_meta, verbose=verbose)
+    finally:
+        if started[0]:
+            meta.train_time_s += time.monotonic() - start
+            meta.write(out_dir)
 
 
-def checkpoint_dir(path: Path) -> Path:
-    """The ``pretrained_model`` directory for a run dir, a checkpoint dir, or the model dir itself."""
-    path = Path(path)
-    for cand in (path, path / "pretrained_model", path / "checkpoints" / "last" / "pretrained_model"):
-        if (cand / "config.json").is_file() and (cand / "model.safetensors").is_file():
-            return cand
-    raise FileNotFoundError(f"no checkpoint (config.json + model.safetensors) at {path}")
+def train(argv: list[str]) -> Path:
+    """Run one training (or resume one with ``--resume --output_dir=DIR``); returns the output dir.
 
-
-def run_meta_for_checkpoint(ckpt: Path) -> dict[str, Any]:
-    """Our training metadata for a checkpoint (empty if it was trained elsewhere)."""
-    for cand in (ckpt.parent.parent.parent, ckpt.parent.parent, ckpt.parent):
-        if (cand / TRAIN_META_FILE).is_file():
-            return json.loads((cand / TRAIN_META_FILE).read_text())
-    return {}
-
-
-os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+    ``argv`` holds bimanual-train's flags (``--config``, ``--task``, ``--embodiment``, ``--obs_mode``,
+    ``--threads``, ``--verbose``, ``--resume``) and lerobot-train's ``--key=value`` overrides.
+    """
+    own, rest = split_own_flags(argv)
+    set_torch_threads(own.get("threads"))
+    if own["resume"]:
+        return _resume(own, rest)
+    cfg, meta = build_config(argv)
+    pipeline = pipeline_config(cfg)
+    out_dir = Path(cfg["output_dir"])
+    _run_timed(pipeline, meta, out_dir, resume_from=None, verbose=own["verbose"])
+    return out_dir

@@ -18,6 +18,17 @@ class OneLineErrorParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default in --help, except where there is none (None, a switch) or the help
+    text already says what it is."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+
 def fail(prog: str, message: str, code: int = 2) -> None:
     """Print a one-line error and exit non-zero."""
     print(f"{prog}: error: {message}", file=sys.stderr)

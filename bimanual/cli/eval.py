@@ -4,16 +4,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import DefaultsHelpFormatter, OneLineErrorParser, fail, setup_runtime
 from bimanual.constants import EVAL_SEED_START
 
 PROG = "bimanual-eval"
 
 
-def main(argv: list[str] | None = None) -> int:
+def _task_names() -> str:
+    from sim_tasks import TASKS
+
+    return ", ".join(TASKS.names())
+
+
+def build_parser() -> OneLineErrorParser:
+    from bimanual.runtime import default_threads
+
     p = OneLineErrorParser(
         prog=PROG,
-        description="Roll a lerobot checkpoint out in its task's env and write OUTPUT_DIR/eval_info.json.",
+        description="Roll a lerobot checkpoint (or a task's scripted expert) out in its task's env and write "
+        "OUTPUT_DIR/eval_info.json (and mp4 videos). Task, embodiment, task options and the observation "
+        "setup come from the training run unless given.",
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument(
         "--policy.path",
@@ -27,24 +38,46 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="evaluate the task's scripted expert instead of a policy (a report's baseline; needs --task)",
     )
-    p.add_argument("--task", default=None, help="task name (default: the one the policy was trained on)")
-    p.add_argument("--n_episodes", type=int, default=50)
+    p.add_argument(
+        "--task",
+        default=None,
+        help=f"task name (default: the one the policy was trained on); tasks: {_task_names()}",
+    )
+    p.add_argument(
+        "--embodiment",
+        default=None,
+        help="robot (default: the one the policy was trained with, else the task's first supported one)",
+    )
+    p.add_argument("--n_episodes", type=int, default=50, help="episodes to roll out")
     p.add_argument("--batch_size", type=int, default=10, help="envs run at once")
-    p.add_argument("--output_dir", type=Path, required=True)
-    p.add_argument("--seed_start", type=int, default=EVAL_SEED_START)
+    p.add_argument("--output_dir", type=Path, required=True, help="where eval_info.json and videos/ go")
+    p.add_argument("--seed_start", type=int, default=EVAL_SEED_START, help="seed of the first episode")
     p.add_argument("--videos", type=int, default=2, help="episodes to save as mp4")
     p.add_argument(
-        "--temporal_ensemble_coeff", type=float, default=None, help="ACT temporal ensembling (0.01)"
+        "--temporal_ensemble_coeff", type=float, default=None, help="ACT temporal ensembling (e.g. 0.01)"
     )
     p.add_argument("--async_envs", action="store_true", help="run the envs in worker processes")
     p.add_argument("--device", default=None, help="cpu, cuda, mps (default: best available)")
-    p.add_argument("--episode_length", type=int, default=None, help="override the task's episode length")
+    p.add_argument(
+        "--episode_length", type=int, default=None, help="override the task's episode length (steps)"
+    )
     p.add_argument(
         "--task_options",
         default=None,
         metavar="JSON",
         help="task config overrides as a JSON object (default: those the training demos were recorded with)",
     )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})",
+    )
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
     args = p.parse_args(argv)
     if args.expert == (args.policy_path is not None):
         p.error("give either --policy.path=DIR or --expert (with --task=NAME)")
@@ -66,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         device=args.device,
         episode_length=args.episode_length,
         task_options=args.task_options,
+        embodiment=args.embodiment,
+        threads=args.threads,
     )
     try:
         res = evaluate_expert(cfg) if args.expert else evaluate(cfg)
@@ -74,13 +109,13 @@ def main(argv: list[str] | None = None) -> int:
     o, lat = res["overall"], res["latency_ms"]
     lo, hi = o["success_ci95"]
     print(
-        f"{res['task']} {res['policy']['type']}: success {o['success_rate']:.1%} "
+        f"{res['task']} ({res['embodiment']}) {res['policy']['type']}: success {o['success_rate']:.1%} "
         f"(95% CI {lo:.1%}-{hi:.1%}, {o['n_success']}/{o['n_episodes']})"
     )
-    step, chunk = lat["per_step"], lat["per_chunk"]
+    step, chunk = lat["per_step"], lat.get("per_chunk")
+    chunk_text = f", per chunk p50 {chunk['p50']:.2f} ms / p95 {chunk['p95']:.2f} ms" if chunk else ""
     print(
-        f"latency: per step p50 {step['p50']:.2f} ms, per chunk p50 {chunk['p50']:.2f} ms / "
-        f"p95 {chunk['p95']:.2f} ms (batch {lat['batch_size']}, {lat['device']})"
+        f"latency: per step p50 {step['p50']:.2f} ms{chunk_text} (batch {lat['batch_size']}, {lat['device']})"
     )
     if o["failure_tags"]:
         print("failures: " + ", ".join(f"{t} {s:.1%}" for t, s in o["failure_tags"].items()))
