@@ -14,7 +14,8 @@ import yaml
 
 from bimanual.evaluate import EvalConfig, EvalError, evaluate, load_policy, wilson_interval
 from bimanual.report import ReportError, find_runs, write_report
-from bimanual.train import TrainError, build_config, checkpoint_dir
+from bimanual.artifacts import Checkpoint
+from bimanual.train import TrainError, build_config
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[2]
@@ -54,8 +55,12 @@ def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tm
             f"--output_dir={tmp_path / 'out'}",
         ]
     )
-    assert meta["task"] == task and meta["demos"] == 1
-    assert meta["task_options"] == {"episode_steps": 20}
+    assert meta.task.name == task and meta.demos == 1
+    assert meta.task.options == {"episode_steps": 20}
+    # the embodiment is the dataset's (its record meta names none: the task's first)
+    from sim_tasks import TASKS
+
+    assert meta.task.embodiment == TASKS.get(task).supported_embodiments[0]
     assert cfg["policy"]["push_to_hub"] is False and cfg["dataset"]["video_backend"] == "pyav"
     pol = dict(cfg["policy"])
     ptype = pol.pop("type")
@@ -111,8 +116,9 @@ def trained(recorded, tmp_path_factory, tiny_policy_args) -> dict[tuple[str, str
 @pytest.mark.parametrize("mode", ["state", "pixels"])
 def test_two_step_train_save_and_reload(trained, ptype, mode):
     run = trained[(ptype, mode)]
-    ckpt = checkpoint_dir(run)
+    ckpt = Checkpoint.locate(run).model_dir
     meta = json.loads((run / "bimanual_train.json").read_text())
+    assert meta["schema_version"] == 1 and meta["embodiment"] == "aloha"
     assert meta["policy_type"] == ptype and meta["obs_mode"] == mode and meta["train_time_s"] > 0
     policy, pre, post, cfg = load_policy(ckpt, "cpu", None)
     assert cfg.type == ptype
@@ -332,8 +338,12 @@ def test_expert_baseline_eval_and_report(tmp_path):
     assert [e["seed"] for e in res["episodes"]] == [1_000_000, 1_000_001]
     assert [e["steps"] for e in res["episodes"]] == [310, 310]
     assert res["latency_ms"]["per_step"]["n"] == 620 and (tmp_path / "expert" / res["videos"][0]).is_file()
+    # an expert predicts no action chunks: no chunk latency in its result, "-" in the report
+    assert "per_chunk" not in res["latency_ms"] and res["embodiment"] == "aloha"
     md = write_report(find_runs([tmp_path / "expert"]), tmp_path / "rep")["md"].read_text()
     assert "| cube_transfer | expert | expert | 100.0% |" in md
+    row = next(line for line in md.splitlines() if "| expert | expert |" in line)
+    assert row.split(" | ")[7] == "-"
     with pytest.raises(EvalError, match="needs --task"):
         evaluate_expert(EvalConfig(policy_path=None, output_dir=tmp_path / "x", n_episodes=1), progress=False)
     res = subprocess.run(
