@@ -12,9 +12,9 @@ import pytest
 import torch
 import yaml
 
+from bimanual.artifacts import Checkpoint
 from bimanual.evaluate import EvalConfig, EvalError, evaluate, load_policy, wilson_interval
 from bimanual.report import ReportError, find_runs, write_report
-from bimanual.artifacts import Checkpoint
 from bimanual.train import TrainError, build_config
 
 BIN = Path(sys.executable).parent
