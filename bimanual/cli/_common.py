@@ -6,6 +6,7 @@ import argparse
 import logging
 import os
 import sys
+import warnings
 
 from bimanual.runtime import quiet_ffmpeg
 
@@ -39,6 +40,9 @@ def setup_runtime() -> None:
     """Headless rendering by default and quiet encoder/decoder logs."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+    # ... which makes lerobot's re-enabling of them after each parquet load warn ("Cannot enable
+    # progress bars"), once per process, in train and push: the variable is ours, the warning noise
+    warnings.filterwarnings("ignore", message="Cannot enable progress bars")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     # lerobot probes torchcodec, which cannot load without system FFmpeg libraries, and logs a page of
     # tracebacks before falling back; we always pass video_backend="pyav", so the probe's result is moot.

@@ -32,3 +32,23 @@ def test_record_presets_name_registered_tasks():
 
     for path in (ROOT / "configs" / "record").glob("*.yaml"):
         assert yaml.safe_load(path.read_text())["task"] in TASKS
+
+
+def test_train_help_lists_policies_presets_and_own_flags():
+    res = subprocess.run([str(BIN / "bimanual-train"), "--help"], capture_output=True, text=True, timeout=120)
+    out = res.stdout
+    assert res.returncode == 0 and out.startswith("usage: bimanual-train --config=PRESET --dataset.repo_id=")
+    assert "act | act_sync | diffusion" in out and "configs/train/cube_transfer_act_sync.yaml" in out
+    for flag in ("--embodiment", "--threads", "--verbose", "--resume", "--obs_mode"):
+        assert flag in out
+    assert "(default 5000" in out  # lerobot flags show bimanual's defaults
+
+
+def test_eval_help_shows_defaults_and_tasks():
+    res = subprocess.run([str(BIN / "bimanual-eval"), "--help"], capture_output=True, text=True, timeout=120)
+    out = " ".join(res.stdout.split())  # argparse wraps lines
+    assert res.returncode == 0 and "episodes to roll out (default: 50)" in out
+    assert "envs run at once (default: 10)" in out and "(default: 1000000)" in out
+    from sim_tasks import TASKS
+
+    assert all(t in out for t in TASKS.names()) and "--embodiment" in out and "--threads" in out
