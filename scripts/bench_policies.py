@@ -27,7 +27,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from bimanual.recorder import read_record_meta  # noqa: E402
+from bimanual.artifacts import RecordMeta  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -58,6 +58,12 @@ def main() -> None:
     p.add_argument("--dataset", type=Path, default=None, help="reuse a state-only dataset of the task")
     p.add_argument("--task", default="cube_transfer")
     p.add_argument("--steps", type=int, default=None, help="override the presets' training steps")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads for training and evaluation (default: bimanual.runtime.default_threads())",
+    )
     args, task_flags = p.parse_known_args()  # the rest: task options for bimanual-record (--fold-type half)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -86,10 +92,11 @@ def main() -> None:
             ],
             out / "record.log",
         )
+    threads = [f"--threads={args.threads}"] if args.threads else []
     rows = []
     expert_dir = out / "eval_expert"
     if not (expert_dir / "eval_info.json").is_file():
-        options = read_record_meta(data).get("task_options", {})
+        options = RecordMeta.read(data).task_options or {}
         run(
             [
                 str(BIN / "bimanual-eval"),
@@ -113,6 +120,7 @@ def main() -> None:
                     f"--dataset.root={data}",
                     f"--output_dir={run_dir}",
                     *([f"--steps={args.steps}"] if args.steps else []),
+                    *threads,
                 ],
                 out / f"train_{policy}.log",
             )
@@ -131,6 +139,7 @@ def main() -> None:
                     str(ev),
                     "--videos",
                     "2",
+                    *threads,
                 ],
                 out / f"eval_{policy}.log",
             )
@@ -148,6 +157,7 @@ def main() -> None:
                     str(lat_dir),
                     "--videos",
                     "0",
+                    *threads,
                 ],
                 out / f"latency_{policy}.log",
             )
