@@ -63,6 +63,7 @@ __all__ = [
     "TaskSpec",
     "TrainMeta",
     "default_embodiment",
+    "read_dataset_info",
     "verify_dataset",
 ]
 

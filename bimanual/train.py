@@ -36,6 +36,7 @@ from bimanual.artifacts import (
     RecordMeta,
     TaskSpec,
     TrainMeta,
+    read_dataset_info,
     verify_dataset,
 )
 from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, VIDEO_BACKEND
@@ -201,11 +202,11 @@ def load_preset(path: Path) -> dict[str, Any]:
 # ----- dataset checks -----
 
 
-def dataset_info(root: Path) -> dict[str, Any]:
-    """The dataset's ``meta/info.json`` after checking every file it points at (TrainError naming a
-    missing or damaged one)."""
+def dataset_info(root: Path, verify: bool = True) -> dict[str, Any]:
+    """The dataset's ``meta/info.json``, with ``verify`` after checking every file it points at (TrainError
+    naming a missing or damaged one)."""
     try:
-        return verify_dataset(Path(root))
+        return verify_dataset(Path(root)) if verify else read_dataset_info(Path(root))
     except ArtifactError as exc:
         raise TrainError(f"--dataset.root {exc}" if "is not a finalized" in str(exc) else str(exc)) from None
 
@@ -367,9 +368,10 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], TrainMeta]:
         for key, policy_key in (("lr", "optimizer_lr"), ("weight_decay", "optimizer_weight_decay")):
             if key not in opt and policy_key in cfg["policy"]:
                 opt[key] = cfg["policy"][policy_key]
-    info = dataset_info(Path(ds["root"]))
+    info = dataset_info(Path(ds["root"]), verify=False)
     spec = recorded_spec(Path(ds["root"]), task, embodiment)
     check_dataset_matches_task(info, spec)
+    dataset_info(Path(ds["root"]))  # then its files (a damaged one fails here, before lerobot loads it)
     if policy_type == "act_sync":
         # the arm layout comes from the robot that recorded the demos (ALOHA's indices are wrong elsewhere)
         pol = cfg["policy"]
