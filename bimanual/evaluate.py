@@ -558,7 +558,7 @@ def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     cfg.validate()
     if cfg.task is None:
         raise EvalError("--expert needs --task=NAME")
-    if cfg.async_envs and cfg.batch_size > 1:
+    if cfg.async_envs and min(cfg.batch_size, cfg.n_episodes) > 1:
         raise EvalError("--async_envs is for policies: a scripted expert plans from its env in this process")
     try:
         spec = TaskSpec.resolve(cfg.task, cfg.embodiment, cfg.options() or {})

@@ -18,8 +18,10 @@ its train time is brought up to date when a run ends.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
+import io
 import logging
 import sys
 import time
@@ -430,12 +432,18 @@ def pipeline_config(cfg: dict[str, Any]):
     try:
         return draccus.decode(TrainPipelineConfig, copy.deepcopy(cfg))
     except Exception as exc:  # noqa: BLE001 - draccus and the configs' __post_init__ raise several types
-        raise TrainError(f"invalid training config: {_first_line(exc)}") from None
+        raise TrainError(f"invalid training config: {_one_line(exc)}") from None
 
 
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     return text.splitlines()[0]
+
+
+def _one_line(exc: BaseException) -> str:
+    """draccus's nested decoding message on one line (``policy``: the fields `x` are not valid for ...)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()] or [type(exc).__name__]
+    return " ".join(lines).replace("Could not decode the value into any of the given types: ", "")
 
 
 # ----- running lerobot's trainer -----
@@ -572,12 +580,17 @@ def _resume(own: dict[str, Any], rest: list[str]) -> Path:
     extra = [a for a in rest if not a.startswith("--output_dir=")]
     import bimanual.policies.act_sync  # noqa: F401  (registers act_sync checkpoints)
 
+    # draccus answers a bad override with its whole usage page on stderr and SystemExit: keep its last line
+    usage = io.StringIO()
     try:
-        pipeline = TrainPipelineConfig.from_pretrained(ckpt_cfg, cli_args=["--resume=true", *extra])
+        with contextlib.redirect_stderr(usage):
+            pipeline = TrainPipelineConfig.from_pretrained(ckpt_cfg, cli_args=["--resume=true", *extra])
     except SystemExit:
-        raise TrainError(f"invalid overrides for resuming {out_dir}: {' '.join(extra)}") from None
+        errors = [line for line in usage.getvalue().splitlines() if "error:" in line]
+        why = errors[-1].split("error:", 1)[1].strip() if errors else " ".join(extra)
+        raise TrainError(f"cannot resume {out_dir}: {why}") from None
     except Exception as exc:  # noqa: BLE001 - draccus raises several types for bad overrides
-        raise TrainError(f"cannot resume {out_dir}: {_first_line(exc)}") from None
+        raise TrainError(f"cannot resume {out_dir}: {_one_line(exc)}") from None
     # the run is where the user says it is, even if it was moved since its config was saved
     pipeline.output_dir = out_dir
     _check_run_numbers({k: getattr(pipeline, k) for k in ("steps", "batch_size", "save_freq", "log_freq")})

@@ -197,3 +197,16 @@ def test_threads_default_and_option(monkeypatch, tmp_path):
         train(["--threads=0", f"--output_dir={tmp_path}"])
     with pytest.raises(EvalError, match="--threads"):
         EvalConfig(policy_path=tmp_path, output_dir=tmp_path / "e", threads=0).validate()
+
+
+def test_bad_overrides_are_one_line_errors(recorded, run, tmp_path, capsys):
+    from bimanual.train import pipeline_config
+
+    cfg, _ = build_config([f"--config={PRESET}", *dataset_args(recorded), f"--output_dir={tmp_path / 'o'}"])
+    cfg["policy"]["dim_modell"] = 3
+    with pytest.raises(TrainError, match="`dim_modell` are not valid for ACTConfig") as err:
+        pipeline_config(cfg)
+    assert "\n" not in str(err.value)
+    with pytest.raises(TrainError, match="unrecognized arguments: --nonsense=3"):
+        train(["--resume", f"--output_dir={run['dir']}", "--steps=8", "--nonsense=3"])
+    assert "usage:" not in capsys.readouterr().err  # draccus's usage page is not printed
