@@ -23,6 +23,8 @@ DEFAULT_DATASETS_DIR = "datasets"
 RECORD_META_FILE = "bimanual_record.json"
 #: bimanual-train's run metadata, in the run's output dir
 TRAIN_META_FILE = "bimanual_train.json"
+#: bimanual-train's loss log, in the run's output dir: one JSON object per logged step ("step", "loss", ...)
+TRAIN_LOG_FILE = "train_log.jsonl"
 #: bimanual-eval's result, in the eval's output dir
 EVAL_INFO_FILE = "eval_info.json"
 

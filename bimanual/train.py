@@ -22,6 +22,7 @@ import contextlib
 import copy
 import dataclasses
 import io
+import json
 import logging
 import sys
 import time
@@ -41,7 +42,7 @@ from bimanual.artifacts import (
     read_dataset_info,
     verify_dataset,
 )
-from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, VIDEO_BACKEND
+from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, TRAIN_LOG_FILE, VIDEO_BACKEND
 from bimanual.paths import check_writable
 from bimanual.runtime import best_device, set_torch_threads
 
@@ -449,17 +450,34 @@ def _one_line(exc: BaseException) -> str:
 # ----- running lerobot's trainer -----
 
 
-class _LossOnProgressBar(logging.Filter):
-    """Puts the latest training loss on lerobot's own tqdm bar (it shows ETA but not the loss)."""
+class _TrainLogTap(logging.Filter):
+    """Taps lerobot's periodic metrics record (a ``MetricsTracker`` logged every ``log_freq`` steps): puts
+    the latest loss on lerobot's own tqdm bar (it shows ETA but not the loss) and appends the step's
+    averages to ``RUN/train_log.jsonl`` (the report's loss curve; a resumed run appends to it)."""
+
+    def __init__(self, log_path: Path | None) -> None:
+        super().__init__()
+        self.log_path = log_path
 
     def filter(self, record: logging.LogRecord) -> bool:
-        loss = getattr(getattr(record.msg, "loss", None), "avg", None)
-        if loss is not None:
-            from tqdm import tqdm
+        tracker = record.msg
+        loss = getattr(getattr(tracker, "loss", None), "avg", None)
+        if loss is None:
+            return True
+        from tqdm import tqdm
 
-            for bar in list(getattr(tqdm, "_instances", [])):
-                if getattr(bar, "desc", "") == "Training":
-                    bar.set_postfix(loss=f"{loss:.4f}", refresh=True)
+        for bar in list(getattr(tqdm, "_instances", [])):
+            if getattr(bar, "desc", "") == "Training":
+                bar.set_postfix(loss=f"{loss:.4f}", refresh=True)
+        if self.log_path is not None and hasattr(tracker, "to_dict"):
+            values = tracker.to_dict()
+            row = {"step": int(values.pop("steps", getattr(tracker, "steps", 0)))}
+            row.update({k: float(v) for k, v in values.items() if isinstance(v, (int, float))})
+            try:
+                with open(self.log_path, "a") as fh:
+                    fh.write(json.dumps(row) + "\n")
+            except OSError:
+                pass  # the log is a convenience; a full disk surfaces at the next checkpoint
         return True
 
 
@@ -520,7 +538,8 @@ def run_lerobot_train(
     lerobot_train.tqdm = _progress_from_run_step(int(pipeline.steps))
     sys.argv = ["lerobot-train"] + ([f"--config_path={resume_from}"] if resume_from else [])
     # Logger-level filters: lerobot's init_logging() replaces the root handlers, not the logger's filters.
-    filters: list[logging.Filter] = [_LossOnProgressBar()] + ([] if verbose else [_QuietConfigDump()])
+    log_path = Path(pipeline.output_dir) / TRAIN_LOG_FILE if pipeline.output_dir else None
+    filters: list[logging.Filter] = [_TrainLogTap(log_path)] + ([] if verbose else [_QuietConfigDump()])
     root_logger = logging.getLogger()
     for f in filters:
         root_logger.addFilter(f)

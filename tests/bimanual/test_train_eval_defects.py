@@ -79,6 +79,9 @@ def test_resume_after_a_kill_writes_the_train_meta_and_counts_the_runs_steps(run
     # the bar shows the run's position: from 2/4 to 4/4, never "0/2"
     assert "2/4 [" in res.stderr and "4/4 [" in res.stderr and "0/2 [" not in res.stderr
     assert "'output_dir':" in res.stderr  # --verbose keeps lerobot's config dump
+    # the loss log (the report's loss curve) goes on where the first run left it
+    rows = [json.loads(line) for line in (resumed / "train_log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [1, 2, 3, 4] and all(r["loss"] > 0 for r in rows)
     # eval without --task rebuilds the recorded variant
     info = evaluate(
         EvalConfig(
