@@ -29,6 +29,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from bimanual.artifacts import ArtifactError, RecordMeta
 from bimanual.constants import RECORD_META_FILE
 from bimanual.features import comparable
 from bimanual.paths import nearest_existing, write_error
@@ -49,25 +50,19 @@ class StoreError(Exception):
 def read_record_meta(root: Path) -> dict[str, Any]:
     """Our bookkeeping of a dataset or shard (seeds per episode, merged shards, task variant).
 
-    A dataset without the file (or a root without a dataset) gives empty bookkeeping; an unreadable file
-    is a StoreError naming it.
+    Read through the typed contract (``bimanual.artifacts.RecordMeta``: validated, schema-versioned);
+    a dataset without the file (or a root without a dataset) gives empty bookkeeping; an unreadable or
+    malformed file is a StoreError naming it.
     """
-    path = Path(root) / "meta" / RECORD_META_FILE
-    if not path.is_file():
-        return {"episode_seeds": [], "shards": [], "next_seed": 0}
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        why = _first_line(exc)
-        raise StoreError(f"dataset at {root} is damaged: {path} is not readable ({why})") from None
+        return RecordMeta.read(Path(root)).to_dict()
+    except ArtifactError as exc:
+        raise StoreError(f"dataset at {root} is damaged: {_first_line(exc)}") from None
 
 
 def write_record_meta(root: Path, meta: dict[str, Any]) -> None:
     """Write the bookkeeping of the dataset or shard at ``root`` atomically (a rename over the old file)."""
-    path = Path(root) / "meta" / RECORD_META_FILE
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=1))
-    os.replace(tmp, path)
+    RecordMeta.from_dict(meta, RecordMeta.path(root)).write(Path(root))
 
 
 # ---------------------------------------------------------------------------------------------

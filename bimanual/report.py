@@ -11,14 +11,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bimanual.evaluate import EVAL_INFO_FILE
+from bimanual.artifacts import EVAL_INFO_FILE, ArtifactError, EvalInfo
 
 
 class ReportError(Exception):
     """No usable eval results, or a result file that is not what bimanual-eval writes."""
 
 
-REQUIRED = ("task", "policy", "overall", "latency_ms")
+REQUIRED = EvalInfo.REQUIRED
 
 
 @dataclass
@@ -109,7 +109,10 @@ def load_result(path: Path) -> tuple[dict[str, Any] | None, str | None]:
     missing = [k for k in REQUIRED if k not in info]
     if missing:
         return None, f"is not a bimanual-eval result (missing {', '.join(missing)})"
-    return info, None
+    try:  # the typed contract: validates the fields and fills what older files lack (the embodiment)
+        return EvalInfo.from_dict(info, path).to_dict(), None
+    except ArtifactError as exc:
+        return None, f"is not a usable bimanual-eval result ({exc})"
 
 
 def _fmt_pct(x: float) -> str:
@@ -136,7 +139,7 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
         o, lat, tr = r.info["overall"], r.info["latency_ms"], r.info.get("train", {})
         lo, hi = o["success_ci95"]
         tags = failure_tags_cell(r)
-        chunk = lat.get("per_chunk", {})
+        chunk = lat.get("per_chunk")  # none for a scripted expert: it predicts no chunks
         rows.append(
             [
                 r.task,
@@ -146,7 +149,7 @@ def table_rows(runs: list[Run]) -> tuple[list[str], list[list[str]]]:
                 f"{_fmt_pct(lo)} - {_fmt_pct(hi)}",
                 str(o["n_episodes"]),
                 tags,
-                f"{chunk.get('p50', float('nan')):.1f} / {chunk.get('p95', float('nan')):.1f}",
+                f"{chunk['p50']:.1f} / {chunk['p95']:.1f}" if chunk else "-",
                 f"{lat.get('per_step', {}).get('p50', float('nan')):.2f}",
                 f"{tr['train_time_s'] / 60:.1f}" if "train_time_s" in tr else "-",
                 str(tr.get("demos", "-")),
