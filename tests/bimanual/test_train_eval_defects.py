@@ -160,7 +160,8 @@ def test_the_embodiment_travels_from_the_dataset_and_is_checked(recorded, run, t
     args = [f"--config={PRESET}", *dataset_args(recorded)]
     _, meta = build_config([*args, f"--output_dir={tmp_path / 'a'}"])
     assert meta.task.embodiment == "aloha"
-    with pytest.raises(TrainError, match="does not support embodiment 'h1_2'"):
+    # the recorder stores the embodiment with the dataset, so asking for another one names both
+    with pytest.raises(TrainError, match="recorded with embodiment 'aloha', not 'h1_2'"):
         build_config([*args, "--embodiment=h1_2", f"--output_dir={tmp_path / 'b'}"])
     # a dataset whose record meta names its embodiment (as the recorder writes it): train takes it
     named = tmp_path / "named"
