@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
+from sim_tasks.checks import ConfigChecks
 from sim_tasks.embodiments.base import Embodiment, ParallelGripper, PinchZone, SiteIK
 
 ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
@@ -38,7 +39,7 @@ SIDES = ("left", "right")
 
 
 @dataclass(frozen=True)
-class AlohaConfig:
+class AlohaConfig(ConfigChecks):
     """Geometry and start pose of the ALOHA-style workcell."""
 
     base_separation_m: float = 0.94
@@ -56,17 +57,11 @@ class AlohaConfig:
             raise ValueError(f"base_separation_m must exceed 0.2 m, got {self.base_separation_m}")
         if len(self.home_arm_qpos) != len(ARM_JOINTS):
             raise ValueError(f"home_arm_qpos needs {len(ARM_JOINTS)} values")
-        if not 0.0 <= self.home_gripper <= 1.0:
-            raise ValueError("home_gripper must be in [0, 1]")
-        if not 0.01 <= self.finger_travel_m <= 0.06:
-            raise ValueError(f"finger_travel_m must be in [0.01, 0.06], got {self.finger_travel_m}")
-        for name, lo, hi in (
-            ("finger_length_m", 0.02, 0.1),
-            ("finger_thickness_m", 0.004, 0.03),
-            ("finger_height_m", 0.006, 0.04),
-        ):
-            if not lo <= getattr(self, name) <= hi:
-                raise ValueError(f"{name} must be in [{lo}, {hi}], got {getattr(self, name)}")
+        self.check_within("home_gripper", 0, 1)
+        self.check_within("finger_travel_m", 0.01, 0.06)
+        self.check_within("finger_length_m", 0.02, 0.1)
+        self.check_within("finger_thickness_m", 0.004, 0.03)
+        self.check_within("finger_height_m", 0.006, 0.04)
 
 
 class AlohaEmbodiment(Embodiment):

@@ -43,6 +43,7 @@ import mujoco
 import numpy as np
 
 from sim_tasks.assets import asset_path
+from sim_tasks.checks import ConfigChecks
 from sim_tasks.embodiments.base import Gripper, Humanoid, SiteIK
 from sim_tasks.geometry import rot_x, rot_y, yaw_of
 
@@ -97,7 +98,7 @@ def leg_ik(
 
 
 @dataclass(frozen=True)
-class H12Config:
+class H12Config(ConfigChecks):
     """Start pose of the humanoid (rad); the pelvis height follows from the legs (feet on the floor)."""
 
     base_height_m: float = 1.05
@@ -111,8 +112,7 @@ class H12Config:
             raise ValueError(f"home_leg_qpos needs {len(LEG_JOINTS)} values")
         if len(self.home_arm_qpos) != len(ARM_JOINTS):
             raise ValueError(f"home_arm_qpos needs {len(ARM_JOINTS)} values")
-        if not 0.8 <= self.base_height_m <= 1.2:
-            raise ValueError(f"base_height_m must be in [0.8, 1.2], got {self.base_height_m}")
+        self.check_within("base_height_m", 0.8, 1.2)
 
 
 #: joints whose sign flips between the left and the right side (roll and yaw axes)

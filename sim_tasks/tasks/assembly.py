@@ -144,12 +144,8 @@ class AssemblyConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.lift_height_m <= 0:
-            raise ValueError(f"lift_height_m must be positive, got {self.lift_height_m}")
-        if self.slip_steps < 1:
-            raise ValueError(f"slip_steps must be >= 1, got {self.slip_steps}")
-        if self.impact_force_n <= 0:
-            raise ValueError(f"impact_force_n must be positive, got {self.impact_force_n}")
+        self.check_positive("lift_height_m", "impact_force_n")
+        self.check_at_least(1, "slip_steps")
 
 
 class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
@@ -410,28 +406,23 @@ class ScrewCapConfig(AssemblyConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.check_ranges("bottle_x_range_m", "bottle_y_range_m", "cap_x_range_m", "cap_y_range_m")
-        if not 0.0005 <= self.thread_pitch_m <= 0.006:
-            raise ValueError(f"thread_pitch_m must be in [0.0005, 0.006], got {self.thread_pitch_m}")
-        if not 0.5 <= self.turns_to_tighten <= 2.5:
-            # the neck's thread length (1 cm below the rim) bounds the travel
-            raise ValueError(f"turns_to_tighten must be in [0.5, 2.5], got {self.turns_to_tighten}")
+        self.check_within("thread_pitch_m", 0.0005, 0.006)
+        # the neck's thread length (1 cm below the rim) bounds the travel
+        self.check_within("turns_to_tighten", 0.5, 2.5)
         if self.turns_to_tighten * self.thread_pitch_m > 0.01:
             raise ValueError("turns_to_tighten * thread_pitch_m must not exceed the 1 cm thread length")
         if not 0 <= self.turn_tolerance < self.turns_to_tighten:
             raise ValueError("turn_tolerance must be in [0, turns_to_tighten)")
         if not 0 < self.screw_start_turns < self.turns_to_tighten - self.turn_tolerance:
             raise ValueError("screw_start_turns must be in (0, turns_to_tighten - turn_tolerance)")
-        if not 0.0003 <= self.cap_clearance_m <= 0.003:
-            raise ValueError(f"cap_clearance_m must be in [0.0003, 0.003], got {self.cap_clearance_m}")
-        if not 0.008 <= self.neck_radius_m <= 0.015:
-            raise ValueError(f"neck_radius_m must be in [0.008, 0.015], got {self.neck_radius_m}")
+        self.check_within("cap_clearance_m", 0.0003, 0.003)
+        self.check_within("neck_radius_m", 0.008, 0.015)
         if self.seat_tolerance_m <= SEAT_GAP or self.engage_radius_m <= 0 or self.engage_tilt_rad <= 0:
             raise ValueError(
                 f"seat_tolerance_m must exceed the seated gap ({SEAT_GAP} m); engage_radius_m and "
                 "engage_tilt_rad must be positive"
             )
-        if self.disengage_rad <= 0:
-            raise ValueError(f"disengage_rad must be positive, got {self.disengage_rad}")
+        self.check_positive("disengage_rad")
 
 
 #: geometry of the bottle (m, bottle frame: origin at the bottom centre) and cap (cap frame: centre)
@@ -657,12 +648,9 @@ class PegInHoleConfig(AssemblyConfig):
         self.check_ranges(
             "base_x_range_m", "base_y_range_m", "base_yaw_range_rad", "peg_x_range_m", "peg_y_range_m"
         )
-        if not 0.005 <= self.peg_radius_m <= 0.015:
-            raise ValueError(f"peg_radius_m must be in [0.005, 0.015], got {self.peg_radius_m}")
-        if not 0.0005 <= self.hole_clearance_m <= 0.008:
-            raise ValueError(f"hole_clearance_m must be in [0.0005, 0.008], got {self.hole_clearance_m}")
-        if not 0.01 <= self.hole_depth_m <= 0.04:
-            raise ValueError(f"hole_depth_m must be in [0.01, 0.04], got {self.hole_depth_m}")
+        self.check_within("peg_radius_m", 0.005, 0.015)
+        self.check_within("hole_clearance_m", 0.0005, 0.008)
+        self.check_within("hole_depth_m", 0.01, 0.04)
         if not 0 < self.enter_depth_m < self.depth_threshold_m <= self.hole_depth_m:
             raise ValueError("need 0 < enter_depth_m < depth_threshold_m <= hole_depth_m")
         if self.align_radius_m <= 0 or self.align_height_m <= 0 or self.align_tilt_rad <= 0:

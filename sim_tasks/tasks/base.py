@@ -18,6 +18,7 @@ from typing import Any, ClassVar, cast
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import ConfigChecks
 from sim_tasks.embodiments.base import Embodiment
 
 #: failure-mode tags an evaluation may count (tasks use a subset)
@@ -25,32 +26,16 @@ FAILURE_TAGS = ("temporal_desync", "grasp_slip", "contact_collision", "wrong_seq
 
 
 @dataclass(frozen=True)
-class TaskConfig:
-    """Settings common to every task; tasks subclass it with their own fields (SI units)."""
+class TaskConfig(ConfigChecks):
+    """Settings common to every task; tasks subclass it with their own fields (SI units) and validate them
+    with the ``check_*`` helpers of ``ConfigChecks``."""
 
     episode_steps: int = 300
     control_hz: int = 50
     terminate_on_success: bool = False
 
     def __post_init__(self) -> None:
-        if self.episode_steps <= 0:
-            raise ValueError(f"episode_steps must be positive, got {self.episode_steps}")
-        if self.control_hz <= 0:
-            raise ValueError(f"control_hz must be positive, got {self.control_hz}")
-
-    def check_finite(self, *names: str) -> None:
-        """ValueError unless each named field is a finite number (reward scales)."""
-        for name in names:
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value}")
-
-    def check_ranges(self, *names: str) -> None:
-        """ValueError unless each named field is a (low, high) pair with low <= high."""
-        for name in names:
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+        self.check_positive("episode_steps", "control_hz")
 
 
 @dataclass(frozen=True)

@@ -52,8 +52,7 @@ class CubeTransferConfig(TaskConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.check_ranges("cube_x_range_m", "cube_y_range_m", "cube_yaw_range_rad")
-        if not 0.005 <= self.cube_half_size_m <= 0.035:
-            raise ValueError(f"cube_half_size_m must be in [0.005, 0.035], got {self.cube_half_size_m}")
+        self.check_within("cube_half_size_m", 0.005, 0.035)
 
 
 _CUBE, _TABLE, _LEFT, _RIGHT = 1, 2, 4, 8

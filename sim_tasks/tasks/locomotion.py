@@ -128,18 +128,14 @@ class WalkConfig(TaskConfig):
         super().__post_init__()
         self.check_ranges("vx_range", "vy_range", "yaw_rate_range", "command_change_s")
         self.check_finite(*(f.name for f in fields(self) if f.name.startswith("reward_")))
-        if self.reward_tracking_sigma <= 0:
-            raise ValueError(f"reward_tracking_sigma must be positive, got {self.reward_tracking_sigma}")
+        self.check_positive("reward_tracking_sigma", "reach_period_s")
         if self.arm_task not in ARM_TASKS:
             raise ValueError(f"arm_task must be one of {', '.join(ARM_TASKS)}, got {self.arm_task!r}")
         if self.push_mps < 0 or self.tracking_window_s <= 0 or self.warmup_s < 0:
             raise ValueError("push_mps and warmup_s must be >= 0 and tracking_window_s > 0")
-        if not 0.2 < self.fall_height_m < NOMINAL_HEIGHT_M:
-            raise ValueError(f"fall_height_m must be in (0.2, {NOMINAL_HEIGHT_M}), got {self.fall_height_m}")
+        self.check_within("fall_height_m", 0.2, NOMINAL_HEIGHT_M, open_low=True, open_high=True)
         if not 0 < self.fall_tilt_rad < np.pi / 2:
             raise ValueError(f"fall_tilt_rad must be in (0, pi/2), got {self.fall_tilt_rad}")
-        if self.reach_period_s <= 0:
-            raise ValueError(f"reach_period_s must be positive, got {self.reach_period_s}")
 
 
 class WalkTask[C: WalkConfig](Task[C]):
@@ -468,8 +464,7 @@ class WalkAndReachConfig(WalkConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.check_ranges("target_distance_range_m", "lateral_offset_range_m")
-        if self.reward_reach_scale_m <= 0:
-            raise ValueError(f"reward_reach_scale_m must be positive, got {self.reward_reach_scale_m}")
+        self.check_positive("reward_reach_scale_m")
         if self.success_radius_m <= 0 or self.approach_speed_mps <= 0 or self.approach_gain <= 0:
             raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
 
@@ -627,10 +622,8 @@ class CarryConfig(WalkConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not 0.0 <= self.payload_mass_kg <= 10.0:
-            raise ValueError(f"payload_mass_kg must be in [0, 10], got {self.payload_mass_kg}")
-        if self.drop_distance_m <= 0:
-            raise ValueError(f"drop_distance_m must be positive, got {self.drop_distance_m}")
+        self.check_within("payload_mass_kg", 0, 10)
+        self.check_positive("drop_distance_m")
 
 
 class CarryTask(WalkTask[CarryConfig]):

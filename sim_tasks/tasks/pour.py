@@ -136,13 +136,10 @@ class PourConfig(TaskConfig):
             "cup_y_range_m",
             "cup_yaw_range_rad",
         )
-        if not 1 <= self.n_particles <= 400:
-            raise ValueError(f"n_particles must be in [1, 400], got {self.n_particles}")
-        if self.particle_radius_m is not None and not 0.002 <= self.particle_radius_m <= 0.012:
-            raise ValueError(f"particle_radius_m must be in [0.002, 0.012], got {self.particle_radius_m}")
-        for name in ("full_volume_ml", "cup_capacity_ml", "water_mass_kg", "tilt_speed_rad_s"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        self.check_within("n_particles", 1, 400)
+        if self.particle_radius_m is not None:
+            self.check_within("particle_radius_m", 0.002, 0.012)
+        self.check_positive("full_volume_ml", "cup_capacity_ml", "water_mass_kg", "tilt_speed_rad_s")
         if not self.tilt_schedule_rad or list(self.tilt_schedule_rad) != sorted(self.tilt_schedule_rad):
             raise ValueError(f"tilt_schedule_rad must be increasing angles, got {self.tilt_schedule_rad}")
         if not 0 < self.tilt_schedule_rad[-1] < np.pi / 2 + 0.5:
@@ -151,18 +148,14 @@ class PourConfig(TaskConfig):
             )
         if self.tilt_pause_s < 0 or self.pour_hold_s < 0:
             raise ValueError("tilt_pause_s and pour_hold_s must be >= 0")
-        if not 0 <= self.min_accuracy < 1:
-            raise ValueError(f"min_accuracy must be in [0, 1), got {self.min_accuracy}")
+        self.check_within("min_accuracy", 0, 1, open_high=True)
         if not 0 < self.min_poured_ml <= min(self.cup_capacity_ml, self.full_volume_ml):
             raise ValueError(
                 "min_poured_ml must be positive and at most cup_capacity_ml and full_volume_ml, "
                 f"got {self.min_poured_ml}"
             )
-        if self.spill_event_ml < 0:
-            raise ValueError(f"spill_event_ml must be >= 0, got {self.spill_event_ml}")
-        for name in ("upright_tilt_rad", "overshoot_tilt_rad", "desync_tilt_rad"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        self.check_at_least(0, "spill_event_ml")
+        self.check_positive("upright_tilt_rad", "overshoot_tilt_rad", "desync_tilt_rad")
 
     @property
     def radius_m(self) -> float:

@@ -158,41 +158,22 @@ class TowelFoldConfig(TaskConfig):
         if self.episode_steps == 0:
             object.__setattr__(self, "episode_steps", DEFAULT_EPISODE_STEPS[self.fold_type])
         super().__post_init__()
-        if not 4 <= self.resolution <= 32:
-            raise ValueError(f"resolution must be in [4, 32] vertices per side, got {self.resolution}")
-        if not 0.1 <= self.towel_size_m <= 0.4:
-            raise ValueError(
-                f"towel_size_m must be in [0.1, 0.4] (reach of both arms), got {self.towel_size_m}"
-            )
+        self.check_within("resolution", 4, 32, note="vertices per side")
+        self.check_within("towel_size_m", 0.1, 0.4, note="(reach of both arms)")
         if self.timestep_s < 0:
             raise ValueError(f"timestep_s must be >= 0 (0: automatic), got {self.timestep_s}")
-        for name in ("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        self.check_positive("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m")
         self.check_ranges("center_x_range_m", "center_y_range_m", "yaw_range_rad")
         if not 0 < self.pinch_opening_m < self.release_opening_m <= 0.04:
             raise ValueError("need 0 < pinch_opening_m < release_opening_m <= 0.04 (the finger travel)")
-        if self.grasp_vertices < 1:
-            raise ValueError(f"grasp_vertices must be >= 1, got {self.grasp_vertices}")
-        if not 0.0 < self.success_score <= 1.0:
-            raise ValueError(f"success_score must be in (0, 1], got {self.success_score}")
-        if not 0.0 < self.triangle_grasp_fraction < 0.5:
-            raise ValueError(
-                f"triangle_grasp_fraction must be in (0, 0.5) of an edge, got {self.triangle_grasp_fraction}"
-            )
-        if not 0.0 <= self.poisson < 0.5:
-            raise ValueError(f"poisson must be in [0, 0.5), got {self.poisson}")
-        for name in (
-            "lift_height_m",
-            "slip_distance_m",
-            "slip_height_m",
-            "desync_s",
-            "desync_height_m",
-            "overshoot_m",
+        self.check_at_least(1, "grasp_vertices")
+        self.check_within("success_score", 0, 1, open_low=True)
+        self.check_within("triangle_grasp_fraction", 0, 0.5, open_low=True, open_high=True, note="of an edge")
+        self.check_within("poisson", 0, 0.5, open_high=True)
+        self.check_positive(
+            "lift_height_m", "slip_distance_m", "slip_height_m", "desync_s", "desync_height_m", "overshoot_m",
             "max_strain",
-        ):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        )
 
 
 def auto_timestep(c: TowelFoldConfig) -> float:

@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from sim_tasks.checks import ConfigChecks
+
 #: course types (``TerrainConfig.terrain``)
 TERRAIN_TYPES = ("gaps", "stones", "boxes", "stairs", "flat", "mixed")
 #: segment types, in the order of ``TerrainConfig.mix``
@@ -99,7 +101,7 @@ def step_height_m(d: float) -> float:
 
 
 @dataclass(frozen=True)
-class TerrainConfig:
+class TerrainConfig(ConfigChecks):
     """What course to generate (SI units); validated on construction (ValueError, one line)."""
 
     terrain: str = "flat"
@@ -132,25 +134,19 @@ class TerrainConfig:
     def __post_init__(self) -> None:
         if self.terrain not in TERRAIN_TYPES:
             raise ValueError(f"unknown terrain type {self.terrain!r} (known: {', '.join(TERRAIN_TYPES)})")
-        if not (math.isfinite(self.difficulty) and 0.0 <= self.difficulty <= 1.0):
-            raise ValueError(f"difficulty must be in [0, 1], got {self.difficulty}")
-        if not 0.02 <= self.cell_m <= 0.1:
-            raise ValueError(f"cell_m must be in [0.02, 0.1], got {self.cell_m}")
-        positive = ("width_m", "start_pad_m", "end_pad_m", "box_length_m", "stairs_landing_m", "tread_m",
-                    "flat_length_m", "edge_step_m")
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.start_back_m < 0:
-            raise ValueError(f"start_back_m must be >= 0, got {self.start_back_m}")
+        self.check_within("difficulty", 0, 1)
+        self.check_within("cell_m", 0.02, 0.1)
+        self.check_positive(
+            "width_m", "start_pad_m", "end_pad_m", "box_length_m", "stairs_landing_m", "tread_m",
+            "flat_length_m", "edge_step_m",
+        )
+        self.check_at_least(0, "start_back_m")
         lo, hi = self.platform_m
         if not 0 < lo <= hi:
             raise ValueError(f"platform_m must be (low, high) with 0 < low <= high, got {self.platform_m}")
-        for name in ("stones_per_segment", "stairs_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.segments is not None and self.segments < 1:
-            raise ValueError(f"segments must be >= 1, got {self.segments}")
+        self.check_at_least(1, "stones_per_segment", "stairs_steps")
+        if self.segments is not None:
+            self.check_at_least(1, "segments")
         if len(self.mix) != len(SEGMENT_TYPES) or min(self.mix) < 0 or sum(self.mix) <= 0:
             raise ValueError(f"mix needs {len(SEGMENT_TYPES)} non-negative shares, not all 0, got {self.mix}")
         # Features narrower than two cells would vanish or alias on the grid.

@@ -27,13 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim_tasks.checks import ConfigChecks
 from sim_tasks.terrain.course import Course
 
 SCAN_PATTERNS = ("line", "grid")
 
 
 @dataclass(frozen=True)
-class HeightScanConfig:
+class HeightScanConfig(ConfigChecks):
     """Scan pattern (m, in the yaw frame), noise and delay; validated on construction."""
 
     pattern: str = "grid"
@@ -50,20 +51,15 @@ class HeightScanConfig:
     def __post_init__(self) -> None:
         if self.pattern not in SCAN_PATTERNS:
             raise ValueError(f"unknown scan pattern {self.pattern!r} (known: {', '.join(SCAN_PATTERNS)})")
-        for name in ("line_m", "grid_x_m", "grid_y_m"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
-        if self.resolution_m <= 0:
-            raise ValueError(f"resolution_m must be positive, got {self.resolution_m}")
+        self.check_ranges("line_m", "grid_x_m", "grid_y_m")
+        self.check_positive("resolution_m")
         if len(self.grid_shape) != 2 or min(self.grid_shape) < 1:
             raise ValueError(f"grid_shape must be two counts >= 1, got {self.grid_shape}")
         if self.noise_std_m < 0 or self.offset_std_m < 0:
             raise ValueError("noise_std_m and offset_std_m must be >= 0")
-        if self.delay_steps < 0:
-            raise ValueError(f"delay_steps must be >= 0, got {self.delay_steps}")
-        if self.clip_m is not None and self.clip_m <= 0:
-            raise ValueError(f"clip_m must be positive, got {self.clip_m}")
+        self.check_at_least(0, "delay_steps")
+        if self.clip_m is not None:
+            self.check_positive("clip_m")
 
     def points(self) -> np.ndarray:
         """The pattern's points (N, 2) in the yaw frame (m)."""
