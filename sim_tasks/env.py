@@ -28,7 +28,7 @@ import functools
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -120,21 +120,12 @@ def _select_cameras(
 
 
 @dataclass(frozen=True)
-class EnvDescription:
-    """What a ``BimanualEnv`` of these arguments looks like, from ``describe`` (no env built).
+class _Declared:
+    """The part of a description fixed by (task, embodiment, options): what ``_declared`` caches."""
 
-    Sizes equal the env's spaces: ``action_space.shape == (action_dim,)``, ``agent_pos`` has
-    ``state_dim`` values, ``environment_state`` ``environment_state_dim``, and every camera in
-    ``cameras`` gives an ``image_size + (3,)`` uint8 image.
-    """
-
-    task: str
-    embodiment: str
     gym_id: str
     #: the language instruction (the env's ``task_description``)
     description: str
-    #: the task options as given (overrides of the task config)
-    task_options: dict[str, Any]
     action_names: tuple[str, ...]
     state_names: tuple[str, ...]
     environment_state_names: tuple[str, ...]
@@ -144,6 +135,21 @@ class EnvDescription:
     episode_steps: int
     #: every camera of the scene and of the robot
     available_cameras: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class EnvDescription(_Declared):
+    """What a ``BimanualEnv`` of these arguments looks like, from ``describe`` (no env built).
+
+    Sizes equal the env's spaces: ``action_space.shape == (action_dim,)``, ``agent_pos`` has
+    ``state_dim`` values, ``environment_state`` ``environment_state_dim``, and every camera in
+    ``cameras`` gives an ``image_size + (3,)`` uint8 image.
+    """
+
+    task: str
+    embodiment: str
+    #: the task options as given (overrides of the task config)
+    task_options: dict[str, Any]
     obs_type: str
     #: the cameras observed (empty for ``state``)
     cameras: tuple[str, ...]
@@ -165,20 +171,6 @@ class EnvDescription:
     def fps(self) -> int:
         """Control steps per second, rounded (the env's ``metadata["render_fps"]``)."""
         return round(1.0 / self.control_dt)
-
-
-class _Declared(NamedTuple):
-    """The part of a description fixed by (task, embodiment, options)."""
-
-    gym_id: str
-    description: str
-    action_names: tuple[str, ...]
-    state_names: tuple[str, ...]
-    environment_state_names: tuple[str, ...]
-    n_substeps: int
-    control_dt: float
-    episode_steps: int
-    available_cameras: tuple[str, ...]
 
 
 @functools.lru_cache(maxsize=256)
@@ -241,18 +233,10 @@ def describe(
     size = parse_image_size(image_size)
     chosen = _select_cameras(obs_type, cameras, d.available_cameras)
     return EnvDescription(
+        **vars(d),
         task=task,
         embodiment=emb_name,
-        gym_id=d.gym_id,
-        description=d.description,
         task_options=options,
-        action_names=d.action_names,
-        state_names=d.state_names,
-        environment_state_names=d.environment_state_names,
-        n_substeps=d.n_substeps,
-        control_dt=d.control_dt,
-        episode_steps=d.episode_steps,
-        available_cameras=d.available_cameras,
         obs_type=obs_type,
         cameras=chosen,
         image_size=size,
