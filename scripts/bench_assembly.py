@@ -26,6 +26,8 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sim_tasks.timing import timed_steps  # noqa: E402
+
 CAMERAS = ("top", "left_wrist", "right_wrist")
 TASKS = ("screw_cap", "peg_in_hole")
 #: bars from the issue
@@ -60,18 +62,15 @@ def expert_episode(env, seed: int) -> dict:
     return {"actions": actions, "info": info, "steps": plan_steps or len(actions), "cycles": cycles}
 
 
-def replay_rate(task: str, actions: list[np.ndarray], repeats: int, **kw) -> float:
+def repeated_replay_rate(task: str, actions: list[np.ndarray], repeats: int, **kw) -> float:
     """Control steps/s replaying ``actions`` from the seed-0 reset, ``repeats`` times."""
     env = make(task, **kw)
     try:
         n, elapsed = 0, 0.0
         for _ in range(repeats):
             env.reset(seed=0)
-            t = time.perf_counter()
-            for a in actions:
-                env.step(a)
-            elapsed += time.perf_counter() - t
-            n += len(actions)
+            steps, seconds = timed_steps(env, actions)
+            n, elapsed = n + steps, elapsed + seconds
         return n / elapsed
     finally:
         env.close()
@@ -80,7 +79,7 @@ def replay_rate(task: str, actions: list[np.ndarray], repeats: int, **kw) -> flo
 def bench_task(task: str, seeds: int, camera_steps: int) -> list[tuple[str, str, str, str]]:
     env = make(task)
     first = expert_episode(env, 0)
-    cams = replay_rate(
+    cams = repeated_replay_rate(
         task,
         first["actions"][:camera_steps],
         1,
@@ -88,7 +87,7 @@ def bench_task(task: str, seeds: int, camera_steps: int) -> list[tuple[str, str,
         cameras=CAMERAS,
         image_size=(240, 320),
     )
-    phys = replay_rate(task, first["actions"], 3, obs_type="state")
+    phys = repeated_replay_rate(task, first["actions"], 3, obs_type="state")
 
     wins, lengths, tags = 0, [], Counter()
     metrics: dict[str, list[float]] = {}

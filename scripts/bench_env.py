@@ -23,18 +23,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
 
-
-def steps_per_s(env: gym.Env, n: int, warmup: int = 5) -> float:
-    obs, _ = env.reset(seed=0)
-    action = np.asarray(obs["agent_pos"], dtype=np.float32).copy()
-    for _ in range(warmup):
-        env.step(action)
-    t = time.perf_counter()
-    for _ in range(n):
-        env.step(action)
-    return n / (time.perf_counter() - t)
+from sim_tasks.timing import hold_rate  # noqa: E402
 
 
 def ours(n: int, **kw) -> float:
@@ -42,7 +32,7 @@ def ours(n: int, **kw) -> float:
 
     env = gym.make(sim_tasks.gym_id("cube_transfer"), **kw)
     try:
-        return steps_per_s(env, n)
+        return hold_rate(env, n, warmup=5)
     finally:
         env.close()
 
@@ -54,7 +44,7 @@ def gym_aloha_rate(n: int) -> float | None:
         return None
     env = gym.make("gym_aloha/AlohaTransferCube-v0", obs_type="pixels_agent_pos")
     try:
-        return steps_per_s(env, n, warmup=2)
+        return hold_rate(env, n, warmup=2)
     finally:
         env.close()
 

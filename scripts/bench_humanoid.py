@@ -29,6 +29,7 @@ import numpy as np  # noqa: E402
 from bimanual.constants import EVAL_SEED_START  # noqa: E402
 from sim_tasks.env import BimanualEnv  # noqa: E402
 from sim_tasks.registry import EXPERTS  # noqa: E402
+from sim_tasks.timing import hold_rate  # noqa: E402
 
 warnings.filterwarnings("ignore", category=UserWarning)
 
@@ -43,18 +44,13 @@ SEED0 = EVAL_SEED_START
 
 
 def steps_per_s(task: str, n: int, **kw) -> float:
-    """Env control steps per second holding the start pose (the robot stands on its servos)."""
+    """Env control steps per second holding the start pose (the robot stands on its servos; a fall
+    restarts the episode inside the timed loop)."""
     env = BimanualEnv(task, **kw)
-    obs, _ = env.reset(seed=0)
-    action = env.embodiment.action_from_state(obs["agent_pos"])
-    t = time.perf_counter()
-    for i in range(n):
-        _, _, term, trunc, _ = env.step(action)
-        if term or trunc:
-            env.reset(seed=i)
-    rate = n / (time.perf_counter() - t)
-    env.close()
-    return rate
+    try:
+        return hold_rate(env, n, restart=True)
+    finally:
+        env.close()
 
 
 def run_expert(task: str, options: dict, episodes: int) -> dict[str, float]:

@@ -25,6 +25,8 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sim_tasks.timing import replay_rate  # noqa: E402
+
 CAMERAS = ("top", "left_wrist", "right_wrist")
 
 
@@ -52,15 +54,6 @@ def expert_episode(env, seed: int) -> tuple[list[np.ndarray], dict, float]:
     return actions, info, time.perf_counter() - t
 
 
-def replay_rate(env, seed: int, actions: list[np.ndarray]) -> float:
-    """Control steps/s of ``env.step`` alone over a recorded action sequence."""
-    env.reset(seed=seed)
-    t = time.perf_counter()
-    for a in actions:
-        env.step(a)
-    return len(actions) / (time.perf_counter() - t)
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, default=100)
@@ -72,17 +65,13 @@ def main() -> None:
     actions, _, _ = expert_episode(state_env, 0)
 
     cam_env = make(obs_type="pixels_agent_pos", cameras=CAMERAS, image_size=(240, 320))
-    cam_env.reset(seed=0)
-    t = time.perf_counter()
-    for a in actions:
-        cam_env.step(a)
-    three = len(actions) / (time.perf_counter() - t)
+    three = replay_rate(cam_env, actions, seed=0)
     cam_env.close()
     rows.append(
         ("Pour-v0, 3 cameras 240x320 (steps/s)", f"{three:.1f}", ">= 10", "ok" if three >= 10 else "MISS")
     )
 
-    phys = replay_rate(state_env, 0, actions)
+    phys = replay_rate(state_env, actions, seed=0)
     n_default = state_env.task.config.n_particles
     rows.append(
         (
@@ -98,7 +87,7 @@ def main() -> None:
         env = make(task_options={"n_particles": n})
         acts, info, _ = expert_episode(env, 0)
         scaling.append(
-            (n, env.task.config.radius_m, env.task.config.particle_ml, replay_rate(env, 0, acts), info)
+            (n, env.task.config.radius_m, env.task.config.particle_ml, replay_rate(env, acts, seed=0), info)
         )
         env.close()
 

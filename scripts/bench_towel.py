@@ -27,20 +27,9 @@ import numpy as np  # noqa: E402
 from sim_tasks import EXPERTS  # noqa: E402
 from sim_tasks.env import BimanualEnv  # noqa: E402
 from sim_tasks.tasks.towel_fold import FOLD_TYPES, TowelFoldConfig  # noqa: E402
+from sim_tasks.timing import hold_rate  # noqa: E402
 
 CAMERAS = ("top", "left_wrist", "right_wrist")
-
-
-def hold_rate(env: BimanualEnv, n: int, warmup: int = 5) -> float:
-    """Control steps/s holding the start pose (the towel at rest)."""
-    obs, _ = env.reset(seed=0)
-    action = np.asarray(obs["agent_pos"], dtype=np.float32).copy()
-    for _ in range(warmup):
-        env.step(action)
-    t = time.perf_counter()
-    for _ in range(n):
-        env.step(action)
-    return n / (time.perf_counter() - t)
 
 
 def expert_episode(env: BimanualEnv, seed: int) -> tuple[dict, float, int, bool]:
@@ -72,13 +61,13 @@ def main() -> None:
 
     rows: list[tuple[str, str, str, str]] = []
     env = BimanualEnv("towel_fold", obs_type="pixels_agent_pos", cameras=CAMERAS, image_size=(240, 320))
-    three = hold_rate(env, 100)
+    three = hold_rate(env, 100, warmup=5)
     env.close()
     name = f"TowelFold-v0 {default_res}x{default_res}"
     rows.append(
         (f"{name}, 3 cameras 240x320 (steps/s)", f"{three:.1f}", ">= 10", "ok" if three >= 10 else "MISS")
     )
-    phys = hold_rate(BimanualEnv("towel_fold"), 1000)
+    phys = hold_rate(BimanualEnv("towel_fold"), 1000, warmup=5)
     rows.append(
         (f"{name}, physics only (control steps/s)", f"{phys:.0f}", ">= 100", "ok" if phys >= 100 else "MISS")
     )
@@ -86,7 +75,7 @@ def main() -> None:
     scaling = []
     for n in (int(x) for x in args.resolutions.split(",")):
         env = BimanualEnv("towel_fold", task_options={"resolution": n})
-        rest = hold_rate(env, 500)
+        rest = hold_rate(env, 500, warmup=5)
         info, secs, steps, bad = expert_episode(env, 0)
         dt_ms = env.model.opt.timestep * 1000
         ok = bool(info["is_success"])
