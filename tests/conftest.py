@@ -36,24 +36,47 @@ TINY_POLICY_ARGS = {
 CAMS = ("top", "left_wrist")
 
 
+def _demo_config(root: Path, **overrides):
+    from bimanual.recorder import RecordConfig
+
+    base = dict(
+        task="cube_transfer",
+        repo_id=f"local/{root.name}",
+        episodes=1,
+        root=root,
+        workers=1,
+        cameras=(),
+        keep_failed=True,
+        task_options={"episode_steps": 40},
+    )
+    return RecordConfig(**{**base, **overrides})
+
+
+def _record_quietly(cfg):
+    from bimanual.recorder import record
+
+    return record(cfg, progress=False, log=lambda *_: None)
+
+
+@pytest.fixture(scope="session")
+def demo_config():
+    """``demo_config(root, **overrides)``: the ``RecordConfig`` of a short test recording into ``root``.
+
+    Defaults: one state-only cube-transfer episode of 40 steps on one worker, repo id
+    ``local/<root's name>``, kept whatever the expert does (a few seconds); any field can be overridden.
+    """
+    return _demo_config
+
+
 @pytest.fixture(scope="session")
 def recorded(tmp_path_factory) -> dict:
     """Two short low-resolution cube-transfer episodes recorded by the real recorder (2 workers)."""
-    from bimanual.recorder import RecordConfig, record
-
     root = tmp_path_factory.mktemp("rec") / "local" / "cube_small"
-    cfg = RecordConfig(
-        task="cube_transfer",
-        repo_id="local/cube_small",
-        episodes=2,
-        root=root,
-        workers=2,
-        cameras=CAMS,
-        image_size=TINY,
-        seed=10,
+    cfg = _demo_config(
+        root, episodes=2, workers=2, cameras=CAMS, image_size=TINY, seed=10, keep_failed=False,
         task_options={"episode_steps": 300},
     )
-    summary = record(cfg, progress=False, log=lambda *_: None)
+    summary = _record_quietly(cfg)
     return {"root": root, "repo_id": "local/cube_small", "summary": summary, "cfg": cfg}
 
 
@@ -66,8 +89,6 @@ def tiny_dataset(tmp_path_factory):
     For checks that need a dataset of the right features (presets, the per-task pipeline), not
     a successful demo: failed episodes are kept.
     """
-    from bimanual.recorder import RecordConfig, record
-
     cache: dict[str, dict] = {}
 
     def make(task: str) -> dict:
@@ -78,18 +99,10 @@ def tiny_dataset(tmp_path_factory):
             cams = probe.available_cameras
             camera = "top" if "top" in cams else cams[0]
             root = tmp_path_factory.mktemp(f"tiny_{task}") / "local" / task
-            cfg = RecordConfig(
-                task=task,
-                repo_id=f"local/{task}",
-                episodes=1,
-                root=root,
-                workers=1,
-                cameras=(camera,),
-                image_size=TINY,
-                keep_failed=True,
-                task_options={"episode_steps": 20},
+            cfg = _demo_config(
+                root, task=task, cameras=(camera,), image_size=TINY, task_options={"episode_steps": 20}
             )
-            record(cfg, progress=False, log=lambda *_: None)
+            _record_quietly(cfg)
             cache[task] = {"root": root, "repo_id": f"local/{task}", "camera": camera}
         return cache[task]
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import functools
 import json
 import os
 import shutil
@@ -23,26 +24,17 @@ from bimanual.dataset_store import (
     total_episodes,
     work_dir,
 )
-from bimanual.recorder import RecordConfig, RecordError, record
+from bimanual.recorder import RecordError, record
 
 BIN = Path(sys.executable).parent
 VIDEO = "videos/observation.images.top/chunk-000/file-000.mp4"
 DATA = "data/chunk-000/file-000.parquet"
 
 
-def short_cfg(root: Path, **kw) -> RecordConfig:
+@pytest.fixture
+def short_cfg(demo_config):
     """State-only cube-transfer episodes of 40 steps, kept whatever the expert does: a few seconds each."""
-    base = dict(
-        task="cube_transfer",
-        repo_id="me/short",
-        episodes=1,
-        root=root,
-        workers=1,
-        cameras=(),
-        keep_failed=True,
-        task_options={"episode_steps": 40},
-    )
-    return RecordConfig(**{**base, **kw})
+    return functools.partial(demo_config, repo_id="me/short")
 
 
 def test_merged_stats_span_the_whole_dataset(recorded):
@@ -149,7 +141,7 @@ def test_deleted_video_is_one_line_from_the_cli(recorded, tmp_path):
     assert not work_dir(root).exists()
 
 
-def test_empty_root_is_a_new_dataset_and_the_hub_is_never_asked(tmp_path, monkeypatch):
+def test_empty_root_is_a_new_dataset_and_the_hub_is_never_asked(tmp_path, monkeypatch, short_cfg):
     """An empty directory (left by a failed LeRobotDataset load) was merged as a dataset and sent lerobot
     to the Hub; it is a new dataset now. The merge runs offline even with HF_HUB_OFFLINE unset."""
     from huggingface_hub import constants
@@ -163,7 +155,7 @@ def test_empty_root_is_a_new_dataset_and_the_hub_is_never_asked(tmp_path, monkey
     assert not work_dir(root).exists()
 
 
-def test_full_disk_in_a_merge_leaves_the_dataset_and_no_scratch(tmp_path, monkeypatch):
+def test_full_disk_in_a_merge_leaves_the_dataset_and_no_scratch(tmp_path, monkeypatch, short_cfg):
     """A merge that hits ENOSPC removes its half copy and leaves the dataset as it was."""
     root = tmp_path / "ds"
     record(short_cfg(root), progress=False, log=lambda *_: None)

@@ -151,9 +151,12 @@ def test_kill_9_keeps_finished_episodes(tmp_path):
     assert len(seeds) == total and len(set(seeds)) == total
 
 
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run_cli(
+    *args: str, prog: str = "bimanual-record", cwd: Path | None = None, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run console script ``prog`` of this environment with ``args``; its output captured as text."""
     return subprocess.run(
-        [str(BIN / "bimanual-record"), *args], capture_output=True, text=True, cwd=cwd, timeout=300
+        [str(BIN / prog), *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=300
     )
 
 
@@ -226,37 +229,12 @@ def test_push_to_local_hub_and_load_from_it(recorded, tmp_path):
 
 
 def test_push_cli_and_hub_without_token(recorded, tmp_path, monkeypatch):
-    res = subprocess.run(
-        [
-            str(BIN / "bimanual-push"),
-            "--root",
-            str(recorded["root"]),
-            "--repo-id",
-            "local/cube_small",
-            "--to",
-            str(tmp_path / "h"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    source = ("--root", str(recorded["root"]), "--repo-id", "local/cube_small")
+    res = run_cli(*source, "--to", str(tmp_path / "h"), prog="bimanual-push")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "h" / "local" / "cube_small" / "meta" / "info.json").is_file()
     env = {**os.environ, "HF_HUB_OFFLINE": "0", "HF_TOKEN": "", "HF_HOME": str(tmp_path / "hf")}
-    res = subprocess.run(
-        [
-            str(BIN / "bimanual-push"),
-            "--root",
-            str(recorded["root"]),
-            "--repo-id",
-            "local/cube_small",
-            "--hub",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=env,
-    )
+    res = run_cli(*source, "--hub", prog="bimanual-push", env=env)
     assert res.returncode != 0 and "no Hugging Face token" in res.stderr
 
 

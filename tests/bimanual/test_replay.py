@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from bimanual.cli.replay import main as replay_main
-from bimanual.recorder import RecordConfig, record
+from bimanual.recorder import record
 from bimanual.replay import Replay, ReplayError, load_episode, render_episode, sheet_indices
 
 STEPS = 100  # short episodes (kept even when the expert has not finished: --keep-failed)
@@ -21,20 +21,10 @@ SIZE = (96, 128)
 
 
 @pytest.fixture(scope="module")
-def state_only(tmp_path_factory) -> Path:
+def state_only(tmp_path_factory, demo_config) -> Path:
     """Two short state-only cube-transfer episodes (no video in the dataset)."""
     root = tmp_path_factory.mktemp("replay") / "local" / "cube_state"
-    cfg = RecordConfig(
-        task="cube_transfer",
-        repo_id="local/cube_state",
-        episodes=2,
-        root=root,
-        workers=1,
-        cameras=(),
-        seed=3,
-        keep_failed=True,
-        task_options={"episode_steps": STEPS},
-    )
+    cfg = demo_config(root, episodes=2, seed=3, task_options={"episode_steps": STEPS})
     record(cfg, progress=False, log=lambda *_: None)
     return root
 

@@ -28,6 +28,17 @@ def hold_action(env: BimanualEnv, obs: dict) -> np.ndarray:
     return env.embodiment.action_from_state(obs["agent_pos"])
 
 
+def held(task: str, seed: int, steps: int) -> tuple[BimanualEnv, np.ndarray, tuple]:
+    """A new env of ``task`` reset with ``seed`` and held at its start pose for ``steps`` steps:
+    (env, the hold action, the last ``env.step`` result)."""
+    env = make(task)
+    obs, _ = env.reset(seed=seed)
+    a = hold_action(env, obs)
+    for _ in range(steps):
+        last = env.step(a)
+    return env, a, last
+
+
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_check_env_state(task):
     check_env(make(task), skip_render_check=True)
@@ -94,11 +105,7 @@ def test_nan_action_raises(task):
 
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_state_save_restore_round_trip(task):
-    env = make(task)
-    obs, _ = env.reset(seed=5)
-    a = hold_action(env, obs)
-    for _ in range(5):
-        env.step(a)
+    env, a, _ = held(task, seed=5, steps=5)
     saved = env.get_state()
     after = [env.step(a)[0]["environment_state"] for _ in range(5)]
     env.set_state(saved)
@@ -136,19 +143,28 @@ def test_spaces_come_from_the_embodiment_and_task(task):
     assert env.embodiment.name in type(env.task).supported_embodiments
 
 
-def test_bad_env_arguments():
-    with pytest.raises(ValueError, match="obs_type"):
-        BimanualEnv("cube_transfer", obs_type="rgbd")
-    with pytest.raises(ValueError, match="unknown camera"):
-        BimanualEnv("cube_transfer", obs_type="pixels_agent_pos", cameras=("nope",))
-    with pytest.raises(ValueError, match="image size"):
-        BimanualEnv("cube_transfer", obs_type="pixels_agent_pos", image_size="12x")
-    with pytest.raises(KeyError, match="unknown task"):
-        BimanualEnv("fold_laundry")
-    with pytest.raises(ValueError, match="does not support embodiment"):
-        BimanualEnv("cube_transfer", embodiment="humanoid_not_here")
-    with pytest.raises(ValueError, match="unknown cube_transfer option"):
-        BimanualEnv("cube_transfer", task_options={"gravity": 1})
+PIXELS = {"obs_type": "pixels_agent_pos"}
+#: (exception, message, task, keyword arguments) that the env and ``describe`` must both refuse
+BAD_ARGUMENTS = [
+    (ValueError, "obs_type", "cube_transfer", {"obs_type": "rgbd"}),
+    (ValueError, "unknown camera", "cube_transfer", {**PIXELS, "cameras": ("nope",)}),
+    (ValueError, "needs at least one camera", "cube_transfer", {**PIXELS, "cameras": "none"}),
+    (ValueError, "image size", "cube_transfer", {**PIXELS, "image_size": "12x"}),
+    (ValueError, "image size", "cube_transfer", {"image_size": "12x"}),
+    (KeyError, "unknown task", "fold_laundry", {}),
+    (ValueError, "does not support embodiment", "cube_transfer", {"embodiment": "humanoid_not_here"}),
+    (ValueError, "does not support embodiment", "cube_transfer", {"embodiment": "h1_2"}),
+    (ValueError, "unknown cube_transfer option", "cube_transfer", {"task_options": {"gravity": 1}}),
+]
+
+
+@pytest.mark.parametrize("build", ["env", "describe"])
+@pytest.mark.parametrize(("error", "message", "task", "kwargs"), BAD_ARGUMENTS)
+def test_bad_arguments_refused_by_the_env_and_describe(build, error, message, task, kwargs):
+    from sim_tasks.env import describe
+
+    with pytest.raises(error, match=message):
+        (BimanualEnv if build == "env" else describe)(task, **kwargs)
 
 
 def test_gym_ids_registered_for_every_task():
@@ -193,11 +209,7 @@ def test_task_option_episode_length_is_not_cut_by_the_registration():
 # ----- one task result per step -----
 @pytest.mark.parametrize("task", TASK_NAMES)
 def test_step_result_equals_the_separate_methods_and_the_info(task):
-    env = make(task)
-    obs, info = env.reset(seed=4)
-    a = hold_action(env, obs)
-    for _ in range(3):
-        _, reward, _, _, info = env.step(a)
+    env, _, (_, reward, _, _, info) = held(task, seed=4, steps=3)
     t, m, d = env.task, env.model, env.data
     result = t.step_result(m, d)
     assert result.metrics == t.evaluate(m, d) and "success" in result.metrics
@@ -271,25 +283,6 @@ def test_describe_follows_task_options_and_compiles_nothing(monkeypatch):
     # a finer cloth runs a shorter physics step (auto_timestep) at the same 50 Hz control rate
     assert d.n_substeps > 10 and d.fps == 50
     assert describe("pour", task_options={"episode_steps": 77}).episode_steps == 77
-
-
-def test_describe_rejects_what_the_env_rejects():
-    from sim_tasks.env import describe
-
-    with pytest.raises(ValueError, match="obs_type"):
-        describe("cube_transfer", obs_type="rgbd")
-    with pytest.raises(ValueError, match="unknown camera"):
-        describe("cube_transfer", obs_type="pixels_agent_pos", cameras=("nope",))
-    with pytest.raises(ValueError, match="needs at least one camera"):
-        describe("cube_transfer", obs_type="pixels_agent_pos", cameras="none")
-    with pytest.raises(ValueError, match="image size"):
-        describe("cube_transfer", image_size="12x")
-    with pytest.raises(KeyError, match="unknown task"):
-        describe("fold_laundry")
-    with pytest.raises(ValueError, match="does not support embodiment"):
-        describe("cube_transfer", embodiment="h1_2")
-    with pytest.raises(ValueError, match="unknown cube_transfer option"):
-        describe("cube_transfer", task_options={"gravity": 1})
 
 
 # ----- rendering teardown -----
