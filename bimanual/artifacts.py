@@ -195,11 +195,12 @@ class TaskSpec:
         return value
 
     @staticmethod
-    def options_from_flags(task: str, tokens: Sequence[str]) -> dict[str, Any]:
+    def options_from_flags(task: str, tokens: Sequence[str], prog: str | None = None) -> dict[str, Any]:
         """Task config fields as flags: ``--fold-type half``, ``--fold_type=half``, ``--n-particles 100``.
 
         Values are JSON where they parse (numbers, lists, booleans), else the plain string. ArtifactError
-        for a flag that is not a field of the task's config (the message lists the fields).
+        for a flag that is not a field of the task's config (the message lists the fields; ``prog``
+        names the command whose own flags were tried first).
         """
         from sim_tasks import TASKS
 
@@ -215,9 +216,9 @@ class TaskSpec:
             name, sep, value = tok[2:].partition("=")
             key = name.replace("-", "_")
             if key not in fields:
+                what = f"a {prog} flag nor a {task} option" if prog else f"a {task} option"
                 raise ArtifactError(
-                    f"unrecognized argument {tok!r}: not a {task} option ({task} options: "
-                    f"{', '.join(sorted(fields))})"
+                    f"unrecognized argument {tok!r}: not {what} ({task} options: {', '.join(sorted(fields))})"
                 )
             if not sep:
                 if i + 1 >= len(tokens) or tokens[i + 1].startswith("--"):

@@ -12,7 +12,6 @@ Parsing the config builds no env: shapes, fps and the episode length come from
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -85,15 +84,9 @@ class BimanualEnvConfig(EnvConfig):
     @property
     def task_options_dict(self) -> dict:
         """``task_options`` parsed; ValueError unless it is empty or a JSON object."""
-        if not self.task_options.strip():
-            return {}
-        try:
-            value = json.loads(self.task_options)
-        except json.JSONDecodeError:
-            raise ValueError(f"env task_options must be a JSON object, got {self.task_options!r}") from None
-        if not isinstance(value, dict):
-            raise ValueError(f"env task_options must be a JSON object, got {self.task_options!r}")
-        return value
+        from bimanual.artifacts import TaskSpec
+
+        return TaskSpec.parse_options(self.task_options, "env task_options")
 
     @property
     def package_name(self) -> str:

@@ -113,44 +113,14 @@ def build_parser() -> OneLineErrorParser:
     return p
 
 
-def _option_value(text: str):
-    """A task option value: JSON when it parses (numbers, lists, true), else the plain string."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
 def parse_task_flags(task: str, extra: list[str]) -> dict:
     """Task config fields given as flags (``--fold-type half`` or ``--fold_type=half``).
 
     ValueError for a flag that is neither a recorder flag nor a field of ``task``'s config.
     """
-    import dataclasses
+    from bimanual.artifacts import TaskSpec
 
-    from sim_tasks import TASKS
-
-    fields = {f.name for f in dataclasses.fields(TASKS.get(task).config_cls)}
-    options, i = {}, 0
-    while i < len(extra):
-        tok = extra[i]
-        if not tok.startswith("--") or len(tok) == 2:
-            raise ValueError(f"unrecognized argument {tok!r}")
-        name, sep, value = tok[2:].partition("=")
-        key = name.replace("-", "_")
-        if key not in fields:
-            raise ValueError(
-                f"unrecognized argument {tok!r}: not a {PROG} flag nor a {task} option "
-                f"({task} options: {', '.join(sorted(fields))})"
-            )
-        if not sep:
-            if i + 1 >= len(extra) or extra[i + 1].startswith("--"):
-                raise ValueError(f"--{name} needs a value")
-            value = extra[i + 1]
-            i += 1
-        options[key] = _option_value(value)
-        i += 1
-    return options
+    return TaskSpec.options_from_flags(task, extra, prog=PROG)
 
 
 def parse_task_options(items: list[str]) -> dict:
