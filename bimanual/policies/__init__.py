@@ -1,1 +1,8 @@
-"""lerobot policy plugins shipped with bimanual (registered with lerobot's ``PreTrainedConfig``)."""
+"""lerobot policy plugins shipped with bimanual (registered with lerobot's ``PreTrainedConfig``).
+
+Importing any of them registers all of them, so code that imports one plugin to load its checkpoints
+(``bimanual.train``, ``bimanual.evaluate``) knows every ``--policy.type`` shipped here.
+"""
+
+import bimanual.policies.act_sync  # noqa: F401
+import bimanual.policies.closed_loop  # noqa: F401

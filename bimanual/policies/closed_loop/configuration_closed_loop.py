@@ -1,0 +1,117 @@
+"""Config of ``closed_loop``: a small MLP or GRU that maps a short observation history to the next action(s).
+
+Meant for balance tasks at the control rate (humanoid walking at 50 Hz): the policy re-plans every step
+from the latest ``n_obs_steps`` observations instead of running long action chunks open loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import NormalizationMode
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.optim.schedulers import DiffuserSchedulerConfig
+
+BACKBONES = ("mlp", "gru")
+LOSSES = ("l1", "mse")
+
+
+@PreTrainedConfig.register_subclass("closed_loop")
+@dataclass
+class ClosedLoopConfig(PreTrainedConfig):
+    """A closed-loop policy over the last ``n_obs_steps`` frames of state, environment state and cameras.
+
+    Inputs per frame: ``observation.state``, ``observation.environment_state`` (when present) and, for each
+    camera, a small convolutional encoder's keypoints (``image_feature_dim`` values); all normalized with
+    mean/std from the dataset. ``backbone="mlp"`` flattens the history into one vector; ``"gru"`` runs a
+    GRU over the frames (oldest first) and reads its last output. Either predicts ``chunk_size`` actions
+    (1: one action per step); ``n_action_steps`` of them run before the next inference, or, with
+    ``temporal_ensemble_coeff``, a new chunk every step is averaged with the earlier chunks' predictions
+    for the same step (ACT's ensembling; needs ``n_action_steps == 1``).
+
+    ``obs_noise_std`` adds Gaussian noise (in normalized units, training only) to the state inputs: a
+    cheap way to show the network states a little off the demonstrations.
+    """
+
+    n_obs_steps: int = 4
+    chunk_size: int = 1
+    n_action_steps: int = 1
+    temporal_ensemble_coeff: float | None = None
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ENV": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
+
+    backbone: str = "mlp"
+    hidden_dim: int = 512
+    n_layers: int = 3
+    dropout: float = 0.0
+    image_feature_dim: int = 64
+    loss: str = "l1"
+    obs_noise_std: float = 0.0
+
+    optimizer_lr: float = 1e-3
+    optimizer_weight_decay: float = 1e-4
+    optimizer_grad_clip_norm: float = 10.0
+    scheduler_warmup_steps: int = 200
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.n_obs_steps < 1:
+            raise ValueError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
+        if self.chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {self.chunk_size}")
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise ValueError(
+                f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}"
+            )
+        if self.temporal_ensemble_coeff is not None and self.n_action_steps != 1:
+            raise ValueError("temporal ensembling re-plans every step: set n_action_steps=1")
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {self.backbone!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
+        if self.hidden_dim < 1 or self.n_layers < 1 or self.image_feature_dim < 1:
+            raise ValueError("hidden_dim, n_layers and image_feature_dim must be >= 1")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        if self.obs_noise_std < 0:
+            raise ValueError(f"obs_noise_std must be >= 0, got {self.obs_noise_std}")
+
+    def validate_features(self) -> None:
+        if self.robot_state_feature is None and self.env_state_feature is None and not self.image_features:
+            raise ValueError("closed_loop needs observation.state, observation.environment_state or a camera")
+        if self.action_feature is None:
+            raise ValueError("closed_loop needs an 'action' output feature")
+        for key, ft in self.image_features.items():
+            if len(ft.shape) != 3:
+                raise ValueError(f"{key}: expected a (channels, height, width) image, got shape {ft.shape}")
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
+        # cosine decay over the whole run: lerobot passes the run's step count at build time
+        return DiffuserSchedulerConfig(name="cosine", num_warmup_steps=self.scheduler_warmup_steps)
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return list(range(1 - self.n_obs_steps, 1))
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.chunk_size))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

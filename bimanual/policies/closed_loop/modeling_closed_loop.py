@@ -1,0 +1,194 @@
+"""``closed_loop`` policy: an MLP or GRU over the last ``n_obs_steps`` observations, re-planned every step."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from lerobot.policies.act.modeling_act import ACTTemporalEnsembler
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+from torch import Tensor, nn
+
+from bimanual.policies.closed_loop.configuration_closed_loop import ClosedLoopConfig
+
+
+def mlp(in_dim: int, hidden_dim: int, n_hidden: int, out_dim: int, dropout: float) -> nn.Sequential:
+    """``n_hidden`` Linear-ReLU(-Dropout) layers of width ``hidden_dim`` and a linear output layer."""
+    layers: list[nn.Module] = []
+    dim = in_dim
+    for _ in range(n_hidden):
+        layers += [nn.Linear(dim, hidden_dim), nn.ReLU()]
+        if dropout > 0:
+            layers.append(nn.Dropout(dropout))
+        dim = hidden_dim
+    layers.append(nn.Linear(dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class KeypointEncoder(nn.Module):
+    """A camera frame -> ``out_dim`` features: four strided convolutions, then a spatial soft-argmax that
+    reduces each of ``num_keypoints`` feature maps to its expected (x, y) image position."""
+
+    def __init__(self, in_channels: int, out_dim: int, num_keypoints: int = 32) -> None:
+        super().__init__()
+        self.conv = nn.Sequential(
+            nn.Conv2d(in_channels, 32, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(64, num_keypoints, 1),
+        )
+        self.out = nn.Linear(2 * num_keypoints, out_dim)
+
+    def forward(self, images: Tensor) -> Tensor:
+        feat = self.conv(images)  # (N, K, h, w)
+        n, k, h, w = feat.shape
+        attn = torch.softmax(feat.flatten(2), dim=-1)  # (N, K, h*w)
+        ys = torch.linspace(-1.0, 1.0, h, device=feat.device, dtype=feat.dtype)
+        xs = torch.linspace(-1.0, 1.0, w, device=feat.device, dtype=feat.dtype)
+        grid_y, grid_x = torch.meshgrid(ys, xs, indexing="ij")
+        grid = torch.stack([grid_x.flatten(), grid_y.flatten()], dim=-1)  # (h*w, 2)
+        return self.out((attn @ grid).reshape(n, 2 * k))
+
+
+class ClosedLoopModel(nn.Module):
+    """Normalized observation history ``{key: (B, T, ...)}`` -> normalized action chunk ``(B, chunk, A)``."""
+
+    def __init__(self, config: ClosedLoopConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.vector_keys = [k for k in (OBS_STATE, OBS_ENV_STATE) if k in config.input_features]
+        self.image_keys = list(config.image_features)
+        frame_dim = sum(config.input_features[k].shape[0] for k in self.vector_keys)
+        self.encoders = nn.ModuleDict(
+            {
+                key.replace(".", "_"): KeypointEncoder(ft.shape[0], config.image_feature_dim)
+                for key, ft in config.image_features.items()
+            }
+        )
+        frame_dim += len(self.image_keys) * config.image_feature_dim
+        self.action_dim = config.action_feature.shape[0]
+        out_dim = config.chunk_size * self.action_dim
+        h = config.hidden_dim
+        if config.backbone == "mlp":
+            self.net = mlp(config.n_obs_steps * frame_dim, h, config.n_layers, out_dim, config.dropout)
+        else:
+            self.frame_in = nn.Sequential(nn.Linear(frame_dim, h), nn.ReLU())
+            self.gru = nn.GRU(h, h, batch_first=True)
+            self.head = mlp(h, h, config.n_layers - 1, out_dim, config.dropout)
+
+    def forward(self, frames: dict[str, Tensor]) -> Tensor:
+        parts = [frames[k] for k in self.vector_keys]
+        for key in self.image_keys:
+            img = frames[key]  # (B, T, C, H, W)
+            b, t = img.shape[:2]
+            parts.append(self.encoders[key.replace(".", "_")](img.flatten(0, 1)).view(b, t, -1))
+        x = torch.cat(parts, dim=-1)  # (B, T, frame_dim), oldest frame first
+        if self.config.backbone == "mlp":
+            out = self.net(x.flatten(1))
+        else:
+            seq, _ = self.gru(self.frame_in(x))
+            out = self.head(seq[:, -1])
+        return out.view(x.shape[0], self.config.chunk_size, self.action_dim)
+
+
+class ClosedLoopPolicy(PreTrainedPolicy):
+    """Closed-loop imitation policy; see :class:`ClosedLoopConfig`.
+
+    ``select_action`` keeps the last ``n_obs_steps`` observations per input in a queue (at the first step
+    after ``reset()`` the observation fills the whole queue, as lerobot's datasets pad the history at an
+    episode's start with its first frame) and runs the network every ``n_action_steps`` steps, or every
+    step with temporal ensembling. Call ``reset()`` whenever the environments reset.
+    """
+
+    config_class = ClosedLoopConfig
+    name = "closed_loop"
+
+    def __init__(self, config: ClosedLoopConfig, **kwargs) -> None:
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = ClosedLoopModel(config)
+        self.input_keys = [*self.model.vector_keys, *self.model.image_keys]
+        self.reset()
+
+    def get_optim_params(self) -> dict:
+        return self.parameters()
+
+    def reset(self) -> None:
+        """Forget the observation history and any queued or ensembled actions."""
+        self._obs_queues: dict[str, deque[Tensor]] = {
+            k: deque(maxlen=self.config.n_obs_steps) for k in self.input_keys
+        }
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+        self._ensembler = (
+            ACTTemporalEnsembler(self.config.temporal_ensemble_coeff, self.config.chunk_size)
+            if self.config.temporal_ensemble_coeff is not None
+            else None
+        )
+
+    def _history(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """Each input as ``(B, n_obs_steps, ...)``; a single frame without a time axis is repeated."""
+        n = self.config.n_obs_steps
+        out = {}
+        for key in self.input_keys:
+            x = batch[key]
+            frame_ndim = len(self.config.input_features[key].shape)
+            if x.ndim == frame_ndim + 1:
+                x = x.unsqueeze(1).expand(-1, n, *x.shape[1:])
+            if x.ndim != frame_ndim + 2 or x.shape[1] != n:
+                raise ValueError(f"{key}: expected (batch, {n}, ...) or (batch, ...), got {tuple(x.shape)}")
+            out[key] = x
+        return out
+
+    def _push(self, batch: dict[str, Tensor]) -> None:
+        for key in self.input_keys:
+            frame = batch[key]
+            queue = self._obs_queues[key]
+            if queue and queue[-1].shape != frame.shape:
+                raise ValueError(
+                    f"{key}: shape {tuple(frame.shape)} differs from the history's {tuple(queue[-1].shape)}; "
+                    "call reset() when the batch of environments changes"
+                )
+            while len(queue) < queue.maxlen - 1:
+                queue.append(frame)
+            queue.append(frame)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Normalized actions ``(B, chunk_size, A)`` for a batch of histories (or of single frames)."""
+        return self.model(self._history(batch))
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """The next normalized action ``(B, A)`` for the current observation ``{key: (B, ...)}``."""
+        self._push(batch)
+        if self._ensembler is None and self._action_queue:
+            return self._action_queue.popleft()
+        history = {k: torch.stack(list(q), dim=1) for k, q in self._obs_queues.items()}
+        chunk = self.predict_action_chunk(history)
+        if self._ensembler is not None:
+            return self._ensembler.update(chunk)
+        self._action_queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))
+        return self._action_queue.popleft()
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Masked L1 / MSE between the predicted and the demonstrated (normalized) action chunk."""
+        frames = self._history(batch)
+        if self.training and self.config.obs_noise_std > 0:
+            for key in self.model.vector_keys:
+                frames[key] = frames[key] + self.config.obs_noise_std * torch.randn_like(frames[key])
+        pred = self.model(frames)
+        target = batch[ACTION]
+        if target.ndim == 2:
+            target = target.unsqueeze(1)
+        err = F.l1_loss(pred, target, reduction="none") if self.config.loss == "l1" else (pred - target) ** 2
+        pad = batch.get(f"{ACTION}_is_pad")
+        valid = torch.ones(err.shape[:2], dtype=torch.bool, device=err.device) if pad is None else ~pad
+        mask = valid.unsqueeze(-1).to(err.dtype)
+        loss = (err * mask).sum() / (mask.sum() * err.shape[-1]).clamp_min(1)
+        return loss, {f"{self.config.loss}_loss": loss.item()}
