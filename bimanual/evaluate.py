@@ -146,8 +146,8 @@ def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
         cfg = PreTrainedConfig.from_pretrained(ckpt, cli_overrides=overrides)
     except Exception as exc:  # draccus raises several types for bad overrides
         raise EvalError(f"cannot load policy config from {ckpt}: {exc}") from None
-    if temporal_ensemble_coeff is not None and cfg.type not in ("act", "act_sync"):
-        raise EvalError(f"temporal ensembling applies to ACT policies, not {cfg.type!r}")
+    if temporal_ensemble_coeff is not None and cfg.type not in ("act", "act_sync", "closed_loop"):
+        raise EvalError(f"temporal ensembling applies to ACT and closed_loop policies, not {cfg.type!r}")
     cfg.pretrained_path = ckpt
     policy = get_policy_class(cfg.type).from_pretrained(ckpt, config=cfg)
     policy.eval()
