@@ -10,7 +10,8 @@ is never merged twice nor lost. Upstream lerobot keeps a whole recording session
 end and loses it on a hard kill.
 
 Layout next to ``root`` while recording: ``.<name>.bimanual/`` (:func:`work_dir`) with ``lock``,
-``shards/``, ``merging/`` and ``previous/``; :func:`discard_scratch` removes it when a run ends.
+``shards/``, ``merging/``, ``previous/`` (and ``ray/``, the Ray executor's); :func:`discard_scratch`
+removes it when a run ends.
 
 ``meta/bimanual_record.json`` is read and written by :func:`read_record_meta` and
 :func:`write_record_meta` only.
@@ -528,7 +529,7 @@ def discard_scratch(wdir: Path, keep_finished: bool = True) -> None:
     """
     if not wdir.is_dir():
         return
-    for stale in ("merging", "previous"):
+    for stale in ("merging", "previous", "ray"):  # ray: the Ray executor's marker and claims
         shutil.rmtree(wdir / stale, ignore_errors=True)
     shards = wdir / "shards"
     if shards.is_dir():

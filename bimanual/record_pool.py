@@ -117,6 +117,18 @@ class WorkerPool:
                 self.workers.remove(w)
         return events
 
+    def describe(self) -> str:
+        """What each worker is doing, for the progress bar."""
+        busy = []
+        for w in sorted((w for w in self.workers if w.seed is not None), key=lambda w: w.seed):
+            if w.progress is None:
+                busy.append(f"seed {w.seed} starting")
+            else:
+                phase, step, steps = w.progress
+                busy.append(f"seed {w.seed} {phase} {step}/{steps}")
+        n = len(self.workers)
+        return f"{n} worker{'s' if n != 1 else ''}" + (": " + ", ".join(busy) if busy else " idle")
+
     def stop(self, now: bool) -> None:
         """Stop every worker. ``now``: kill them in the middle of their episodes (their half-written
         shards are scratch). Otherwise they are idle: ask them to exit, and terminate them after a

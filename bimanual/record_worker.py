@@ -180,33 +180,71 @@ class _Throttle:
             self.send(("progress", self.seed, (phase, step, steps)))
 
 
+@dataclass
+class RecorderEnvs:
+    """What a worker builds once and reuses for every episode: a state-only env for the expert's
+    rollouts, the env that renders kept episodes (the same one when no camera is recorded), the expert."""
+
+    dry: Any
+    rec: Any
+    expert_cls: Any
+
+
+def build_envs(cfg: dict[str, Any]) -> RecorderEnvs:
+    """The envs and expert class for a recorder payload (``task``, ``embodiment``, ``cameras`` ...)."""
+    from sim_tasks.env import BimanualEnv
+    from sim_tasks.registry import expert_for
+
+    common = {"embodiment": cfg["embodiment"], "task_options": cfg["task_options"]}
+    dry = BimanualEnv(cfg["task"], obs_type="state", **common)
+    if cfg["cameras"]:
+        rec = BimanualEnv(
+            cfg["task"],
+            obs_type="pixels_agent_pos",
+            cameras=cfg["cameras"],
+            image_size=cfg["image_size"],
+            **common,
+        )
+    else:
+        rec = dry
+    return RecorderEnvs(dry, rec, expert_for(cfg["task"], cfg["embodiment"]))
+
+
+def record_seed(
+    envs: RecorderEnvs,
+    cfg: dict[str, Any],
+    shard_root: Path,
+    run_id: str,
+    seed: int,
+    on_step: StepCallback | None = None,
+) -> tuple[str, Any]:
+    """Record episode ``seed`` into its shard; returns ``(kind, data)`` as the table above says
+    (``kept``, ``dropped``, ``error`` or ``disk_full``). Every executor records an episode through this."""
+    try:
+        rollout = expert_rollout(envs.dry, envs.expert_cls, seed, cfg["noise_m"], on_step)
+        if not rollout.success and not cfg["keep_failed"]:
+            return "dropped", drop_reason(rollout)
+        shard = Path(shard_root) / shard_name(run_id, seed)
+        record_meta = {k: cfg[k] for k in ("task", "embodiment", "task_options")}
+        n = write_episode_shard(envs.rec, rollout, cfg["repo_id"], shard, cfg["vcodec"], record_meta, on_step)
+        return "kept", {"frames": n, "success": rollout.success}
+    except Exception as exc:
+        if is_disk_full(exc):
+            return "disk_full", f"{type(exc).__name__}: {exc}"
+        return "error", traceback.format_exc(limit=4)
+
+
 def worker_main(cfg: dict[str, Any], shard_root: str, run_id: str, conn) -> None:
     """Entry point of a worker process: build the envs once, then record the seeds the recorder sends."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the recorder handles Ctrl-C and stops the workers
     _quiet_worker()
-    from sim_tasks.env import BimanualEnv
-    from sim_tasks.registry import expert_for
-
     try:
-        common = {"embodiment": cfg["embodiment"], "task_options": cfg["task_options"]}
-        dry = BimanualEnv(cfg["task"], obs_type="state", **common)
-        if cfg["cameras"]:
-            rec = BimanualEnv(
-                cfg["task"],
-                obs_type="pixels_agent_pos",
-                cameras=cfg["cameras"],
-                image_size=cfg["image_size"],
-                **common,
-            )
-        else:
-            rec = dry
-        expert_cls = expert_for(cfg["task"], cfg["embodiment"])
+        envs = build_envs(cfg)
     except Exception as exc:  # report set-up failures instead of dying silently
         conn.send(("fatal", None, f"{type(exc).__name__}: {exc}"))
         return
     conn.send(("ready", None, None))
-    record_meta = {k: cfg[k] for k in ("task", "embodiment", "task_options")}
     while True:
         try:
             seed = conn.recv()
@@ -214,17 +252,5 @@ def worker_main(cfg: dict[str, Any], shard_root: str, run_id: str, conn) -> None
             return
         if seed is None:
             return
-        try:
-            on_step = _Throttle(conn.send, seed)
-            rollout = expert_rollout(dry, expert_cls, seed, cfg["noise_m"], on_step)
-            if not rollout.success and not cfg["keep_failed"]:
-                conn.send(("dropped", seed, drop_reason(rollout)))
-                continue
-            shard = Path(shard_root) / shard_name(run_id, seed)
-            n = write_episode_shard(rec, rollout, cfg["repo_id"], shard, cfg["vcodec"], record_meta, on_step)
-            conn.send(("kept", seed, {"frames": n, "success": rollout.success}))
-        except Exception as exc:
-            if is_disk_full(exc):
-                conn.send(("disk_full", seed, f"{type(exc).__name__}: {exc}"))
-            else:
-                conn.send(("error", seed, traceback.format_exc(limit=4)))
+        kind, data = record_seed(envs, cfg, Path(shard_root), run_id, seed, _Throttle(conn.send, seed))
+        conn.send((kind, seed, data))

@@ -1,11 +1,12 @@
 """Record scripted-expert demonstrations into a LeRobotDataset v3, crash-safely and in parallel.
 
-The recorder hands episode seeds to a pool of worker processes (:mod:`bimanual.record_pool`), each of
-which runs the expert, replays the kept episodes with rendering and writes each into a shard
-(:mod:`bimanual.record_worker`); the recorder merges finished shards into the dataset in seed order
-(:mod:`bimanual.dataset_store` holds the crash-safe store). A worker that dies (OOM, a renderer
-segfault, ``kill -9``) is replaced and its episode redone once; Ctrl-C, SIGTERM and SIGHUP stop the
-workers at once and keep every finished episode.
+The recorder hands episode seeds to a pool of workers (:mod:`bimanual.executors`: worker processes on
+this machine, :mod:`bimanual.record_pool`, or Ray tasks on a cluster), each of which runs the expert,
+replays the kept episodes with rendering and writes each into a shard (:mod:`bimanual.record_worker`);
+the recorder merges finished shards into the dataset in seed order (:mod:`bimanual.dataset_store` holds
+the crash-safe store). A worker that dies (OOM, a renderer segfault, ``kill -9``) is replaced and its
+episode redone once (on Ray, by Ray's task retry); Ctrl-C, SIGTERM and SIGHUP stop the workers at once
+and keep every finished episode.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import json
 import math
 import os
 import signal
+import socket
+import statistics
 import threading
 import time
 from collections import Counter, deque
@@ -46,9 +49,10 @@ from bimanual.dataset_store import (
     total_episodes,
     work_dir,
 )
+from bimanual.executors import EXECUTORS, EpisodePool, Executor, ExecutorError, make_executor
 from bimanual.features import dataset_features
 from bimanual.paths import repo_id_error
-from bimanual.record_pool import WorkerPool, describe_exit, plan_workers
+from bimanual.record_pool import describe_exit, plan_workers
 
 __all__ = [
     "RecordConfig",
@@ -62,6 +66,7 @@ __all__ = [
 ]
 
 VCODECS = ("h264", "libsvtav1")
+_HOST = socket.gethostname()
 #: largest image side: MuJoCo's offscreen buffer and the video encoders take this on every machine here
 MAX_IMAGE_SIDE = 4096
 
@@ -81,7 +86,9 @@ class RecordError(Exception):
 class RecordConfig:
     """One recording run. ``root`` is the dataset directory itself (lerobot's ``root``).
 
-    ``embodiment`` None means the task's first supported embodiment.
+    ``embodiment`` None means the task's first supported embodiment. ``executor`` is where episodes
+    run (``local`` worker processes or ``ray`` tasks); ``ray_address`` the Ray cluster's (None: start
+    Ray on this machine, with one CPU per worker).
     """
 
     task: str
@@ -99,6 +106,8 @@ class RecordConfig:
     max_attempts: int | None = None
     task_options: dict[str, Any] = field(default_factory=dict)
     embodiment: str | None = None
+    executor: str = "local"
+    ray_address: str | None = None
 
     @property
     def dataset_root(self) -> Path:
@@ -133,6 +142,12 @@ class RecordConfig:
             raise RecordError(f"--vcodec must be one of {', '.join(VCODECS)}, got {self.vcodec!r}")
         if self.max_attempts is not None and self.max_attempts < self.episodes:
             raise RecordError("--max-attempts must be at least --episodes")
+        if self.executor not in EXECUTORS:
+            raise RecordError(f"--executor must be one of {', '.join(EXECUTORS)}, got {self.executor!r}")
+        if self.ray_address is not None and self.executor != "ray":
+            raise RecordError("--ray-address is for --executor ray")
+        if self.ray_address is not None and not self.ray_address.strip():
+            raise RecordError("--ray-address must not be empty")
         try:
             check_root(self.dataset_root)
         except StoreError as exc:
@@ -173,7 +188,10 @@ class RecordSummary:
 
     ``skipped_seeds``: seeds passed over because the dataset already held them; ``redone_seeds``:
     episodes recorded again after their worker died; ``notes``: one-line remarks for the user
-    (workers capped, workers died).
+    (workers capped, workers died). ``nodes``: per node (``node`` id, ``host``) the ``episodes`` it
+    kept and its ``episodes_per_min`` over the recording (from its start to the node's last episode).
+    ``episode_s``: median time of a kept episode on its worker as the driver saw it (handed out to
+    finished); ``merge_s``: time spent merging shards into the dataset.
     """
 
     root: str
@@ -192,6 +210,10 @@ class RecordSummary:
     worker_deaths: int = 0
     notes: list[str] = field(default_factory=list)
     elapsed_s: float = 0.0
+    executor: str = "local"
+    nodes: list[dict[str, Any]] = field(default_factory=list)
+    episode_s: float | None = None
+    merge_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -294,7 +316,7 @@ class _Recording:
         root: Path,
         wdir: Path,
         run_id: str,
-        pool: WorkerPool,
+        pool: EpisodePool,
         plan: SeedPlan,
         summary: RecordSummary,
         say: Callable[[str], None],
@@ -309,6 +331,11 @@ class _Recording:
         self.errors: list[str] = []
         self.merged_new = 0
         self.last_merge = time.monotonic()
+        self.started = time.monotonic()
+        self.handed_out: dict[int, float] = {}  # seed -> when it went to a worker
+        self.episode_s: list[float] = []
+        # (node id, host) -> [kept episodes, when the last one finished]
+        self.per_node: dict[tuple[str, str], list[float]] = {}
 
     # --- scheduling ---
     def _may_start_new(self) -> bool:
@@ -327,6 +354,7 @@ class _Recording:
                 self.outstanding.add(seed)
             else:
                 return
+            self.handed_out[seed] = time.monotonic()
             self.pool.assign(worker, seed)
 
     # --- results ---
@@ -334,11 +362,26 @@ class _Recording:
         self.outstanding.discard(seed)
         self.summary.attempted += 1
 
-    def _keep(self, seed: int, frames: int) -> None:
+    def _keep(self, seed: int, frames: int, data: dict[str, Any] | None = None) -> None:
         self._settle(seed)
         self.summary.kept += 1
         self.summary.kept_seeds.append(seed)
         self.summary.frames_recorded += frames
+        now = time.monotonic()
+        if seed in self.handed_out:
+            self.episode_s.append(now - self.handed_out[seed])
+        data = data or {}
+        node = self.per_node.setdefault((data.get("node", "local"), data.get("host", _HOST)), [0, now])
+        node[0] += 1
+        node[1] = now
+
+    def node_rates(self) -> list[dict[str, Any]]:
+        """Kept episodes and episodes per minute of each node, over this recording."""
+        rows = []
+        for (node, host), (n, last) in sorted(self.per_node.items(), key=lambda kv: kv[0][1]):
+            span = max(last - self.started, 1e-9)
+            rows.append({"node": node, "host": host, "episodes": int(n), "episodes_per_min": 60 * n / span})
+        return rows
 
     def handle(self, kind: str, seed: int | None, data: Any) -> None:
         if kind == "fatal":
@@ -349,8 +392,19 @@ class _Recording:
             self._worker_died(seed, data)
             return
         assert seed is not None
+        if kind == "redone":
+            self._count_death(f"on {data}")
+            self.summary.redone_seeds.append(seed)
+            self.say(f"a Ray worker died on seed {seed}; Ray ran that episode again (on {data})")
+            return
+        if kind == "lost":
+            self._count_death(data)
+            self._settle(seed)
+            self.dropped[f"Ray task failed after its retry ({data})"] += 1
+            self.say(f"the Ray task of seed {seed} failed after its retry ({data}); dropped that episode")
+            return
         if kind == "kept":
-            self._keep(seed, data["frames"])
+            self._keep(seed, data["frames"], data)
         elif kind == "dropped":
             self._settle(seed)
             self.dropped[data] += 1
@@ -361,13 +415,16 @@ class _Recording:
             if len(self.errors) >= max(3, self.cfg.episodes):
                 raise RecordError(f"too many episode errors; last: {self.errors[-1]}", exit_code=1)
 
-    def _worker_died(self, seed: int | None, exitcode: int) -> None:
-        how = describe_exit(exitcode)
+    def _count_death(self, how: str) -> None:
         self.summary.worker_deaths += 1
         if self.summary.worker_deaths > 2 * self.summary.workers + 2:
             raise RecordError(
                 f"recording workers keep dying ({self.summary.worker_deaths} so far, last {how})", exit_code=1
             )
+
+    def _worker_died(self, seed: int | None, exitcode: int) -> None:
+        how = describe_exit(exitcode)
+        self._count_death(how)
         self.pool.spawn()
         if seed is None:
             self.say(f"a recording worker died ({how}); started another")
@@ -395,9 +452,12 @@ class _Recording:
         if not final:
             bound = min(self.outstanding, default=EVAL_SEED_START)
             shards = [s for s in shards if shard_seed(s) < bound]
+        start = time.monotonic()
         merge_shards(self.root, self.cfg.repo_id, shards, self.wdir)
         self.merged_new += len(shards)
         self.last_merge = time.monotonic()
+        if shards:
+            self.summary.merge_s += self.last_merge - start
 
     def maybe_merge(self) -> None:
         if time.monotonic() - self.last_merge >= self.cfg.merge_every_s:
@@ -406,15 +466,7 @@ class _Recording:
     # --- progress ---
     def status(self) -> str:
         """The progress bar's postfix: what each worker is doing."""
-        busy = []
-        for w in sorted((w for w in self.pool.workers if w.seed is not None), key=lambda w: w.seed):
-            if w.progress is None:
-                busy.append(f"seed {w.seed} starting")
-            else:
-                phase, step, steps = w.progress
-                busy.append(f"seed {w.seed} {phase} {step}/{steps}")
-        n = len(self.pool.workers)
-        text = f"{n} worker{'s' if n != 1 else ''}" + (": " + ", ".join(busy) if busy else " idle")
+        text = self.pool.describe()
         dropped = sum(self.dropped.values())
         return text + (f"; dropped {dropped}" if dropped else "")
 
@@ -513,7 +565,14 @@ def _preload_merge() -> None:
 
 
 def _record_episodes(
-    cfg: RecordConfig, root: Path, wdir: Path, meta: dict, summary: RecordSummary, progress: bool, log
+    cfg: RecordConfig,
+    root: Path,
+    wdir: Path,
+    meta: dict,
+    summary: RecordSummary,
+    executor: Executor,
+    progress: bool,
+    log,
 ) -> int | None:
     """Run the workers until ``cfg.episodes`` are kept (or the attempts run out), merging as they finish.
 
@@ -527,7 +586,7 @@ def _record_episodes(
     shard_root = wdir / "shards"
     shard_root.mkdir(exist_ok=True)
     run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
-    pool = WorkerPool(_worker_payload(cfg), shard_root, run_id)
+    pool = executor.record_pool(_worker_payload(cfg), shard_root, run_id)
     bar = tqdm(total=cfg.episodes, desc=f"recording {cfg.task}", unit="ep", disable=not progress)
     say = bar.write if progress else log
     rec = _Recording(cfg, root, wdir, run_id, pool, plan, summary, say)
@@ -547,6 +606,8 @@ def _record_episodes(
         bar.close()
         summary.dropped = dict(rec.dropped)
         summary.skipped_seeds = list(plan.skipped)
+        summary.nodes = rec.node_rates()
+        summary.episode_s = statistics.median(rec.episode_s) if rec.episode_s else None
         rec.merge(final=True)  # whatever finished is kept, also after Ctrl-C or an error
     for line in rec.errors[:5]:
         log(f"episode error: {line}")
@@ -573,12 +634,40 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
     cfg = cfg.resolved()
     features = probe_features(cfg)
     root, wdir = cfg.dataset_root, work_dir(cfg.dataset_root)
-    summary = RecordSummary(root=str(root), repo_id=cfg.repo_id, embodiment=cfg.embodiment or "")
-    summary.workers, note = plan_workers(cfg.workers, cfg.episodes)
-    if note:
-        summary.notes.append(note)
-        log(note)
+    summary = RecordSummary(
+        root=str(root), repo_id=cfg.repo_id, embodiment=cfg.embodiment or "", executor=cfg.executor
+    )
     start = time.monotonic()
+    executor = make_executor(cfg.executor, cfg.ray_address)
+    try:
+        # Ray is connected to (or started) before anything is written: an unreachable cluster leaves no trace.
+        summary.workers, note = executor.start(cfg.workers, cfg.episodes)
+        if note:
+            summary.notes.append(note)
+            log(note)
+        interrupted = _record_under_lock(cfg, root, wdir, features, summary, executor, progress, log)
+    except ExecutorError as exc:
+        raise RecordError(str(exc)) from None
+    finally:
+        executor.close()
+    summary.elapsed_s = time.monotonic() - start
+    summary.total_episodes = total_episodes(root)
+    if interrupted is not None:
+        raise RecordInterrupted(interrupted, summary)
+    return summary
+
+
+def _record_under_lock(
+    cfg: RecordConfig,
+    root: Path,
+    wdir: Path,
+    features: dict,
+    summary: RecordSummary,
+    executor: Executor,
+    progress: bool,
+    log,
+) -> int | None:
+    """Take the root's lock, check it, record; returns the signal number of an interrupt (or None)."""
     before = 0
     with contextlib.suppress(OSError, ValueError, KeyError):  # a damaged root is reported under the lock
         before = total_episodes(root)
@@ -588,8 +677,10 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
         with locked(wdir), _signals_as_interrupts():
             disk_full = False
             try:
+                # Workers must see the scratch space before the root is touched (a leftover merge included).
+                executor.check_shared(wdir)
                 meta = _prepare_root(cfg, root, wdir, features, summary, log)
-                interrupted = _record_episodes(cfg, root, wdir, meta, summary, progress, log)
+                interrupted = _record_episodes(cfg, root, wdir, meta, summary, executor, progress, log)
             except KeyboardInterrupt as exc:  # before the workers started, or during the final merge
                 interrupted = getattr(exc, "signum", signal.SIGINT)
             except OSError as exc:
@@ -611,8 +702,4 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
                 wdir.rmdir()
             raise RecordError(_disk_full_message(root, before), exit_code=1) from None
         raise
-    summary.elapsed_s = time.monotonic() - start
-    summary.total_episodes = total_episodes(root)
-    if interrupted is not None:
-        raise RecordInterrupted(interrupted, summary)
-    return summary
+    return interrupted

@@ -69,7 +69,21 @@ def build_parser() -> OneLineErrorParser:
         "--workers",
         type=int,
         default=min(2, os.cpu_count() or 1),
-        help="parallel worker processes (capped by the CPU cores and the available memory)",
+        help="parallel workers (local: processes, capped by the CPU cores and the available memory; "
+        "ray: tasks at once, capped by the cluster's CPUs)",
+    )
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=["local", "ray"],
+        help="where episodes run: local worker processes, or Ray tasks (needs pip install 'bimanual[ray]')",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster to run on (HOST:PORT of `ray start --head`, or auto); without it --executor ray "
+        "starts Ray on this machine with one CPU per worker. The root must be on storage every node sees",
     )
     p.add_argument(
         "--cameras",
@@ -230,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
         vcodec=args.vcodec,
         merge_every_s=args.merge_every_s,
         task_options=options,
+        executor=args.executor,
+        ray_address=args.ray_address,
     )
     try:
         summary = record(cfg, progress=not args.quiet)
@@ -286,6 +302,10 @@ def print_summary(summary, wanted: int) -> None:
     if summary.worker_deaths:
         redone = f"; redone: seeds {_seed_list(summary.redone_seeds)}" if summary.redone_seeds else ""
         print(f"{summary.worker_deaths} worker(s) died and were replaced{redone}")
+    for node in summary.nodes:
+        where = node["host"] if node["node"] == "local" else f"{node['host']} (Ray node {node['node'][:8]})"
+        rate = node["episodes_per_min"]
+        print(f"throughput on {where}: {node['episodes']} episodes, {rate:.1f} per minute")
     print("load it with:")
     print("  from lerobot.datasets.lerobot_dataset import LeRobotDataset")
     print(f"  ds = LeRobotDataset({summary.repo_id!r}, root={str(root)!r}, video_backend={VIDEO_BACKEND!r})")
