@@ -408,13 +408,14 @@ class RayExecutor(Executor):
         mine.mkdir(parents=True)
         marker, token = mine / "visible", secrets.token_hex(8)
         write_marker(marker, token)
-        probe = ray.remote(ray_probe_task).options(num_cpus=0, max_retries=RAY_MAX_RETRIES)
-        nodes = self._nodes()
+        probe = ray.remote(ray_probe_task)
         refs = {
             probe.options(
-                scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False)
+                num_cpus=0,
+                max_retries=RAY_MAX_RETRIES,
+                scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False),
             ).remote(str(marker), token): n
-            for n in nodes
+            for n in self._nodes()
         }
         _, pending = ray.wait(list(refs), num_returns=len(refs), timeout=PROBE_TIMEOUT_S)
         try:

@@ -1,0 +1,135 @@
+"""Recording on Ray against the local executor: episodes per minute, same seeds, same machine, one run.
+
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_ray.py                 # 20 state-only cube_transfer demos
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_ray.py --episodes 40 --workers 2
+
+Records ``--episodes`` state-only episodes three times into fresh roots, with ``--workers`` workers each:
+
+  * ``local``: the local executor (worker processes);
+  * ``ray (session up)``: Ray tasks on a Ray session opened before the clock starts, as on a cluster
+    where ``ray start`` ran beforehand (the Ray start is timed on its own line);
+  * ``ray (started by the run)``: ``--executor ray`` as a user types it, Ray started and stopped inside.
+
+Each figure is episodes / wall time of ``record()`` (checks, worker start, episodes, merges), and the
+ratio to ``local``. The datasets are compared (actions and states bit for bit). Last, an expected-scaling
+line for N nodes like this one, from the measured per-episode cost and merge cost. Measure on an idle
+machine: the load average is printed first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import pyarrow.parquet as pq  # noqa: E402
+
+from bimanual.recorder import RecordConfig, RecordSummary, record  # noqa: E402
+
+COLUMNS = ("action", "observation.state", "observation.environment_state", "episode_seed")
+
+
+def columns(root: Path) -> dict[str, np.ndarray]:
+    files = sorted((root / "data").glob("chunk-*/file-*.parquet"))
+    tables = [pq.read_table(f, columns=list(COLUMNS)).to_pydict() for f in files]
+    return {k: np.concatenate([np.asarray(t[k]) for t in tables]) for k in COLUMNS}
+
+
+def run(base: Path, name: str, args: argparse.Namespace, executor: str) -> tuple[RecordSummary, float]:
+    cfg = RecordConfig(
+        task=args.task,
+        repo_id=f"bench/{name}",
+        episodes=args.episodes,
+        root=base / name,
+        workers=args.workers,
+        cameras=(),
+        seed=0,
+        keep_failed=True,
+        merge_every_s=args.merge_every_s,
+        task_options={"episode_steps": args.episode_steps} if args.episode_steps else {},
+        executor=executor,
+    )
+    t = time.perf_counter()
+    summary = record(cfg, progress=False, log=lambda *_: None)
+    return summary, time.perf_counter() - t
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--task", default="cube_transfer")
+    p.add_argument("--episode-steps", type=int, default=None, help="default: the task's")
+    p.add_argument("--merge-every-s", type=float, default=30.0, help="the recorder's default")
+    args = p.parse_args()
+
+    import ray
+
+    load = os.getloadavg()
+    print(f"load average before: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
+    n, w = args.episodes, args.workers
+    print(f"{n} state-only {args.task} episodes, seeds 0-{n - 1}, {w} workers, fresh roots, same seeds")
+    rows: list[tuple[str, float, RecordSummary]] = []
+    with tempfile.TemporaryDirectory(prefix="bench-ray-") as tmp:
+        base = Path(tmp)
+        summary, wall = run(base, "local", args, "local")
+        rows.append(("local", wall, summary))
+
+        t = time.perf_counter()
+        ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+        ray_start = time.perf_counter() - t
+        try:
+            summary, wall = run(base, "ray_up", args, "ray")
+        finally:
+            ray.shutdown()
+        rows.append(("ray (session up)", wall, summary))
+        up = summary
+
+        summary, wall = run(base, "ray_start", args, "ray")
+        rows.append(("ray (started by the run)", wall, summary))
+
+        same = all(
+            all(np.array_equal(a[k], b[k]) for k in COLUMNS)
+            for a, b in [(columns(base / "local"), columns(base / n)) for n in ("ray_up", "ray_start")]
+        )
+    load = os.getloadavg()
+    local_rate = args.episodes / rows[0][1] * 60
+    head = ("executor", "wall s", "episodes/min", "x local", "episode s", "merge s")
+    print("{:<26} {:>7} {:>13} {:>8} {:>10} {:>8}".format(*head))
+    for name, wall, s in rows:
+        rate = args.episodes / wall * 60
+        ep = f"{s.episode_s:.2f}" if s.episode_s is not None else "-"
+        print(f"{name:<26} {wall:7.1f} {rate:13.1f} {rate / local_rate:8.2f} {ep:>10} {s.merge_s:8.1f}")
+    print(f"ray start (ray.init, {args.workers} CPUs): {ray_start:.1f} s")
+    print(f"same actions and states, Ray against local: {'yes' if same else 'NO'}")
+    print(f"load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    # Expected scaling: every node runs `workers` episodes at once at the measured per-episode cost; the
+    # driver merges serially, so its merge cost per episode bounds the whole cluster.
+    c, m = up.episode_s or 0.0, up.merge_s / args.episodes
+    w = args.workers
+    fixed = rows[1][1] - args.episodes * c / w - up.merge_s
+    parts = []
+    for n in (1, 2, 4, 8, 16, 64):
+        per_s = min(n * w / c, 1 / m) if c and m else n * w / max(c, 1e-9)
+        parts.append(f"{n} node{'s' if n > 1 else ''} {per_s * 60:.0f}/min")
+    print(
+        f"expected on N nodes like this one ({w} workers each, {c:.2f} s an episode on a worker, "
+        f"merge {m * 1000:.0f} ms an episode on the driver, ~{max(fixed, 0):.0f} s fixed start): "
+        + ", ".join(parts)
+    )
+    if m:
+        print(
+            f"the driver's merges cap a run at ~{60 / m:.0f} episodes/min at this dataset size; each merge "
+            "copies the dataset, so for long runs raise --merge-every-s"
+        )
+
+
+if __name__ == "__main__":
+    main()
