@@ -52,13 +52,14 @@ from bimanual.dataset_store import (
 from bimanual.executors import EXECUTORS, EpisodePool, Executor, ExecutorError, make_executor
 from bimanual.features import dataset_features
 from bimanual.paths import repo_id_error
-from bimanual.record_pool import describe_exit, plan_workers
+from bimanual.record_pool import WorkerPool, describe_exit, plan_workers
 
 __all__ = [
     "RecordConfig",
     "RecordError",
     "RecordInterrupted",
     "RecordSummary",
+    "WorkerPool",
     "plan_workers",
     "read_record_meta",
     "record",
