@@ -37,7 +37,7 @@ if [[ ! -f $stamp || "$(cat "$stamp")" != "$want" ]]; then
   # pip 26 re-prints the build backend's warnings; setuptools' "Editable installation." notice (one per
   # editable package, a boxed paragraph each) is information only.
   PYTHONWARNINGS="ignore:Editable installation:UserWarning" \
-    .venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".[test,bench]" \
+    .venv/bin/python -m pip install -q -c scripts/constraints.txt -e ".[test,bench,ray]" \
     -e bimanual/plugins/lerobot_env_bimanual -e bimanual/plugins/lerobot_policy_bimanual
   echo "$want" > "$stamp"
 fi
