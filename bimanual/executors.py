@@ -557,16 +557,23 @@ class RayPool:
         return events
 
     def stop(self, now: bool) -> None:
-        """Cancel the tasks in flight (their half-written shards are scratch) and wait until they are
-        gone, so that none renames a shard into place during the final merge."""
+        """Cancel the tasks in flight and wait until they are gone, so that none renames a shard into place
+        during the final merge.
+
+        A cancelled task gets a KeyboardInterrupt, and its shard writer removes the half-written copy.
+        (A forced cancel, which kills the worker process, can abort the driver in Ray 2.60's task
+        manager when the task is finishing at that moment; it is kept for tasks that do not stop.)
+        """
         ray = self._ray
         refs = [w.ref for w in self.workers if w.ref is not None]
         for ref in refs:
             with contextlib.suppress(Exception):
-                ray.cancel(ref, force=True)
+                ray.cancel(ref)
         if refs:
             with contextlib.suppress(Exception):
-                ray.wait(refs, num_returns=len(refs), timeout=10)
+                _, pending = ray.wait(refs, num_returns=len(refs), timeout=10)
+                for ref in pending:
+                    ray.cancel(ref, force=True)
         self.workers = []
         shutil.rmtree(self.claims.parent, ignore_errors=True)
 
