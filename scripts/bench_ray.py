@@ -11,7 +11,8 @@ Records ``--episodes`` state-only episodes three times into fresh roots, with ``
   * ``ray (started by the run)``: ``--executor ray`` as a user types it, Ray started and stopped inside.
 
 Each figure is episodes / wall time of ``record()`` (checks, worker start, episodes, merges), and the
-ratio to ``local``. The datasets are compared (actions and states bit for bit). Last, an expected-scaling
+ratio to ``local``; ``--rounds R`` repeats the three runs in rotated order and prints medians (a shared
+machine's load drifts). The datasets are compared (actions and states bit for bit). Last, an expected-scaling
 line for N nodes like this one, from the measured per-episode cost and merge cost. Measure on an idle
 machine: the load average is printed first.
 """
@@ -20,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -61,6 +64,23 @@ def run(base: Path, name: str, args: argparse.Namespace, executor: str) -> tuple
     return summary, time.perf_counter() - t
 
 
+def run_ray_up(base: Path, name: str, args: argparse.Namespace) -> tuple[RecordSummary, float, float]:
+    """A run on a Ray session opened before the clock starts; also returns the session's start time."""
+    import ray
+
+    t = time.perf_counter()
+    ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    ray_start = time.perf_counter() - t
+    try:
+        summary, wall = run(base, name, args, "ray")
+    finally:
+        ray.shutdown()
+    return summary, wall, ray_start
+
+
+VARIANTS = ("local", "ray (session up)", "ray (started by the run)")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=20)
@@ -68,57 +88,64 @@ def main() -> None:
     p.add_argument("--task", default="cube_transfer")
     p.add_argument("--episode-steps", type=int, default=None, help="default: the task's")
     p.add_argument("--merge-every-s", type=float, default=30.0, help="the recorder's default")
+    p.add_argument(
+        "--rounds", type=int, default=1, help="repeat the three runs, in rotated order; medians are printed"
+    )
     args = p.parse_args()
-
-    import ray
 
     load = os.getloadavg()
     print(f"load average before: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
     n, w = args.episodes, args.workers
     print(f"{n} state-only {args.task} episodes, seeds 0-{n - 1}, {w} workers, fresh roots, same seeds")
-    rows: list[tuple[str, float, RecordSummary]] = []
+    walls: dict[str, list[float]] = {v: [] for v in VARIANTS}
+    summaries: dict[str, list[RecordSummary]] = {v: [] for v in VARIANTS}
+    ray_starts: list[float] = []
+    same = True
     with tempfile.TemporaryDirectory(prefix="bench-ray-") as tmp:
-        base = Path(tmp)
-        summary, wall = run(base, "local", args, "local")
-        rows.append(("local", wall, summary))
-
-        t = time.perf_counter()
-        ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
-        ray_start = time.perf_counter() - t
-        try:
-            summary, wall = run(base, "ray_up", args, "ray")
-        finally:
-            ray.shutdown()
-        rows.append(("ray (session up)", wall, summary))
-        up = summary
-
-        summary, wall = run(base, "ray_start", args, "ray")
-        rows.append(("ray (started by the run)", wall, summary))
-
-        same = all(
-            all(np.array_equal(a[k], b[k]) for k in COLUMNS)
-            for a, b in [(columns(base / "local"), columns(base / n)) for n in ("ray_up", "ray_start")]
-        )
+        for r in range(args.rounds):
+            base = Path(tmp) / f"round{r}"
+            order = VARIANTS[r % 3 :] + VARIANTS[: r % 3]  # each variant goes first in turn (load drifts)
+            for variant in order:
+                if variant == "local":
+                    summary, wall = run(base, "local", args, "local")
+                elif variant == "ray (session up)":
+                    summary, wall, ray_start = run_ray_up(base, "ray_up", args)
+                    ray_starts.append(ray_start)
+                else:
+                    summary, wall = run(base, "ray_start", args, "ray")
+                walls[variant].append(wall)
+                summaries[variant].append(summary)
+                print(f"  round {r + 1}: {variant:<26} {wall:6.1f} s  (load {os.getloadavg()[0]:.2f})")
+            ref = columns(base / "local")
+            for name in ("ray_up", "ray_start"):
+                got = columns(base / name)
+                same &= all(np.array_equal(ref[k], got[k]) for k in COLUMNS)
+            shutil.rmtree(base)
     load = os.getloadavg()
-    local_rate = args.episodes / rows[0][1] * 60
+    med = {v: statistics.median(walls[v]) for v in VARIANTS}
+    local_rate = n / med["local"] * 60
     head = ("executor", "wall s", "episodes/min", "x local", "episode s", "merge s")
+    print(f"medians over {args.rounds} round(s):")
     print("{:<26} {:>7} {:>13} {:>8} {:>10} {:>8}".format(*head))
-    for name, wall, s in rows:
-        rate = args.episodes / wall * 60
-        ep = f"{s.episode_s:.2f}" if s.episode_s is not None else "-"
-        print(f"{name:<26} {wall:7.1f} {rate:13.1f} {rate / local_rate:8.2f} {ep:>10} {s.merge_s:8.1f}")
-    print(f"ray start (ray.init, {args.workers} CPUs): {ray_start:.1f} s")
+    for v in VARIANTS:
+        rate = n / med[v] * 60
+        eps = [s.episode_s for s in summaries[v] if s.episode_s is not None]
+        ep = f"{statistics.median(eps):.2f}" if eps else "-"
+        merge = statistics.median(s.merge_s for s in summaries[v])
+        print(f"{v:<26} {med[v]:7.1f} {rate:13.1f} {rate / local_rate:8.2f} {ep:>10} {merge:8.1f}")
+    print(f"ray start (ray.init, {w} CPUs), median: {statistics.median(ray_starts):.1f} s")
     print(f"same actions and states, Ray against local: {'yes' if same else 'NO'}")
     print(f"load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     # Expected scaling: every node runs `workers` episodes at once at the measured per-episode cost; the
     # driver merges serially, so its merge cost per episode bounds the whole cluster.
-    c, m = up.episode_s or 0.0, up.merge_s / args.episodes
-    w = args.workers
-    fixed = rows[1][1] - args.episodes * c / w - up.merge_s
+    up = summaries["ray (session up)"]
+    c = statistics.median(s.episode_s for s in up if s.episode_s is not None)
+    m = statistics.median(s.merge_s for s in up) / n
+    fixed = med["ray (session up)"] - n * c / w - m * n
     parts = []
-    for n in (1, 2, 4, 8, 16, 64):
-        per_s = min(n * w / c, 1 / m) if c and m else n * w / max(c, 1e-9)
-        parts.append(f"{n} node{'s' if n > 1 else ''} {per_s * 60:.0f}/min")
+    for nodes in (1, 2, 4, 8, 16, 64):
+        per_s = min(nodes * w / c, 1 / m) if m else nodes * w / c
+        parts.append(f"{nodes} node{'s' if nodes > 1 else ''} {per_s * 60:.0f}/min")
     print(
         f"expected on N nodes like this one ({w} workers each, {c:.2f} s an episode on a worker, "
         f"merge {m * 1000:.0f} ms an episode on the driver, ~{max(fixed, 0):.0f} s fixed start): "
