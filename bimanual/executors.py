@@ -32,10 +32,11 @@ import os
 import secrets
 import shutil
 import socket
+import sys
 import time
 from abc import ABC, abstractmethod
 from collections import Counter, deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -351,6 +352,35 @@ def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
         ) from None
 
 
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[Path]:
+    """Send file descriptor 2 (where Ray's C++ client logs) to a temporary file for the duration."""
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.NamedTemporaryFile(prefix="bimanual-ray-", suffix=".log") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield Path(tmp.name)
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
+def _connect_error(address: str, exc: BaseException, log: str) -> str:
+    """The one-line error for a cluster that answers but cannot be joined, with the likely cause."""
+    if "InvalidAuthToken" in log or "Unauthenticated" in log:
+        why = (
+            "it asks for a token: set RAY_AUTH_MODE=token and this cluster's token "
+            "(RAY_AUTH_TOKEN, or ~/.ray/auth_token from `ray get-auth-token` on the head)"
+        )
+    else:
+        why = _first_line(exc)
+    return f"cannot connect to the Ray cluster at {address}: {why}"
+
+
 class RayExecutor(Executor):
     """Ray tasks, on a cluster at ``address`` or on a Ray started here with one CPU per worker.
 
@@ -374,16 +404,23 @@ class RayExecutor(Executor):
             check_reachable(self.address)
         if not ray.is_initialized():
             quiet = {"log_to_driver": False, "logging_level": logging.ERROR}
-            try:
-                if self.address is not None:
-                    ray.init(address=self.address, **quiet)
-                else:
-                    # "local": a new Ray here even where RAY_ADDRESS names a cluster
-                    n, note = plan_workers(requested, episodes)
+            if self.address is not None:
+                # Workers on other machines start from `ray start`'s environment: render headless
+                # (mujoco picks its GL backend when imported) and keep lerobot off the Hub.
+                env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "HF_HUB_OFFLINE": "1"}
+                # Ray's client logs each failed retry on stderr; keep them for the one-line error instead.
+                with _stderr_captured() as log:
+                    try:
+                        ray.init(address=self.address, runtime_env={"env_vars": env}, **quiet)
+                    except Exception as exc:  # ConnectionError, RuntimeError: the cluster is no use
+                        raise ExecutorError(_connect_error(self.address, exc, log.read_text())) from None
+            else:
+                # "local": a new Ray here even where RAY_ADDRESS names a cluster
+                n, note = plan_workers(requested, episodes)
+                try:
                     ray.init(address="local", num_cpus=n, include_dashboard=False, **quiet)
-            except Exception as exc:  # ConnectionError, RuntimeError, ValueError: all mean "cannot run"
-                where = f"the Ray cluster at {self.address}" if self.address else "Ray on this machine"
-                raise ExecutorError(f"cannot start {where}: {_first_line(exc)}") from None
+                except Exception as exc:
+                    raise ExecutorError(f"cannot start Ray on this machine: {_first_line(exc)}") from None
             self._owned = True
         cpus = int(ray.cluster_resources().get("CPU", 0))
         if cpus < 1:
