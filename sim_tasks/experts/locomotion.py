@@ -76,6 +76,8 @@ class WalkingParams:
     swing_from_measured: bool = False
     #: ZMP kept this far inside the sole edges (m)
     zmp_margin_m: float = 0.015
+    #: fastest change of the pelvis height after the start crouch (m/s), towards ``height_goal``
+    height_rate_mps: float = 0.1
 
 
 class PreviewController:
@@ -357,8 +359,9 @@ class WalkingController:
         if s_crouch < 1.0:
             z = self.z0 + s_crouch * (p.pelvis_height_m - self.z0)
         else:
-            # later height changes (crouching to reach low) at up to 0.1 m/s
-            z = self.z_plan + float(np.clip(self.height_goal - self.z_plan, -0.1 * self.dt, 0.1 * self.dt))
+            # later height changes (crouching to reach low; terrain) at up to height_rate_mps
+            dz = p.height_rate_mps * self.dt
+            z = self.z_plan + float(np.clip(self.height_goal - self.z_plan, -dz, dz))
         self.z_plan = z
         q = emb.home_action.astype(np.float64)
         q[self._torso_idx] = 0.0

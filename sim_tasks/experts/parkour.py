@@ -1,0 +1,574 @@
+"""Privileged model-based teacher for the parkour task: planned footholds walked by the ZMP walking controller.
+
+The teacher sees the true course (``task.course``: its blocks and height grid) and plans the whole crossing at
+reset; then the walking controller of ``sim_tasks.experts.locomotion`` walks the plan.
+
+1. **Foothold selection** (``plan_footholds``): a shortest path over a 1 cm lattice of sole positions along
+   the course, feet alternating (left first). A sole position is a candidate when the sole rectangle, grown
+   by ``margin_m``, lies wholly on one flat top that is not a hole (the blocks' exact edges; stepping
+   stones: the feet go either side of the stone's centre line); its height is that top's. A step from the
+   stance foot to the next foothold is allowed when it is at most ``max_step_m`` long (less by
+   ``step_per_rise`` per metre of height change), no higher than ``max_rise_m`` up or ``max_drop_m`` down,
+   and keeps the feet ``min_width_m`` apart sideways (the leading foot on a lateral shift is the one on that
+   side). A step costs 1 + ``length_cost`` x (length - ``stride_m``)^2 for a longer step + ``rise_cost`` x
+   abs(rise) + ``edge_cost`` where the grid's edge distance (``Course.edge_distance``) is under 0.1 m.
+   The plan ends with the feet together on the end pad.
+2. **Timing** (``step_durations``): each step lasts ``step_s`` (0.5 s on flat ground), longer for long and
+   high steps (up to ``max_step_s``), with a longer double support for them.
+3. **Swing trajectories with clearance**: a flat step uses the controller's 7 cm arc; a step over higher
+   terrain or onto another height lifts the foot above the highest terrain under its swept footprint plus
+   ``clearance_m`` before it moves forward and lowers it onto the foothold afterwards (the overlap of the
+   three phases is the largest that keeps the clearance, checked on the grid).
+4. **Per-step foot heights and pelvis height**: the controller's feet targets carry the footholds' heights;
+   the pelvis follows the footholds' height profile under the planned centre of mass, kept inside the legs'
+   reach of the stance foot and the next foothold (``leg_reach_m``), at up to ``height_rate_mps``.
+
+The balance feedback, the ZMP preview and the inverse-dynamics feed-forward are the walking controller's.
+No flight phase: a gap is crossed by a long step (``max_step_m``), which the foothold search picks only
+where it must; gaps wider than that make the course infeasible for this teacher (``PlanError`` at reset,
+after which it stands still).
+
+Randomness: none (the course and the command come from the task).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES
+from sim_tasks.env import BimanualEnv
+from sim_tasks.experts.base import Expert, min_jerk
+from sim_tasks.experts.locomotion import WalkingController, WalkingParams
+from sim_tasks.geometry import wrap_angle, yaw_of
+from sim_tasks.terrain import Course
+
+
+def _min_jerk(s: np.ndarray) -> np.ndarray:
+    """``min_jerk`` on an array."""
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+#: lift-swing profiles (up, m0, m1, down), gentlest first: rise over [0, up], move over [m0, m1], lower
+#: over [down, 1] of the swing phase
+SWING_PROFILES = ((0.5, 0.0, 1.0, 0.5), (0.4, 0.05, 0.95, 0.6), (0.35, 0.1, 0.9, 0.65), (0.3, 0.15, 0.85, 0.7),
+                  (0.3, 0.22, 0.78, 0.7), (0.3, 0.3, 0.7, 0.7))
+
+
+def _highest(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np.ndarray) -> np.ndarray:
+    """Per rectangle, the highest top of the blocks it overlaps (the exact edges, not the grid's)."""
+    b = course.blocks
+    bx0 = np.array([k.x0 for k in b])[:, None]
+    bx1 = np.array([k.x1 for k in b])[:, None]
+    by0 = np.array([k.y0 for k in b])[:, None]
+    by1 = np.array([k.y1 for k in b])[:, None]
+    bz = np.array([k.top_z for k in b])[:, None]
+    overlap = (bx0 < x1) & (x0 < bx1) & (by0 < y1) & (y0 < by1)
+    return np.where(overlap, bz, -np.inf).max(axis=0)
+
+
+class PlanError(RuntimeError):
+    """The foothold search found no way across the course."""
+
+
+@dataclass(frozen=True)
+class ParkourPlanParams:
+    """Foothold search, timing and swing settings of the parkour teacher (m, s)."""
+
+    lattice_m: float = 0.01
+    #: sole rectangle grown by this much (x, y) for a foothold to count as on one top
+    margin_m: tuple[float, float] = (0.025, 0.02)
+    stride_m: float = 0.25
+    max_step_m: float = 0.85
+    step_per_rise: float = 0.8
+    max_rise_m: float = 0.45
+    max_drop_m: float = 0.45
+    step_width_m: float = 0.2
+    min_width_m: float = 0.13
+    max_width_m: float = 0.75
+    length_cost: float = 30.0
+    #: how far a swing foot travels (from the foothold it leaves to the next), nominal and at most
+    swing_m: float = 0.45
+    max_swing_m: float = 1.1
+    swing_cost: float = 100.0
+    length_bucket_m: float = 0.025
+    rise_cost: float = 3.0
+    edge_cost: float = 0.5
+    #: the last two footholds, feet together, at least this far past the end pad's start
+    end_margin_m: float = 0.3
+    # --- timing
+    step_s: float = 0.5
+    double_support_s: float = 0.1
+    max_step_s: float = 1.3
+    s_per_m: float = 0.7
+    s_per_rise_m: float = 2.0
+    # --- swing
+    clearance_m: float = 0.06
+    flat_swing_m: float = 0.07
+    # --- drift correction (share of the measured stance-foot error taken per step, largest step)
+    drift_gain: float = 0.5
+    max_correction_m: float = 0.04
+    max_turn_rad: float = 0.08
+    # --- pelvis yaw feedback through the stance hips (N m / rad, N m s / rad)
+    swing_from_measured: bool = False
+    yaw_kp: float = 0.0
+    yaw_kd: float = 0.0
+    # --- pelvis
+    leg_reach_m: float = 0.83
+    leg_fold_m: float = 0.5
+    height_rate_mps: float = 0.45
+
+
+@dataclass(frozen=True)
+class Foothold:
+    """One planned sole placement: centre (x, y), heading, height of the top it stands on, side."""
+
+    x: float
+    y: float
+    yaw: float
+    z: float
+    side: str
+
+    def placement(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.yaw, self.z])
+
+
+def _tops(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np.ndarray) -> np.ndarray:
+    """Per rectangle (x0..x1, y0..y1), the height of the one flat non-hole top holding it wholly, else NaN.
+
+    A rectangle stands on a top when a non-hole block contains it and no higher block overlaps it (a stone
+    over a pit: the stone is the top; a rectangle half on a stone and half over the pit has none).
+    """
+    b = course.blocks
+    bx0 = np.array([k.x0 for k in b])[:, None]
+    bx1 = np.array([k.x1 for k in b])[:, None]
+    by0 = np.array([k.y0 for k in b])[:, None]
+    by1 = np.array([k.y1 for k in b])[:, None]
+    bz = np.array([k.top_z for k in b])[:, None]
+    hole = np.array([k.is_hole for k in b])[:, None]
+    eps = 1e-9
+    inside = (bx0 <= x0 + eps) & (x1 <= bx1 + eps) & (by0 <= y0 + eps) & (y1 <= by1 + eps) & ~hole
+    overlap = (bx0 < x1) & (x0 < bx1) & (by0 < y1) & (y0 < by1)
+    z_in = np.where(inside, bz, -np.inf).max(axis=0)
+    z_over = np.where(overlap, bz, -np.inf).max(axis=0)
+    ok = np.isfinite(z_in) & (z_over <= z_in + 1e-6)
+    return np.where(ok, z_in, np.nan)
+
+
+def centre_line(course: Course, xs: np.ndarray) -> np.ndarray:
+    """The path's lateral centre at ``xs``: a stepping stone's centre over a run of stones, else y = 0."""
+    yc = np.zeros_like(xs)
+    for seg in course.segments:
+        for sx0, sx1, sy0, sy1 in seg.stones:
+            sel = (xs >= sx0) & (xs <= sx1)
+            yc[sel] = 0.5 * (sy0 + sy1)
+    return yc
+
+
+def plan_footholds(
+    course: Course, feet0: dict[str, np.ndarray], params: ParkourPlanParams | None = None, first: str = "left"
+) -> list[Foothold]:
+    """Footholds from the start stance (``feet0``: side -> sole (x, y)) across ``course`` to its end pad.
+
+    Steps alternate sides, ``first`` swinging first. A shortest path over states (lattice position, side,
+    length of the step that put the foot there, in ``length_bucket_m`` buckets): the last step's length tells
+    how far the next swing foot travels (it left from that far behind the stance foot), which the cost
+    weighs. Raises PlanError when no sequence of allowed steps reaches the end pad.
+    """
+    p = params or ParkourPlanParams()
+    hx, hy = FOOT_HALF
+    mx, my = p.margin_m
+    x_start = min(float(feet0[s][0]) for s in SIDES)
+    x_goal = course.end_x + p.end_margin_m
+    n = int(math.ceil((x_goal + p.max_step_m - x_start) / p.lattice_m)) + 1
+    xs = x_start + np.arange(n) * p.lattice_m
+    yc = centre_line(course, xs)
+    half_w = p.step_width_m / 2
+    side_y = {"left": yc + half_w, "right": yc - half_w}
+    tops = {s: _tops(course, xs - hx - mx, xs + hx + mx, side_y[s] - hy - my, side_y[s] + hy + my)
+            for s in SIDES}
+    near_edge = {s: (course.edge_distance(xs, side_y[s]) < 0.1).astype(float) for s in SIDES}
+    k_max = int(round(p.max_step_m / p.lattice_m))
+    bq = p.length_bucket_m
+    n_b = int(round(p.max_step_m / bq)) + 1
+    lengths = np.arange(n_b) * bq  # bucket b: the last step was about b * bq long
+    other = {"left": "right", "right": "left"}
+    cost = {s: np.full((n, n_b), np.inf) for s in SIDES}
+    back_i = {s: np.full((n, n_b), -1, dtype=np.int64) for s in SIDES}
+    back_b = {s: np.full((n, n_b), 0, dtype=np.int64) for s in SIDES}
+
+    def relax(x_s: float, y_s: float, z_s: float, c_s: np.ndarray, side_s: str, lo: int, src: int) -> None:
+        """Steps from a stance at (x_s, y_s, z_s) whose state costs are ``c_s`` per bucket."""
+        land = other[side_s]
+        j = np.arange(lo, min(n, lo + k_max))
+        z = tops[land][j]
+        length = xs[j] - x_s
+        ok = np.isfinite(z)
+        dz = np.where(ok, z - z_s, 0.0)
+        ok &= (dz <= p.max_rise_m) & (-dz <= p.max_drop_m) & (length > 0)
+        ok &= length <= p.max_step_m - p.step_per_rise * np.abs(dz)
+        width = side_y[land][j] - y_s if land == "left" else y_s - side_y[land][j]
+        ok &= (width >= p.min_width_m) & (width <= p.max_width_m)
+        if not ok.any():
+            return
+        j, length, dz = j[ok], length[ok], dz[ok]
+        base = 1.0 + p.length_cost * np.maximum(length - p.stride_m, 0.0) ** 2 + p.rise_cost * np.abs(dz)
+        base += p.edge_cost * near_edge[land][j]
+        live = np.flatnonzero(np.isfinite(c_s))
+        swing = lengths[live][:, None] + length[None, :]
+        total = c_s[live][:, None] + p.swing_cost * np.maximum(swing - p.swing_m, 0.0) ** 2
+        total = np.where(swing <= p.max_swing_m, total, np.inf)
+        best = np.argmin(total, axis=0)
+        new = total[best, np.arange(len(j))] + base
+        b_new = np.minimum(np.rint(length / bq).astype(np.int64), n_b - 1)
+        better = new < cost[land][j, b_new]
+        jb, bb = j[better], b_new[better]
+        cost[land][jb, bb] = new[better]
+        back_i[land][jb, bb] = src
+        back_b[land][jb, bb] = live[best[better]]
+
+    stance0 = other[first]
+    x_s0, y_s0 = float(feet0[stance0][0]), float(feet0[stance0][1])
+    start = np.full(n_b, np.inf)
+    start[0] = 0.0  # the feet start side by side
+    relax(x_s0, y_s0, float(course.height_at(x_s0, y_s0)), start, stance0, 0, -1)
+    for i in range(n):
+        if xs[i] >= x_goal:
+            break
+        for s in SIDES:
+            if np.isfinite(cost[s][i]).any():
+                relax(float(xs[i]), float(side_y[s][i]), float(tops[s][i]), cost[s][i], s, i + 1, i)
+    goal = np.flatnonzero(xs >= x_goal)
+    best: tuple[float, int, int, str] | None = None
+    for s in SIDES:
+        sub = cost[s][goal]
+        if np.isfinite(sub).any():
+            gi, gb = np.unravel_index(np.argmin(sub), sub.shape)
+            if best is None or sub[gi, gb] < best[0]:
+                best = (float(sub[gi, gb]), int(goal[gi]), int(gb), s)
+    if best is None:
+        reached = [xs[i] for s in SIDES for i in range(n) if np.isfinite(cost[s][i]).any()]
+        raise PlanError(f"no foothold sequence crosses the course (the search reaches x = "
+                        f"{max(reached, default=x_start):.2f} m of {x_goal:.2f} m)")
+    _, i, b, s = best
+    chain: list[Foothold] = []
+    while i >= 0:
+        chain.append(Foothold(float(xs[i]), float(side_y[s][i]), 0.0, float(tops[s][i]), s))
+        i, b, s = int(back_i[s][i, b]), int(back_b[s][i, b]), other[s]
+    chain.reverse()
+    # feet together: the other foot steps up beside the last one, if it can stand there
+    last = chain[-1]
+    side = other[last.side]
+    y = last.y + (p.step_width_m if side == "left" else -p.step_width_m)
+    z = _tops(course, np.array([last.x - hx - mx]), np.array([last.x + hx + mx]), np.array([y - hy - my]),
+              np.array([y + hy + my]))[0]
+    if np.isfinite(z):
+        chain.append(Foothold(last.x, y, 0.0, float(z), side))
+    return chain
+
+
+def step_durations(footholds: list[Foothold], feet0: dict[str, np.ndarray], p: ParkourPlanParams,
+                   dt: float) -> tuple[list[int], list[int]]:
+    """Ticks per step and double-support ticks per step: longer for long swings and height changes.
+
+    ``feet0``: side -> start placement (x, y, yaw, z)."""
+    pos = {s: (float(feet0[s][0]), float(feet0[s][1]), float(feet0[s][3])) for s in SIDES}
+    n_steps, n_ds = [], []
+    for f in footholds:
+        x0, y0, z0 = pos[f.side]
+        swing = math.hypot(f.x - x0, f.y - y0)
+        rise = abs(f.z - z0)
+        t = p.step_s + p.s_per_m * max(0.0, swing - 2 * p.stride_m) + p.s_per_rise_m * rise
+        t = min(p.max_step_s, t)
+        ds = p.double_support_s + 0.25 * (t - p.step_s)
+        total = max(round(t / dt), round(ds / dt) + 4)
+        n_steps.append(total)
+        n_ds.append(max(1, round(ds / dt)))
+        pos[f.side] = (f.x, f.y, f.z)
+    return n_steps, n_ds
+
+
+class ParkourController(WalkingController):
+    """The walking controller walking a fixed foothold plan: per-step heights, timing and swing paths."""
+
+    def __init__(self, env: BimanualEnv, params: WalkingParams | None = None,
+                 plan_params: ParkourPlanParams | None = None) -> None:
+        self.pp = plan_params or ParkourPlanParams()
+        base = params or WalkingParams(height_rate_mps=self.pp.height_rate_mps,
+                                       swing_from_measured=self.pp.swing_from_measured)
+        super().__init__(env, base)
+
+    # ----- episode -----
+    def reset_plan(self, course: Course) -> None:
+        """Reset the gait and plan the crossing of ``course``; PlanError when there is none (the controller
+        then stands: an empty plan)."""
+        self.reset()
+        self.course = course
+        for s in SIDES:
+            x, y, yaw = self.feet0[s]
+            self.feet0[s] = np.array([x, y, yaw, float(course.height_at(x, y))])
+        self.footholds: list[Foothold] = []
+        self._steps, self._ds, self._starts, self._swings = [], [], [0], []
+        self.stop_step = -1
+        self.frame = np.zeros(3)  # the plan frame's pose in the world (x, y, yaw)
+        self._profile_x = np.array([float(self.feet0[s][0]) for s in SIDES])
+        self._profile_z = np.array([float(self.feet0[s][3]) for s in SIDES])
+        feet_xy = {s: self.feet0[s][:2] for s in SIDES}
+        self.footholds = plan_footholds(course, feet_xy, self.pp, first="left")
+        self._steps, self._ds = step_durations(self.footholds, self.feet0, self.pp, self.dt)
+        self._starts = np.concatenate([[0], np.cumsum(self._steps)]).astype(int).tolist()
+        self.stop_step = len(self.footholds) - 1
+        self._swings = [self._swing_profile(j) for j in range(len(self.footholds))]
+        xz = sorted([(float(self.feet0[s][0]), float(self.feet0[s][3])) for s in SIDES]
+                    + [(f.x, f.z) for f in self.footholds])
+        self._profile_x = np.array([a for a, _ in xz])
+        self._profile_z = np.array([b for _, b in xz])
+
+    @property
+    def plan_ok(self) -> bool:
+        return bool(self.footholds)
+
+    # ----- timing -----
+    def _ticks(self, j: int) -> tuple[int, int]:
+        """(ticks, double-support ticks) of step j (steps past the plan: the nominal step)."""
+        if 0 <= j < len(self._steps):
+            return self._steps[j], self._ds[j]
+        return self.n_step, self.n_ds
+
+    def step_of(self, k: int) -> tuple[int, int]:
+        if self.t0 is None:
+            return -1, 0
+        rel = k - self.k0
+        if rel < 0:
+            return -1, 0
+        total = self._starts[-1]
+        if rel >= total:
+            extra = rel - total
+            return len(self._steps) + extra // self.n_step, extra % self.n_step
+        j = bisect_right(self._starts, rel) - 1
+        return j, rel - self._starts[j]
+
+    # ----- plan -----
+    def placements(self, upto: int, cmd: np.ndarray) -> list[np.ndarray]:
+        """Committed placements as committed, then the footholds still to come in the plan frame.
+
+        The controller works in its own plan frame: the legs move the feet relative to each other as
+        planned, so every landing error (a foot slipping, mostly turning, or landing short) shifts and turns
+        the rest of the walk. The footholds are fixed in the world, so the ones still to come are mapped into
+        the plan frame, whose pose in the world (``frame``: x, y, yaw) follows the measured stance foot at
+        every step start (by ``drift_gain`` of the error, at most ``max_correction_m`` / ``max_turn_rad``).
+        """
+        j_now, i_now = self.step_of(self.tick)
+        if j_now >= 0 and len(self.placed) == j_now and j_now <= self.stop_step and i_now == 0:
+            self._update_frame(j_now)
+        out = list(self.placed)
+        for f in self.footholds[len(out) : upto + 1]:
+            out.append(self.to_plan(f.placement()))
+        return out
+
+    def to_plan(self, placement: np.ndarray) -> np.ndarray:
+        """A world placement (x, y, yaw, z) in the plan frame."""
+        tx, ty, th = self.frame
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = placement[0] - tx, placement[1] - ty
+        return np.array([c * dx + s * dy, -s * dx + c * dy, placement[2] - th, placement[3]])
+
+    def to_world(self, xy: np.ndarray) -> np.ndarray:
+        """A plan-frame point (x, y) in the world."""
+        tx, ty, th = self.frame
+        c, s = math.cos(th), math.sin(th)
+        return np.array([tx + c * xy[0] - s * xy[1], ty + s * xy[0] + c * xy[1]])
+
+    def _update_frame(self, j: int) -> None:
+        """Move the plan frame part of the way to where the measured stance foot of step j says it is."""
+        side = "right" if self.swing_side(j) == "left" else "left"
+        planned = self.stance_of(j, self.placed)
+        pos, mat = self.emb.sole_pose(self.env.data, side)
+        tx, ty, th = self.frame
+        here = self.to_world(planned[:2])
+        err = pos[:2] - here
+        err_yaw = wrap_angle(yaw_of(mat) - (planned[2] + th))
+        pp = self.pp
+        step = np.clip(pp.drift_gain * err, -pp.max_correction_m, pp.max_correction_m)
+        th_new = th + float(np.clip(pp.drift_gain * err_yaw, -pp.max_turn_rad, pp.max_turn_rad))
+        c, s = math.cos(th_new), math.sin(th_new)
+        rotated = np.array([c * planned[0] - s * planned[1], s * planned[0] + c * planned[1]])
+        t_new = here + step - rotated
+        self.frame = np.array([t_new[0], t_new[1], th_new])
+
+    def zmp_ref(self, k: int, placed: list[np.ndarray]) -> np.ndarray:
+        j, i = self.step_of(k)
+        mid0 = 0.5 * (self.feet0["left"][:2] + self.feet0["right"][:2])
+        if j < 0:
+            return mid0
+        if j > self.stop_step:
+            feet = self.feet_at_end(placed[: self.stop_step + 1])
+            mid = 0.5 * (feet["left"][:2] + feet["right"][:2])
+            last = self.stance_of(self.stop_step + 1, placed)[:2]
+            ticks = (j - self.stop_step - 1) * self.n_step + i
+            s = min(1.0, ticks / (2 * self.n_ds))
+            return last + s * (mid - last)
+        stance = self.stance_of(j, placed)[:2]
+        prev = mid0 if j == 0 else self.stance_of(j - 1, placed)[:2]
+        n_ds = self._ticks(j)[1]
+        if i < n_ds:
+            s = (i + 1) / n_ds
+            return prev + s * (stance - prev)
+        return stance
+
+    def _swing_start(self, j: int) -> np.ndarray:
+        """Placement (x, y, yaw, z) the swing foot of step j leaves from."""
+        side = self.swing_side(j)
+        for q in range(j - 1, -1, -1):
+            if self.swing_side(q) == side:
+                return self.footholds[q].placement()
+        return self.feet0[side]
+
+    def _swing_profile(self, j: int) -> tuple:
+        """How step j's foot swings: ("arc", apex) over flat ground, else ("lift", apex, up, m0, m1, down): up
+        to ``apex`` over the swing phase [0, up], forward over [m0, m1], down onto the foothold over [down, 1];
+        the gentlest of a few profiles that keeps the sole ``clearance_m`` / 2 above the terrain under its
+        footprint while it moves forward (the blocks' exact edges) and never below it."""
+        a, b = self._swing_start(j), self.footholds[j].placement()
+        z0, z1 = float(a[3]), float(b[3])
+        hx, hy = FOOT_HALF[0] + 0.01, FOOT_HALF[1] + 0.01
+        t = np.linspace(0.0, 1.0, 41)
+        px, py = a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])
+        under = _highest(self.course, px - hx, px + hx, py - hy, py + hy)
+        top = max(z0, z1)
+        if float(under.max()) <= top + 0.01 and abs(z1 - z0) < 0.01:
+            return ("arc", self.p.swing_height_m)
+        apex = float(max(top, under.max())) + self.pp.clearance_m
+        s = np.linspace(0.0, 1.0, 61)
+        for up, m0, m1, down in SWING_PROFILES:
+            x, y, z = self._lift_points(a, b, (apex, up, m0, m1, down), s)
+            foot = _highest(self.course, x - hx, x + hx, y - hy, y + hy)
+            moving = (s > m0) & (s < m1)
+            if np.all(z[moving] >= foot[moving] + 0.5 * self.pp.clearance_m) and np.all(z >= foot - 0.005):
+                return ("lift", apex, up, m0, m1, down)
+        return ("lift", apex, *SWING_PROFILES[-1])
+
+    @staticmethod
+    def _lift_points(a: np.ndarray, b: np.ndarray, shape: tuple, s: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sole centres (x, y, z) at swing phases ``s`` of a lift swing (``shape``: apex, up, m0, m1, down)
+        from placement ``a`` to ``b``."""
+        apex, up, m0, m1, down = shape
+        s = np.asarray(s, dtype=float)
+        z = np.full(s.shape, apex)
+        rise, fall = s <= up, s >= down
+        z[rise] = a[3] + _min_jerk(s[rise] / up) * (apex - a[3])
+        z[fall] = apex + _min_jerk((s[fall] - down) / (1.0 - down)) * (b[3] - apex)
+        m = _min_jerk((s - m0) / (m1 - m0))
+        return a[0] + m * (b[0] - a[0]), a[1] + m * (b[1] - a[1]), z
+
+    def _feet_targets(self, k: int, placed: list[np.ndarray]) -> tuple[dict[str, np.ndarray], str | None, float]:
+        """Per foot (x, y, yaw, height above the start sole height), the swinging side and the swing phase."""
+        j, i = self.step_of(k)
+        feet = self.feet_at_end(placed[: max(j, 0)])
+        out = {s: np.array([*feet[s][:3], feet[s][3]]) for s in SIDES}
+        if j < 0 or j > self.stop_step or j >= len(placed):
+            return out, None, 0.0
+        n, n_ds = self._ticks(j)
+        if i < n_ds:
+            return out, None, 0.0
+        side = self.swing_side(j)
+        s = (i - n_ds + 1) / (n - n_ds)
+        start, land = feet[side], placed[j].copy()
+        land[:2] += self.adjust
+        shape = self._swings[j]
+        yaw = start[2] + min_jerk(s) * wrap_angle(land[2] - start[2])
+        if shape[0] == "arc":
+            m = min_jerk(s)
+            lift = shape[1] * 16.0 * s * s * (1.0 - s) ** 2
+            z = start[3] + m * (land[3] - start[3]) + lift
+            out[side] = np.array([*(start[:2] + m * (land[:2] - start[:2])), yaw, z])
+        else:
+            x, y, z = self._lift_points(start, land, shape[1:], np.array([s]))
+            out[side] = np.array([x[0], y[0], yaw, z[0]])
+        return out, side, s
+
+    # ----- pelvis height -----
+    def pelvis_height_goal(self) -> float:
+        """Nominal height over the footholds' profile under the planned CoM, inside the legs' reach of the
+        stance foot (from the planned CoM) and of the foothold the swing foot goes to (from about where the CoM
+        will be at its touchdown: halfway between the feet)."""
+        p, pp = self.p, self.pp
+        cx = float(self.to_world(np.array([self.cx[0], self.cy[0]]))[0])  # the planned CoM in the world
+        goal = p.pelvis_height_m + float(np.interp(cx, self._profile_x, self._profile_z))
+        j, _ = self.step_of(self.tick)
+        if not 0 <= j < len(self.footholds):
+            return goal
+        stance = self.stance_of(j, [f.placement() for f in self.footholds])  # world frame
+        land = self.footholds[j].placement()
+        half_w = 0.5 * self.pp.step_width_m
+        reach = [(stance[3], stance[0] - 0.03 - cx, 0.0),
+                 (land[3], 0.5 * (land[0] - stance[0]), max(0.0, 0.5 * abs(land[1] - stance[1]) - half_w))]
+        hi, lo = math.inf, -math.inf
+        hip_drop = 0.14 + 0.07  # hip below the pelvis origin, ankle above the sole
+        for z, dx, dy in reach:
+            h = min(math.hypot(dx, dy), pp.leg_reach_m - 0.05)
+            hi = min(hi, float(z) + hip_drop + math.sqrt(pp.leg_reach_m**2 - h * h))
+            if h < pp.leg_fold_m:
+                lo = max(lo, float(z) + hip_drop + math.sqrt(pp.leg_fold_m**2 - h * h))
+        return float(min(max(goal, lo), hi))
+
+    def act(self, cmd: np.ndarray, walk: bool) -> np.ndarray:
+        if self.t0 is not None:
+            self.height_goal = self.pelvis_height_goal()
+        action = super().act(cmd, walk)
+        pp = self.pp
+        if pp.yaw_kp > 0 or pp.yaw_kd > 0:
+            # pelvis yaw feedback through the stance hips' yaw joints (the walking controller has none): the
+            # swing leg's reaction otherwise turns the body on its stance foot a few degrees a step
+            swing = self.debug["swing"]
+            stance = [s for s in SIDES if s != swing]
+            planned = yaw_of(self.plan.xmat[self.emb.pelvis_body].reshape(3, 3)) + float(self.frame[2])
+            err = wrap_angle(yaw_of(self.emb.base_pose(self.env.data)[1]) - planned)
+            wz = float(self.emb.sensor(self.env.data, "imu_gyro")[2])
+            tau = -(pp.yaw_kp * err + pp.yaw_kd * wz) / len(stance)
+            for s in stance:
+                i = self._leg_idx[s][0]
+                action[i] += tau / self._kp[i]
+        return action
+
+
+class ParkourExpert(Expert):
+    """Walks the planned footholds across the parkour course (see the module docstring)."""
+
+    name = "parkour"
+    embodiments = ("h1_2",)
+
+    def __init__(self, env: BimanualEnv, noise_m: float = 0.0, params: ParkourPlanParams | None = None) -> None:
+        super().__init__(env, noise_m)
+        if noise_m > 0:
+            raise ValueError("the humanoid experts take no waypoint noise (--noise must be 0)")
+        self.controller = ParkourController(env, plan_params=params)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._steps = 0
+        self.plan_error: str | None = None
+        try:
+            self.controller.reset_plan(self.env.task.course)
+        except PlanError as exc:
+            self.plan_error = str(exc)
+
+    @property
+    def done(self) -> bool:
+        return self._steps >= self.env.task.config.episode_steps
+
+    def act(self, obs: dict) -> np.ndarray:
+        ctl = self.controller
+        # no plan: stand (an empty plan never starts the gait)
+        cmd = self.env.task.command(self.env.data) if ctl.plan_ok else np.zeros(3)
+        action = ctl.act(cmd, ctl.plan_ok)
+        self._steps += 1
+        return action.astype(np.float32)
+
+
+__all__ = ["Foothold", "ParkourController", "ParkourExpert", "ParkourPlanParams", "PlanError", "plan_footholds",
+           "step_durations"]
