@@ -4,6 +4,9 @@
 <mujoco model="parkour">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast" cone="pyramidal"/>
+  <!-- a fixed extent: the spare terrain boxes wait 1 km below the course, which would otherwise make the
+       computed extent (and with it the cameras' near plane, znear x extent) a kilometre -->
+  <statistic extent="6" center="4 0 0.5"/>
   <visual>
     <global offwidth="640" offheight="480"/>
     <quality shadowsize="0" offsamples="0"/>

@@ -105,7 +105,7 @@ class ParkourPlanParams:
     double_support_s: float = 0.1
     max_step_s: float = 1.3
     s_per_m: float = 0.7
-    s_per_rise_m: float = 2.0
+    s_per_rise_m: float = 4.0
     # --- swing
     clearance_m: float = 0.06
     flat_swing_m: float = 0.07
@@ -115,12 +115,15 @@ class ParkourPlanParams:
     max_turn_rad: float = 0.08
     # --- pelvis yaw feedback through the stance hips (N m / rad, N m s / rad)
     swing_from_measured: bool = False
-    yaw_kp: float = 0.0
-    yaw_kd: float = 0.0
+    #: capture-point step adjustment of the walking controller (share of the CoM error), and its limit (m)
+    step_gain: float = 0.0
+    max_adjust_m: float = 0.05
+    yaw_kp: float = 300.0
+    yaw_kd: float = 20.0
     # --- pelvis
     leg_reach_m: float = 0.83
     leg_fold_m: float = 0.5
-    height_rate_mps: float = 0.45
+    height_rate_mps: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -299,7 +302,7 @@ class ParkourController(WalkingController):
                  plan_params: ParkourPlanParams | None = None) -> None:
         self.pp = plan_params or ParkourPlanParams()
         base = params or WalkingParams(height_rate_mps=self.pp.height_rate_mps,
-                                       swing_from_measured=self.pp.swing_from_measured)
+                                       swing_from_measured=self.pp.swing_from_measured, step_gain=self.pp.step_gain)
         super().__init__(env, base)
 
     # ----- episode -----
@@ -479,7 +482,7 @@ class ParkourController(WalkingController):
         side = self.swing_side(j)
         s = (i - n_ds + 1) / (n - n_ds)
         start, land = feet[side], placed[j].copy()
-        land[:2] += self.adjust
+        land[:2] += np.clip(self.adjust, -self.pp.max_adjust_m, self.pp.max_adjust_m)
         shape = self._swings[j]
         yaw = start[2] + min_jerk(s) * wrap_angle(land[2] - start[2])
         if shape[0] == "arc":
@@ -530,7 +533,7 @@ class ParkourController(WalkingController):
             planned = yaw_of(self.plan.xmat[self.emb.pelvis_body].reshape(3, 3)) + float(self.frame[2])
             err = wrap_angle(yaw_of(self.emb.base_pose(self.env.data)[1]) - planned)
             wz = float(self.emb.sensor(self.env.data, "imu_gyro")[2])
-            tau = -(pp.yaw_kp * err + pp.yaw_kd * wz) / len(stance)
+            tau = (pp.yaw_kp * err + pp.yaw_kd * wz) / len(stance)
             for s in stance:
                 i = self._leg_idx[s][0]
                 action[i] += tau / self._kp[i]

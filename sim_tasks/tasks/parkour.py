@@ -46,7 +46,7 @@ Reward (terms as a dict, summed; the scales are ``reward_<term>`` config fields)
 | ``flight`` | both feet off the terrain | min(1, clearance / ``clearance_target_m``) |
 | ``clearance`` | a foot off the terrain over an obstacle | max(0, ``clearance_target_m`` - its clearance) m |
 | ``landing_impact`` | a foot touches down | (downward sole speed at touchdown)^2 |
-| ``foothold`` | a foot touches down | share of the sole not over the height it stands on (edge or hole) |
+| ``foothold`` | a foot touches down | share of the sole's centre and corners over lower terrain (edge, hole) |
 | ``recovery`` | ``recovery_window_s`` after an obstacle landing, until stable | abs(pelvis angular velocity)^2 |
 | ``base_height`` | always | (pelvis z - the lower sole z - 0.96)^2 |
 | ``upright`` | always | abs(projected gravity xy)^2 |
@@ -55,11 +55,12 @@ Reward (terms as a dict, summed; the scales are ``reward_<term>`` config fields)
 | ``success`` | the tick the course end is reached | 1 |
 | ``termination`` | fallen | 1 |
 
-A foot is *over an obstacle* while its sole centre is within ``obstacle_zone_m`` of a height edge of the grid or
-over a hole; its *clearance* is the sole's height above the highest terrain under its footprint (centre and
-corners). An *obstacle landing* is the touchdown of a foot that was over an obstacle in the air, or the end of a
-flight phase; it is *stable* once abs(pelvis angular velocity) < ``stable_gyro_rad_s`` and abs(v_com,z) <
-``stable_com_vz_mps``.
+A foot in the air is *over an obstacle* while its footprint (the sole's bounding box) is not wholly over one
+top: it straddles an edge, or it is over a gap or a pit; its *clearance* is then the sole's height above the
+highest top under the footprint. Both read the course's blocks (exact edges; the grid's bilinear heights slope
+each edge over a cell). An *obstacle landing* is the touchdown of a foot that was over an obstacle in the air,
+or the end of a flight phase; it is *stable* once abs(pelvis angular velocity) < ``stable_gyro_rad_s`` and
+abs(v_com,z) < ``stable_com_vz_mps``.
 
 Falls: the pelvis less than ``fall_height_m`` above the lower sole, tilted more than ``fall_tilt_rad``, or a
 sole below ``hole_fall_m`` (down a gap or a pit) ends the episode and is reported as ``fallen``.
@@ -155,7 +156,6 @@ class ParkourConfig(WalkConfig):
     # --- falls, phases and metric thresholds
     #: a sole below this height (m) has gone down a gap or a pit
     hole_fall_m: float = -0.2
-    obstacle_zone_m: float = 0.15
     clearance_target_m: float = 0.05
     recovery_window_s: float = 1.0
     impact_window_s: float = 0.15
@@ -186,7 +186,7 @@ class ParkourConfig(WalkConfig):
         self.scan_config()
         if not 8 <= self.depth_size <= 256:
             raise ValueError(f"depth_size must be in [8, 256], got {self.depth_size}")
-        positive = ("depth_max_m", "obstacle_zone_m", "clearance_target_m", "recovery_window_s",
+        positive = ("depth_max_m", "clearance_target_m", "recovery_window_s",
                     "impact_window_s", "stable_gyro_rad_s", "stable_com_vz_mps")
         for name in positive:
             if not getattr(self, name) > 0:
@@ -267,8 +267,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
         self._footprint = np.array([[0.0, 0.0], [hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy]])
         self._depth: DepthRenderer | None = None
         self._force = np.zeros(6)
-        self.course: Course = generate_course(self._terrain, 0)
-        self._course_seed = 0
+        self._load_course(0)
         self._reset_parkour_state()
 
     # ----- the course -----
@@ -285,6 +284,9 @@ class ParkourTask(WalkTask[ParkourConfig]):
         self.course = generate_course(self._terrain, seed)
         self._course_seed = int(seed)
         update_boxes(self.model, self.course)
+        b = self.course.blocks
+        self._block_arrays = tuple(np.array([getattr(k, a) for k in b]) for a in ("x0", "x1", "y0", "y1", "top_z"))
+        self._block_arrays += (np.array([k.is_hole for k in b]),)
 
     # ----- episode -----
     def _reset_parkour_state(self) -> None:
@@ -346,8 +348,8 @@ class ParkourTask(WalkTask[ParkourConfig]):
             total += float(self._force[0])
         return total
 
-    def footprint_heights(self, data: mujoco.MjData, side: str) -> np.ndarray:
-        """Terrain heights under the sole's centre and four corners (5,)."""
+    def _footprint_points(self, data: mujoco.MjData, side: str) -> np.ndarray:
+        """World xy of the sole's centre and four corners (5, 2)."""
         sid = self._sole_sites[side]
         mat = data.site_xmat[sid]
         c, s = mat[0], mat[3]
@@ -357,11 +359,34 @@ class ParkourTask(WalkTask[ParkourConfig]):
         pts = np.empty_like(fp)
         pts[:, 0] = data.site_xpos[sid][0] + c * fp[:, 0] - s * fp[:, 1]
         pts[:, 1] = data.site_xpos[sid][1] + s * fp[:, 0] + c * fp[:, 1]
-        return self.course.bilinear(pts[:, 0], pts[:, 1])
+        return pts
 
-    def over_obstacle(self, data: mujoco.MjData, side: str) -> bool:
-        x, y = data.site_xpos[self._sole_sites[side]][:2]
-        return bool(self.course.is_hole(x, y) or self.course.edge_distance(x, y) < self.config.obstacle_zone_m)
+    def under_foot(self, data: mujoco.MjData, side: str) -> tuple[float, bool]:
+        """(highest top under the sole's footprint, whether the footprint straddles an edge or a hole).
+
+        From the course's blocks (exact edges; the grid's bilinear heights slope each edge over a cell, which
+        would read a foot that just lifted off beside a riser as below the terrain). The footprint is the
+        sole's axis-aligned bounding box.
+        """
+        pts = self._footprint_points(data, side)[1:]
+        x0, x1 = pts[:, 0].min(), pts[:, 0].max()
+        y0, y1 = pts[:, 1].min(), pts[:, 1].max()
+        bx0, bx1, by0, by1, bz, hole = self._block_arrays
+        over = (bx0 < x1) & (x0 < bx1) & (by0 < y1) & (y0 < by1)
+        if not over.any():
+            return -math.inf, True  # off the course
+        top = float(bz[over].max())
+        # wholly on one top: a block that is no hole holds the whole footprint and nothing higher overlaps it
+        # (a stone over its pit is the top there)
+        on_top = over & (bx0 <= x0) & (x1 <= bx1) & (by0 <= y0) & (y1 <= by1) & (bz >= top - 1e-9) & ~hole
+        return top, not bool(on_top.any())
+
+    def _point_tops(self, pts: np.ndarray) -> np.ndarray:
+        """Exact surface height at points (N, 2): the highest block holding each (-inf off the course)."""
+        bx0, bx1, by0, by1, bz, _ = self._block_arrays
+        x, y = pts[:, 0][None, :], pts[:, 1][None, :]
+        held = (bx0[:, None] <= x) & (x <= bx1[:, None]) & (by0[:, None] <= y) & (y <= by1[:, None])
+        return np.where(held, bz[:, None], -np.inf).max(axis=0)
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         super().after_step(model, data)  # steps, control history, falls (is_fallen below), tracking sums
@@ -376,8 +401,8 @@ class ParkourTask(WalkTask[ParkourConfig]):
             self._sole_z[s] = z
             if contacts[s] and not self._contact[s]:
                 touchdown.append(s)
-            elif not contacts[s] and self.over_obstacle(data, s):
-                clearance = z - float(self.footprint_heights(data, s).max())
+            elif not contacts[s] and (under := self.under_foot(data, s))[1]:
+                clearance = z - under[0]
                 clear[s] = clearance
                 if not self._crossing[s]:
                     self._crossings += 1
@@ -487,7 +512,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
         target = c.clearance_target_m
         flight = 0.0
         if self._airborne:
-            lowest = min(self._sole_z[s] - float(self.footprint_heights(data, s).max()) for s in self.emb.sides)
+            lowest = min(self._sole_z[s] - self.under_foot(data, s)[0] for s in self.emb.sides)
             flight = min(1.0, lowest / target)
         impact = sum(max(0.0, -self._sole_vz[s]) ** 2 for s in ev["touchdown"])
         foothold = sum(self._foothold_miss(data, s) for s in ev["touchdown"])
@@ -512,7 +537,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
 
     def _foothold_miss(self, data: mujoco.MjData, side: str) -> float:
         """Share of the footprint (centre and corners) more than 3 cm below the sole: over an edge or a hole."""
-        heights = self.footprint_heights(data, side)
+        heights = self._point_tops(self._footprint_points(data, side))
         return float(np.mean(heights < self._sole_z[side] - 0.03))
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:

@@ -1,0 +1,286 @@
+"""Parkour benchmark: the privileged teacher's success against difficulty per terrain type, the curriculum, speed.
+
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour            # the table
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour --quick    # a short check
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour --terrains stairs \\
+        --difficulties 0,0.1,0.2 --episodes 20
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour --curriculum --episodes 60
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --speed-only
+
+Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
+
+* **table**: for each terrain type and difficulty, ``--episodes`` episodes of the ``parkour`` expert on the
+  evaluation seeds (from ``EVAL_SEED_START``), written like ``bimanual-eval``'s ``eval_info.json`` to
+  ``OUT/<terrain>/d<difficulty>/teacher/eval_info.json`` (``overall`` success rate with its 95% interval,
+  mean metrics, per-episode records), then the table of success rates (markdown) on stdout and in
+  ``OUT/report.md``. A cell runs until the episodes are done; ``--stop-below`` skips the harder
+  difficulties of a terrain once a cell's success rate falls under it.
+* **curriculum** (``--curriculum``): ``DifficultyCurriculum`` (up 0.05 at >= 70% success over a window, down
+  on failures) drives the difficulty of consecutive teacher episodes on ``--terrains`` (a mix: each episode
+  draws its terrain type in turn), as data collection would; the curve goes to ``OUT/curriculum.json``.
+* **speed**: physics-only control steps per second on a course of each terrain type at d = 0.3 (the
+  teacher's actions of one episode replayed, so only ``env.step`` is timed: physics at 50 Hz x 10 substeps
+  of 2 ms, the task's bookkeeping, reward and observation; bar >= 500), the teacher's own time per step,
+  and one height scan of the task's default 17 x 11 grid (bar <= 0.1 ms), with the machine's load average,
+  as timings on a shared machine are only as good as its load.
+
+``--workers N`` runs cells' episodes in N processes (one env each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+TERRAINS = ("gaps", "stones", "boxes", "stairs")
+EVAL_FILE = "eval_info.json"
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} CPUs"
+
+
+def run_episode(env, expert, seed: int) -> dict[str, Any]:
+    """One teacher episode on ``env`` (reset with ``seed``): the eval-style episode record plus timing."""
+    from bimanual.evaluate import episode_record
+
+    obs, info = env.reset(seed=seed)
+    expert.reset(env.np_random)
+    success, steps = False, 0
+    t = time.perf_counter()
+    for _ in range(env.episode_steps):
+        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        steps += 1
+        success |= bool(info["is_success"])
+        if terminated or truncated:
+            break
+    rec = episode_record(info, seed, success, steps)
+    rec["wall_s"] = time.perf_counter() - t
+    if getattr(expert, "plan_error", None):
+        rec["plan_error"] = expert.plan_error
+        rec["failure_tags"] = sorted({*rec["failure_tags"], "no_plan"})
+    return rec
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_episode(job: tuple[dict[str, Any], int]) -> dict[str, Any]:
+    """Process-pool entry: one episode, with the env and expert of its options built once per process."""
+    from sim_tasks.env import BimanualEnv
+    from sim_tasks.experts.parkour import ParkourExpert
+
+    options, seed = job
+    key = json.dumps(options, sort_keys=True)
+    if _WORKER.get("key") != key:
+        if "env" in _WORKER:
+            _WORKER["env"].close()
+        env = BimanualEnv("parkour", render_mode=None, task_options=options)
+        _WORKER.update(key=key, env=env, expert=ParkourExpert(env))
+    return run_episode(_WORKER["env"], _WORKER["expert"], seed)
+
+
+def run_cell(options: dict[str, Any], seeds: list[int], pool) -> list[dict[str, Any]]:
+    jobs = [(options, s) for s in seeds]
+    if pool is None:
+        return [_worker_episode(j) for j in jobs]
+    return list(pool.imap(_worker_episode, jobs))
+
+
+def write_cell(out: Path, terrain: str, d: float, options: dict[str, Any], episodes: list[dict[str, Any]],
+               seeds: list[int]) -> dict[str, Any]:
+    """``OUT/<terrain>/d<d>/teacher/eval_info.json``, shaped like ``bimanual-eval``'s."""
+    from bimanual.evaluate import summarize
+
+    walls = [e.pop("wall_s") for e in episodes]
+    result = {
+        "task": "parkour",
+        "task_options": options,
+        "policy": {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None},
+        "overall": summarize(episodes),
+        "latency_ms": {},
+        "seeds": [seeds[0], seeds[-1]],
+        "train": {},
+        "videos": [],
+        "episodes": episodes,
+        "wall_s_per_episode": float(np.mean(walls)) if walls else 0.0,
+    }
+    cell = out / terrain / f"d{d:.2f}" / "teacher"
+    cell.mkdir(parents=True, exist_ok=True)
+    (cell / EVAL_FILE).write_text(json.dumps(result, indent=1))
+    return result
+
+
+def table(rows: dict[str, dict[float, dict[str, Any]]], difficulties: list[float]) -> str:
+    """Markdown: success rate (successes / episodes) per terrain and difficulty."""
+    head = "| terrain | " + " | ".join(f"d = {d:g}" for d in difficulties) + " |"
+    lines = [head, "|---|" + "---|" * len(difficulties)]
+    for terrain, cells in rows.items():
+        vals = []
+        for d in difficulties:
+            r = cells.get(d)
+            if r is None:
+                vals.append("-")
+                continue
+            o = r["overall"]
+            vals.append(f"{o['success_rate']:.0%} ({o['n_success']}/{o['n_episodes']})")
+        lines.append(f"| {terrain} | " + " | ".join(vals) + " |")
+    return "\n".join(lines)
+
+
+def bench_table(args, pool) -> str:
+    from bimanual.constants import EVAL_SEED_START
+
+    out = Path(args.out)
+    difficulties = [float(d) for d in args.difficulties.split(",")]
+    rows: dict[str, dict[float, dict[str, Any]]] = {}
+    seeds = list(range(EVAL_SEED_START, EVAL_SEED_START + args.episodes))
+    for terrain in args.terrains.split(","):
+        rows[terrain] = {}
+        for d in difficulties:
+            options = {"terrain": terrain, "difficulty": d}
+            t = time.perf_counter()
+            episodes = run_cell(options, seeds, pool)
+            result = write_cell(out, terrain, d, options, episodes, seeds)
+            rows[terrain][d] = result
+            o = result["overall"]
+            m = o["metrics"]
+            print(f"{terrain} d={d:g}: success {o['success_rate']:.0%} ({o['n_success']}/{o['n_episodes']}), "
+                  f"progress {m.get('progress', 0):.2f}, clearance {m.get('clearance_m', 0):.3f} m, impact "
+                  f"{m.get('landing_impact_bw', 0):.2f} BW, time to stable {m.get('time_to_stable_s', 0):.2f} s; "
+                  f"{time.perf_counter() - t:.0f} s", flush=True)
+            if o["success_rate"] < args.stop_below:
+                print(f"{terrain}: below {args.stop_below:.0%} at d={d:g}, harder difficulties skipped", flush=True)
+                break
+    text = table(rows, difficulties)
+    report = (f"# Parkour teacher: success against difficulty\n\n{args.episodes} episodes a cell, evaluation "
+              f"seeds {seeds[0]}-{seeds[-1]}; {load()}\n\n{text}\n")
+    (out / "report.md").write_text(report)
+    print("\n" + text)
+    return text
+
+
+def bench_curriculum(args, pool) -> None:
+    from bimanual.constants import EVAL_SEED_START
+    from sim_tasks.tasks.parkour import DifficultyCurriculum
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    terrains = args.terrains.split(",")
+    cur = DifficultyCurriculum(start=args.curriculum_start, window=args.curriculum_window)
+    seed = EVAL_SEED_START + 500_000
+    episodes = []
+    for k in range(args.episodes):
+        terrain = terrains[k % len(terrains)]
+        d = cur.difficulty
+        rec = run_cell({"terrain": terrain, "difficulty": d}, [seed + k], None)[0]
+        nxt = cur.update(rec["success"])
+        episodes.append({"episode": k, "terrain": terrain, "difficulty": d, "success": rec["success"],
+                         "progress": rec["metrics"].get("progress")})
+        print(f"curriculum episode {k}: {terrain} d={d:.2f} success={rec['success']} -> next d={nxt:.2f}",
+              flush=True)
+    doc = {"terrains": terrains, **cur.as_dict(), "episodes": episodes}
+    (out / "curriculum.json").write_text(json.dumps(doc, indent=1))
+    print(f"final difficulty {cur.difficulty:.2f}; curve in {out / 'curriculum.json'}")
+
+
+def bench_speed(steps: int, difficulty: float = 0.3) -> dict[str, float]:
+    """Physics-only control steps/s per terrain type and one height scan's time.
+
+    The teacher walks the course once (its actions kept, its time per step measured); then the same actions
+    are replayed on the same seed and only ``env.step`` is timed: physics, the task's bookkeeping, reward and
+    observation (scan included), no controller.
+    """
+    from sim_tasks.env import BimanualEnv
+    from sim_tasks.experts.parkour import ParkourExpert
+
+    print(f"\n## speed, courses at d = {difficulty:g} ({load()})")
+    out: dict[str, float] = {}
+    print("| course | control steps/s, physics only (replayed) | teacher ms/step | height scan (17 x 11) |")
+    print("|---|---|---|---|")
+    for terrain in (*TERRAINS, "mixed"):
+        env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": terrain, "difficulty": difficulty})
+        expert = ParkourExpert(env)
+        obs, _ = env.reset(seed=0)
+        expert.reset(env.np_random)
+        actions, t_act = [], 0.0
+        for _ in range(min(steps, env.episode_steps)):
+            t = time.perf_counter()
+            a = expert.act(obs)
+            t_act += time.perf_counter() - t
+            actions.append(a)
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+        env.reset(seed=0)
+        t = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        rate = len(actions) / (time.perf_counter() - t)
+        pos = env.data.xpos[env.embodiment.base_body].copy()
+        best = math.inf
+        for _ in range(5):
+            t = time.perf_counter()
+            for _ in range(2000):
+                env.task.scanner.scan(pos, 0.1)
+            best = min(best, (time.perf_counter() - t) / 2000)
+        out[terrain] = rate
+        out[f"{terrain}_scan_ms"] = best * 1e3
+        print(f"| {terrain} | {rate:.0f} ({len(actions)} steps) | {t_act / len(actions) * 1e3:.2f} | "
+              f"{best * 1e3:.4f} ms |")
+        env.close()
+    print("bars: >= 500 control steps/s; a scan <= 0.1 ms")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--out", default="runs/parkour_bench", help="output folder")
+    p.add_argument("--terrains", default=",".join(TERRAINS))
+    p.add_argument("--difficulties", default="0,0.1,0.2,0.3")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--stop-below", type=float, default=0.0, help="skip harder cells of a terrain below this rate")
+    p.add_argument("--quick", action="store_true", help="2 episodes a cell at d = 0 and 0.3")
+    p.add_argument("--curriculum", action="store_true", help="run the curriculum instead of the table")
+    p.add_argument("--curriculum-start", type=float, default=0.0)
+    p.add_argument("--curriculum-window", type=int, default=10)
+    p.add_argument("--speed-only", action="store_true")
+    p.add_argument("--speed-steps", type=int, default=1000)
+    p.add_argument("--no-speed", action="store_true")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.episodes, args.difficulties, args.speed_steps = 2, "0,0.3", 300
+    if args.speed_only:
+        bench_speed(args.speed_steps)
+        return 0
+    pool = mp.get_context("spawn").Pool(args.workers) if args.workers > 1 else None
+    try:
+        if args.curriculum:
+            bench_curriculum(args, None)
+        else:
+            bench_table(args, pool)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    if not args.no_speed and not args.curriculum:
+        bench_speed(args.speed_steps)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
