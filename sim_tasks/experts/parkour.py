@@ -106,6 +106,7 @@ class ParkourPlanParams:
     max_step_s: float = 1.3
     s_per_m: float = 0.7
     s_per_rise_m: float = 4.0
+    s_per_lateral_m: float = 0.0
     # --- swing
     clearance_m: float = 0.06
     flat_swing_m: float = 0.07
@@ -162,13 +163,28 @@ def _tops(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np
     return np.where(ok, z_in, np.nan)
 
 
-def centre_line(course: Course, xs: np.ndarray) -> np.ndarray:
-    """The path's lateral centre at ``xs``: a stepping stone's centre over a run of stones, else y = 0."""
+def centre_line(course: Course, xs: np.ndarray, step_width_m: float = 0.2, margin_m: float = 0.02) -> np.ndarray:
+    """The path's lateral centre at ``xs`` (the feet go ``step_width_m`` / 2 either side of it).
+
+    y = 0 on ground that spans the course's width. Over a run of stepping stones it runs straight from the
+    run-up platform's start through the stones' centres and back to y = 0 a metre past the last stone, each
+    stone's stretch kept where both feet fit on it: so the path shifts sideways a little on every stone and
+    platform rather than all at once in the step across a gap.
+    """
     yc = np.zeros_like(xs)
+    half_foot = FOOT_HALF[1]
     for seg in course.segments:
-        for sx0, sx1, sy0, sy1 in seg.stones:
-            sel = (xs >= sx0) & (xs <= sx1)
-            yc[sel] = 0.5 * (sy0 + sy1)
+        if not seg.stones:
+            continue
+        px = [seg.x_range[0]] + [0.5 * (a + b) for a, b, _, _ in seg.stones] + [seg.obstacle_x[1] + 1.0]
+        py = [0.0] + [0.5 * (c + d) for _, _, c, d in seg.stones] + [0.0]
+        sel = (xs >= px[0]) & (xs <= px[-1])
+        yc[sel] = np.interp(xs[sel], px, py)
+        for x0, x1, y0, y1 in seg.stones:
+            on = (xs >= x0) & (xs <= x1)
+            room = max(0.0, 0.5 * (y1 - y0) - 0.5 * step_width_m - half_foot - margin_m)
+            mid = 0.5 * (y0 + y1)
+            yc[on] = np.clip(yc[on], mid - room, mid + room)
     return yc
 
 
@@ -189,7 +205,7 @@ def plan_footholds(
     x_goal = course.end_x + p.end_margin_m
     n = int(math.ceil((x_goal + p.max_step_m - x_start) / p.lattice_m)) + 1
     xs = x_start + np.arange(n) * p.lattice_m
-    yc = centre_line(course, xs)
+    yc = centre_line(course, xs, p.step_width_m, p.margin_m[1])
     half_w = p.step_width_m / 2
     side_y = {"left": yc + half_w, "right": yc - half_w}
     tops = {s: _tops(course, xs - hx - mx, xs + hx + mx, side_y[s] - hy - my, side_y[s] + hy + my)
@@ -281,13 +297,19 @@ def step_durations(footholds: list[Foothold], feet0: dict[str, np.ndarray], p: P
     ``feet0``: side -> start placement (x, y, yaw, z)."""
     pos = {s: (float(feet0[s][0]), float(feet0[s][1]), float(feet0[s][3])) for s in SIDES}
     n_steps, n_ds = [], []
+    other = {"left": "right", "right": "left"}
     for f in footholds:
         x0, y0, z0 = pos[f.side]
         swing = math.hypot(f.x - x0, f.y - y0)
         rise = abs(f.z - z0)
-        t = p.step_s + p.s_per_m * max(0.0, swing - 2 * p.stride_m) + p.s_per_rise_m * rise
+        # the double support moves the weight from this swing foot's old place to the stance foot: a wider
+        # transfer than a normal step's needs more time (the ZMP can only follow the plan so fast)
+        sx, sy, _ = pos[other[f.side]]
+        lateral = max(0.0, abs(sy - y0) - p.step_width_m - 0.02)
+        extra = p.s_per_lateral_m * lateral
+        t = p.step_s + p.s_per_m * max(0.0, swing - 2 * p.stride_m) + p.s_per_rise_m * rise + extra
         t = min(p.max_step_s, t)
-        ds = p.double_support_s + 0.25 * (t - p.step_s)
+        ds = p.double_support_s + 0.25 * (t - p.step_s - extra) + extra
         total = max(round(t / dt), round(ds / dt) + 4)
         n_steps.append(total)
         n_ds.append(max(1, round(ds / dt)))

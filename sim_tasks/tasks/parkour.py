@@ -10,7 +10,7 @@ curriculum) changes the course without recompiling.
 Options (config fields, also ``bimanual-record`` flags): ``terrain`` (gaps | stones | boxes | stairs | flat
 | mixed), ``difficulty`` in [0, 1] and the course knobs of ``TerrainConfig`` (``segments``, ``platform_m``,
 ``start_pad_m``, ``end_pad_m``, ``width_m``, ``stones_per_segment``, ``box_length_m``, ``stairs_steps``,
-``stairs_landing_m``, ``tread_m``, ``mix``); the height scan (``scan_*``), the privileged copy of the scan
+``stairs_landing_m``, ``tread_m``, ``flat_length_m``, ``mix``); the height scan (``scan_*``), the privileged copy of the scan
 (``privileged_scan``) and the head depth camera (``depth_camera``, ``depth_size``, ``depth_max_m``). A bad
 terrain type, a difficulty outside [0, 1] or a course that cannot be generated is a one-line ValueError.
 
@@ -46,7 +46,7 @@ Reward (terms as a dict, summed; the scales are ``reward_<term>`` config fields)
 | ``flight`` | both feet off the terrain | min(1, clearance / ``clearance_target_m``) |
 | ``clearance`` | a foot off the terrain over an obstacle | max(0, ``clearance_target_m`` - its clearance) m |
 | ``landing_impact`` | a foot touches down | (downward sole speed at touchdown)^2 |
-| ``foothold`` | a foot touches down | share of the sole's centre and corners over lower terrain (edge, hole) |
+| ``foothold`` | a foot touches down | share of 9 sole points (centre, corners, edges) over lower terrain |
 | ``recovery`` | ``recovery_window_s`` after an obstacle landing, until stable | abs(pelvis angular velocity)^2 |
 | ``base_height`` | always | (pelvis z - the lower sole z - 0.96)^2 |
 | ``upright`` | always | abs(projected gravity xy)^2 |
@@ -55,9 +55,9 @@ Reward (terms as a dict, summed; the scales are ``reward_<term>`` config fields)
 | ``success`` | the tick the course end is reached | 1 |
 | ``termination`` | fallen | 1 |
 
-A foot in the air is *over an obstacle* while its footprint (the sole's bounding box) is not wholly over one
-top: it straddles an edge, or it is over a gap or a pit; its *clearance* is then the sole's height above the
-highest top under the footprint. Both read the course's blocks (exact edges; the grid's bilinear heights slope
+A foot in the air is *over an obstacle* while its sole (centre, corners and edge midpoints) is not wholly over
+one top: it straddles an edge, or it is over a gap or a pit; its *clearance* is then the sole's height above
+the highest top under those points. Both read the course's blocks (exact edges; the grid's bilinear heights slope
 each edge over a cell). An *obstacle landing* is the touchdown of a foot that was over an obstacle in the air,
 or the end of a flight phase; it is *stable* once abs(pelvis angular velocity) < ``stable_gyro_rad_s`` and
 abs(v_com,z) < ``stable_com_vz_mps``.
@@ -109,7 +109,8 @@ from sim_tasks.terrain import (
 FOOT_HALF_M = (0.11, 0.05)
 #: the TerrainConfig fields a parkour config carries under the same names
 TERRAIN_FIELDS = ("terrain", "difficulty", "segments", "platform_m", "start_pad_m", "end_pad_m", "width_m",
-                  "stones_per_segment", "box_length_m", "stairs_steps", "stairs_landing_m", "tread_m", "mix")
+                  "stones_per_segment", "box_length_m", "stairs_steps", "stairs_landing_m", "tread_m", "flat_length_m",
+                  "mix")
 _FOOT = {"left": 1, "right": 2}
 _TERRAIN = 4
 
@@ -137,6 +138,7 @@ class ParkourConfig(WalkConfig):
     stairs_steps: int = 4
     stairs_landing_m: float = 1.0
     tread_m: float = 0.3
+    flat_length_m: float = 2.0
     mix: tuple[float, float, float, float, float] = (0.25, 0.2, 0.25, 0.15, 0.15)
     # --- height scan (sim_tasks.terrain.HeightScanConfig)
     scan_pattern: str = "grid"
@@ -264,7 +266,9 @@ class ParkourTask(WalkTask[ParkourConfig]):
         self._sole_sites = {s: model.site(f"{s}_sole").id for s in emb.sides}
         self._weight = float(model.body_subtreemass[emb.base_body]) * float(-model.opt.gravity[2])
         hx, hy = FOOT_HALF_M
-        self._footprint = np.array([[0.0, 0.0], [hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy]])
+        # the sole's centre, corners and edge midpoints
+        self._footprint = np.array([[0.0, 0.0], [hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy], [hx, 0.0],
+                                    [-hx, 0.0], [0.0, hy], [0.0, -hy]])
         self._depth: DepthRenderer | None = None
         self._force = np.zeros(6)
         self._load_course(0)
@@ -349,7 +353,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
         return total
 
     def _footprint_points(self, data: mujoco.MjData, side: str) -> np.ndarray:
-        """World xy of the sole's centre and four corners (5, 2)."""
+        """World xy of the sole's centre, corners and edge midpoints (9, 2)."""
         sid = self._sole_sites[side]
         mat = data.site_xmat[sid]
         c, s = mat[0], mat[3]
@@ -362,31 +366,26 @@ class ParkourTask(WalkTask[ParkourConfig]):
         return pts
 
     def under_foot(self, data: mujoco.MjData, side: str) -> tuple[float, bool]:
-        """(highest top under the sole's footprint, whether the footprint straddles an edge or a hole).
+        """(highest top under the sole, whether the sole straddles an edge or is over a hole).
 
         From the course's blocks (exact edges; the grid's bilinear heights slope each edge over a cell, which
-        would read a foot that just lifted off beside a riser as below the terrain). The footprint is the
-        sole's axis-aligned bounding box.
+        would read a foot that just lifted off beside a riser as below the terrain), at the sole's centre,
+        corners and edge midpoints: a sole straddles an edge when they are not all on one top.
         """
-        pts = self._footprint_points(data, side)[1:]
-        x0, x1 = pts[:, 0].min(), pts[:, 0].max()
-        y0, y1 = pts[:, 1].min(), pts[:, 1].max()
-        bx0, bx1, by0, by1, bz, hole = self._block_arrays
-        over = (bx0 < x1) & (x0 < bx1) & (by0 < y1) & (y0 < by1)
-        if not over.any():
-            return -math.inf, True  # off the course
-        top = float(bz[over].max())
-        # wholly on one top: a block that is no hole holds the whole footprint and nothing higher overlaps it
-        # (a stone over its pit is the top there)
-        on_top = over & (bx0 <= x0) & (x1 <= bx1) & (by0 <= y0) & (y1 <= by1) & (bz >= top - 1e-9) & ~hole
-        return top, not bool(on_top.any())
+        tops, holes = self._point_tops(self._footprint_points(data, side))
+        top = float(tops.max())
+        return top, bool(holes.any() or top - float(tops.min()) > 0.01)
 
-    def _point_tops(self, pts: np.ndarray) -> np.ndarray:
-        """Exact surface height at points (N, 2): the highest block holding each (-inf off the course)."""
-        bx0, bx1, by0, by1, bz, _ = self._block_arrays
+    def _point_tops(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact surface height at points (N, 2), the highest block holding each (-inf off the course), and
+        whether that block is a hole (off the course counts as one)."""
+        bx0, bx1, by0, by1, bz, hole = self._block_arrays
         x, y = pts[:, 0][None, :], pts[:, 1][None, :]
         held = (bx0[:, None] <= x) & (x <= bx1[:, None]) & (by0[:, None] <= y) & (y <= by1[:, None])
-        return np.where(held, bz[:, None], -np.inf).max(axis=0)
+        z = np.where(held, bz[:, None], -np.inf)
+        best = z.argmax(axis=0)
+        tops = z[best, np.arange(len(pts))]
+        return tops, hole[best] | ~np.isfinite(tops)
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         super().after_step(model, data)  # steps, control history, falls (is_fallen below), tracking sums
@@ -537,7 +536,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
 
     def _foothold_miss(self, data: mujoco.MjData, side: str) -> float:
         """Share of the footprint (centre and corners) more than 3 cm below the sole: over an edge or a hole."""
-        heights = self._point_tops(self._footprint_points(data, side))
+        heights, _ = self._point_tops(self._footprint_points(data, side))
         return float(np.mean(heights < self._sole_z[side] - 0.03))
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
