@@ -1,4 +1,4 @@
-"""Parkour benchmark: the privileged teacher's success against difficulty per terrain type, the curriculum, speed.
+"""Parkour benchmark: the teacher's success against difficulty per terrain type, the curriculum, speed.
 
     MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour            # the table
     MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour --quick    # a short check
@@ -100,8 +100,14 @@ def run_cell(options: dict[str, Any], seeds: list[int], pool) -> list[dict[str, 
     return list(pool.imap(_worker_episode, jobs))
 
 
-def write_cell(out: Path, terrain: str, d: float, options: dict[str, Any], episodes: list[dict[str, Any]],
-               seeds: list[int]) -> dict[str, Any]:
+def write_cell(
+    out: Path,
+    terrain: str,
+    d: float,
+    options: dict[str, Any],
+    episodes: list[dict[str, Any]],
+    seeds: list[int],
+) -> dict[str, Any]:
     """``OUT/<terrain>/d<d>/teacher/eval_info.json``, shaped like ``bimanual-eval``'s."""
     from bimanual.evaluate import summarize
 
@@ -158,16 +164,25 @@ def bench_table(args, pool) -> str:
             rows[terrain][d] = result
             o = result["overall"]
             m = o["metrics"]
-            print(f"{terrain} d={d:g}: success {o['success_rate']:.0%} ({o['n_success']}/{o['n_episodes']}), "
-                  f"progress {m.get('progress', 0):.2f}, clearance {m.get('clearance_m', 0):.3f} m, impact "
-                  f"{m.get('landing_impact_bw', 0):.2f} BW, time to stable {m.get('time_to_stable_s', 0):.2f} s; "
-                  f"{time.perf_counter() - t:.0f} s", flush=True)
+            print(
+                f"{terrain} d={d:g}: success {o['success_rate']:.0%} ({o['n_success']}/{o['n_episodes']}), "
+                f"progress {m.get('progress', 0):.2f}, clearance {m.get('clearance_m', 0):.3f} m, impact "
+                f"{m.get('landing_impact_bw', 0):.2f} BW, "
+                f"time to stable {m.get('time_to_stable_s', 0):.2f} s; "
+                f"{time.perf_counter() - t:.0f} s",
+                flush=True,
+            )
             if o["success_rate"] < args.stop_below:
-                print(f"{terrain}: below {args.stop_below:.0%} at d={d:g}, harder difficulties skipped", flush=True)
+                print(
+                    f"{terrain}: below {args.stop_below:.0%} at d={d:g}, harder difficulties skipped",
+                    flush=True,
+                )
                 break
     text = table(rows, difficulties)
-    report = (f"# Parkour teacher: success against difficulty\n\n{args.episodes} episodes a cell, evaluation "
-              f"seeds {seeds[0]}-{seeds[-1]}; {load()}\n\n{text}\n")
+    report = (
+        f"# Parkour teacher: success against difficulty\n\n{args.episodes} episodes a cell, evaluation "
+        f"seeds {seeds[0]}-{seeds[-1]}; {load()}\n\n{text}\n"
+    )
     (out / "report.md").write_text(report)
     print("\n" + text)
     return text
@@ -188,10 +203,19 @@ def bench_curriculum(args, pool) -> None:
         d = cur.difficulty
         rec = run_cell({"terrain": terrain, "difficulty": d}, [seed + k], None)[0]
         nxt = cur.update(rec["success"])
-        episodes.append({"episode": k, "terrain": terrain, "difficulty": d, "success": rec["success"],
-                         "progress": rec["metrics"].get("progress")})
-        print(f"curriculum episode {k}: {terrain} d={d:.2f} success={rec['success']} -> next d={nxt:.2f}",
-              flush=True)
+        episodes.append(
+            {
+                "episode": k,
+                "terrain": terrain,
+                "difficulty": d,
+                "success": rec["success"],
+                "progress": rec["metrics"].get("progress"),
+            }
+        )
+        print(
+            f"curriculum episode {k}: {terrain} d={d:.2f} success={rec['success']} -> next d={nxt:.2f}",
+            flush=True,
+        )
     doc = {"terrains": terrains, **cur.as_dict(), "episodes": episodes}
     (out / "curriculum.json").write_text(json.dumps(doc, indent=1))
     print(f"final difficulty {cur.difficulty:.2f}; curve in {out / 'curriculum.json'}")
@@ -212,7 +236,9 @@ def bench_speed(steps: int, difficulty: float = 0.3) -> dict[str, float]:
     print("| course | control steps/s, physics only (replayed) | teacher ms/step | height scan (17 x 11) |")
     print("|---|---|---|---|")
     for terrain in (*TERRAINS, "mixed"):
-        env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": terrain, "difficulty": difficulty})
+        env = BimanualEnv(
+            "parkour", render_mode=None, task_options={"terrain": terrain, "difficulty": difficulty}
+        )
         expert = ParkourExpert(env)
         obs, _ = env.reset(seed=0)
         expert.reset(env.np_random)
@@ -239,8 +265,10 @@ def bench_speed(steps: int, difficulty: float = 0.3) -> dict[str, float]:
             best = min(best, (time.perf_counter() - t) / 2000)
         out[terrain] = rate
         out[f"{terrain}_scan_ms"] = best * 1e3
-        print(f"| {terrain} | {rate:.0f} ({len(actions)} steps) | {t_act / len(actions) * 1e3:.2f} | "
-              f"{best * 1e3:.4f} ms |")
+        print(
+            f"| {terrain} | {rate:.0f} ({len(actions)} steps) | {t_act / len(actions) * 1e3:.2f} | "
+            f"{best * 1e3:.4f} ms |"
+        )
         env.close()
     print("bars: >= 500 control steps/s; a scan <= 0.1 ms")
     return out
@@ -253,7 +281,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--difficulties", default="0,0.1,0.2,0.3")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--stop-below", type=float, default=0.0, help="skip harder cells of a terrain below this rate")
+    p.add_argument(
+        "--stop-below", type=float, default=0.0, help="skip harder cells of a terrain below this rate"
+    )
     p.add_argument("--quick", action="store_true", help="2 episodes a cell at d = 0 and 0.3")
     p.add_argument("--curriculum", action="store_true", help="run the curriculum instead of the table")
     p.add_argument("--curriculum-start", type=float, default=0.0)

@@ -1,4 +1,4 @@
-"""Privileged model-based teacher for the parkour task: planned footholds walked by the ZMP walking controller.
+"""Privileged model-based teacher for the parkour task: planned footholds walked by the ZMP controller.
 
 The teacher sees the true course (``task.course``: its blocks and height grid) and plans the whole crossing at
 reset; then the walking controller of ``sim_tasks.experts.locomotion`` walks the plan.
@@ -55,8 +55,14 @@ def _min_jerk(s: np.ndarray) -> np.ndarray:
 
 #: lift-swing profiles (up, m0, m1, down), gentlest first: rise over [0, up], move over [m0, m1], lower
 #: over [down, 1] of the swing phase
-SWING_PROFILES = ((0.5, 0.0, 1.0, 0.5), (0.4, 0.05, 0.95, 0.6), (0.35, 0.1, 0.9, 0.65), (0.3, 0.15, 0.85, 0.7),
-                  (0.3, 0.22, 0.78, 0.7), (0.3, 0.3, 0.7, 0.7))
+SWING_PROFILES = (
+    (0.5, 0.0, 1.0, 0.5),
+    (0.4, 0.05, 0.95, 0.6),
+    (0.35, 0.1, 0.9, 0.65),
+    (0.3, 0.15, 0.85, 0.7),
+    (0.3, 0.22, 0.78, 0.7),
+    (0.3, 0.3, 0.7, 0.7),
+)
 
 
 def _highest(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np.ndarray) -> np.ndarray:
@@ -101,12 +107,13 @@ class ParkourPlanParams:
     #: the last two footholds, feet together, at least this far past the end pad's start
     end_margin_m: float = 0.3
     # --- timing
-    step_s: float = 0.5
-    double_support_s: float = 0.1
-    max_step_s: float = 1.3
+    step_s: float = 0.55
+    double_support_s: float = 0.12
+    max_step_s: float = 1.6
     s_per_m: float = 0.7
     s_per_rise_m: float = 4.0
     s_per_lateral_m: float = 0.0
+    s_per_reach_m: float = 2.5
     # --- swing
     clearance_m: float = 0.06
     flat_swing_m: float = 0.07
@@ -163,7 +170,9 @@ def _tops(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np
     return np.where(ok, z_in, np.nan)
 
 
-def centre_line(course: Course, xs: np.ndarray, step_width_m: float = 0.2, margin_m: float = 0.02) -> np.ndarray:
+def centre_line(
+    course: Course, xs: np.ndarray, step_width_m: float = 0.2, margin_m: float = 0.02
+) -> np.ndarray:
     """The path's lateral centre at ``xs`` (the feet go ``step_width_m`` / 2 either side of it).
 
     y = 0 on ground that spans the course's width. Over a run of stepping stones it runs straight from the
@@ -208,8 +217,9 @@ def plan_footholds(
     yc = centre_line(course, xs, p.step_width_m, p.margin_m[1])
     half_w = p.step_width_m / 2
     side_y = {"left": yc + half_w, "right": yc - half_w}
-    tops = {s: _tops(course, xs - hx - mx, xs + hx + mx, side_y[s] - hy - my, side_y[s] + hy + my)
-            for s in SIDES}
+    tops = {
+        s: _tops(course, xs - hx - mx, xs + hx + mx, side_y[s] - hy - my, side_y[s] + hy + my) for s in SIDES
+    }
     near_edge = {s: (course.edge_distance(xs, side_y[s]) < 0.1).astype(float) for s in SIDES}
     k_max = int(round(p.max_step_m / p.lattice_m))
     bq = p.length_bucket_m
@@ -271,8 +281,10 @@ def plan_footholds(
                 best = (float(sub[gi, gb]), int(goal[gi]), int(gb), s)
     if best is None:
         reached = [xs[i] for s in SIDES for i in range(n) if np.isfinite(cost[s][i]).any()]
-        raise PlanError(f"no foothold sequence crosses the course (the search reaches x = "
-                        f"{max(reached, default=x_start):.2f} m of {x_goal:.2f} m)")
+        raise PlanError(
+            f"no foothold sequence crosses the course (the search reaches x = "
+            f"{max(reached, default=x_start):.2f} m of {x_goal:.2f} m)"
+        )
     _, i, b, s = best
     chain: list[Foothold] = []
     while i >= 0:
@@ -283,15 +295,21 @@ def plan_footholds(
     last = chain[-1]
     side = other[last.side]
     y = last.y + (p.step_width_m if side == "left" else -p.step_width_m)
-    z = _tops(course, np.array([last.x - hx - mx]), np.array([last.x + hx + mx]), np.array([y - hy - my]),
-              np.array([y + hy + my]))[0]
+    z = _tops(
+        course,
+        np.array([last.x - hx - mx]),
+        np.array([last.x + hx + mx]),
+        np.array([y - hy - my]),
+        np.array([y + hy + my]),
+    )[0]
     if np.isfinite(z):
         chain.append(Foothold(last.x, y, 0.0, float(z), side))
     return chain
 
 
-def step_durations(footholds: list[Foothold], feet0: dict[str, np.ndarray], p: ParkourPlanParams,
-                   dt: float) -> tuple[list[int], list[int]]:
+def step_durations(
+    footholds: list[Foothold], feet0: dict[str, np.ndarray], p: ParkourPlanParams, dt: float
+) -> tuple[list[int], list[int]]:
     """Ticks per step and double-support ticks per step: longer for long swings and height changes.
 
     ``feet0``: side -> start placement (x, y, yaw, z)."""
@@ -307,7 +325,15 @@ def step_durations(footholds: list[Foothold], feet0: dict[str, np.ndarray], p: P
         sx, sy, _ = pos[other[f.side]]
         lateral = max(0.0, abs(sy - y0) - p.step_width_m - 0.02)
         extra = p.s_per_lateral_m * lateral
-        t = p.step_s + p.s_per_m * max(0.0, swing - 2 * p.stride_m) + p.s_per_rise_m * rise + extra
+        # the centre of mass travels about the distance from the stance foot to this foothold
+        reach = max(0.0, math.hypot(f.x - sx, f.y - sy) - p.stride_m - p.step_width_m)
+        t = (
+            p.step_s
+            + p.s_per_m * max(0.0, swing - 2 * p.stride_m)
+            + p.s_per_rise_m * rise
+            + extra
+            + p.s_per_reach_m * reach
+        )
         t = min(p.max_step_s, t)
         ds = p.double_support_s + 0.25 * (t - p.step_s - extra) + extra
         total = max(round(t / dt), round(ds / dt) + 4)
@@ -320,11 +346,18 @@ def step_durations(footholds: list[Foothold], feet0: dict[str, np.ndarray], p: P
 class ParkourController(WalkingController):
     """The walking controller walking a fixed foothold plan: per-step heights, timing and swing paths."""
 
-    def __init__(self, env: BimanualEnv, params: WalkingParams | None = None,
-                 plan_params: ParkourPlanParams | None = None) -> None:
+    def __init__(
+        self,
+        env: BimanualEnv,
+        params: WalkingParams | None = None,
+        plan_params: ParkourPlanParams | None = None,
+    ) -> None:
         self.pp = plan_params or ParkourPlanParams()
-        base = params or WalkingParams(height_rate_mps=self.pp.height_rate_mps,
-                                       swing_from_measured=self.pp.swing_from_measured, step_gain=self.pp.step_gain)
+        base = params or WalkingParams(
+            height_rate_mps=self.pp.height_rate_mps,
+            swing_from_measured=self.pp.swing_from_measured,
+            step_gain=self.pp.step_gain,
+        )
         super().__init__(env, base)
 
     # ----- episode -----
@@ -348,8 +381,10 @@ class ParkourController(WalkingController):
         self._starts = np.concatenate([[0], np.cumsum(self._steps)]).astype(int).tolist()
         self.stop_step = len(self.footholds) - 1
         self._swings = [self._swing_profile(j) for j in range(len(self.footholds))]
-        xz = sorted([(float(self.feet0[s][0]), float(self.feet0[s][3])) for s in SIDES]
-                    + [(f.x, f.z) for f in self.footholds])
+        xz = sorted(
+            [(float(self.feet0[s][0]), float(self.feet0[s][3])) for s in SIDES]
+            + [(f.x, f.z) for f in self.footholds]
+        )
         self._profile_x = np.array([a for a, _ in xz])
         self._profile_z = np.array([b for _, b in xz])
 
@@ -455,9 +490,9 @@ class ParkourController(WalkingController):
 
     def _swing_profile(self, j: int) -> tuple:
         """How step j's foot swings: ("arc", apex) over flat ground, else ("lift", apex, up, m0, m1, down): up
-        to ``apex`` over the swing phase [0, up], forward over [m0, m1], down onto the foothold over [down, 1];
-        the gentlest of a few profiles that keeps the sole ``clearance_m`` / 2 above the terrain under its
-        footprint while it moves forward (the blocks' exact edges) and never below it."""
+        to ``apex`` over the swing phase [0, up], forward over [m0, m1], down onto the foothold over
+        [down, 1]; the gentlest of a few profiles that keeps the sole ``clearance_m`` / 2 above the terrain
+        under its footprint while it moves forward (the blocks' exact edges) and never below it."""
         a, b = self._swing_start(j), self.footholds[j].placement()
         z0, z1 = float(a[3]), float(b[3])
         hx, hy = FOOT_HALF[0] + 0.01, FOOT_HALF[1] + 0.01
@@ -478,8 +513,9 @@ class ParkourController(WalkingController):
         return ("lift", apex, *SWING_PROFILES[-1])
 
     @staticmethod
-    def _lift_points(a: np.ndarray, b: np.ndarray, shape: tuple, s: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _lift_points(
+        a: np.ndarray, b: np.ndarray, shape: tuple, s: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sole centres (x, y, z) at swing phases ``s`` of a lift swing (``shape``: apex, up, m0, m1, down)
         from placement ``a`` to ``b``."""
         apex, up, m0, m1, down = shape
@@ -491,7 +527,9 @@ class ParkourController(WalkingController):
         m = _min_jerk((s - m0) / (m1 - m0))
         return a[0] + m * (b[0] - a[0]), a[1] + m * (b[1] - a[1]), z
 
-    def _feet_targets(self, k: int, placed: list[np.ndarray]) -> tuple[dict[str, np.ndarray], str | None, float]:
+    def _feet_targets(
+        self, k: int, placed: list[np.ndarray]
+    ) -> tuple[dict[str, np.ndarray], str | None, float]:
         """Per foot (x, y, yaw, height above the start sole height), the swinging side and the swing phase."""
         j, i = self.step_of(k)
         feet = self.feet_at_end(placed[: max(j, 0)])
@@ -520,8 +558,8 @@ class ParkourController(WalkingController):
     # ----- pelvis height -----
     def pelvis_height_goal(self) -> float:
         """Nominal height over the footholds' profile under the planned CoM, inside the legs' reach of the
-        stance foot (from the planned CoM) and of the foothold the swing foot goes to (from about where the CoM
-        will be at its touchdown: halfway between the feet)."""
+        stance foot (from the planned CoM) and of the foothold the swing foot goes to (from about where the
+        CoM will be at its touchdown: halfway between the feet)."""
         p, pp = self.p, self.pp
         cx = float(self.to_world(np.array([self.cx[0], self.cy[0]]))[0])  # the planned CoM in the world
         goal = p.pelvis_height_m + float(np.interp(cx, self._profile_x, self._profile_z))
@@ -531,8 +569,10 @@ class ParkourController(WalkingController):
         stance = self.stance_of(j, [f.placement() for f in self.footholds])  # world frame
         land = self.footholds[j].placement()
         half_w = 0.5 * self.pp.step_width_m
-        reach = [(stance[3], stance[0] - 0.03 - cx, 0.0),
-                 (land[3], 0.5 * (land[0] - stance[0]), max(0.0, 0.5 * abs(land[1] - stance[1]) - half_w))]
+        reach = [
+            (stance[3], stance[0] - 0.03 - cx, 0.0),
+            (land[3], 0.5 * (land[0] - stance[0]), max(0.0, 0.5 * abs(land[1] - stance[1]) - half_w)),
+        ]
         hi, lo = math.inf, -math.inf
         hip_drop = 0.14 + 0.07  # hip below the pelvis origin, ankle above the sole
         for z, dx, dy in reach:
@@ -568,7 +608,9 @@ class ParkourExpert(Expert):
     name = "parkour"
     embodiments = ("h1_2",)
 
-    def __init__(self, env: BimanualEnv, noise_m: float = 0.0, params: ParkourPlanParams | None = None) -> None:
+    def __init__(
+        self, env: BimanualEnv, noise_m: float = 0.0, params: ParkourPlanParams | None = None
+    ) -> None:
         super().__init__(env, noise_m)
         if noise_m > 0:
             raise ValueError("the humanoid experts take no waypoint noise (--noise must be 0)")
@@ -595,5 +637,12 @@ class ParkourExpert(Expert):
         return action.astype(np.float32)
 
 
-__all__ = ["Foothold", "ParkourController", "ParkourExpert", "ParkourPlanParams", "PlanError", "plan_footholds",
-           "step_durations"]
+__all__ = [
+    "Foothold",
+    "ParkourController",
+    "ParkourExpert",
+    "ParkourPlanParams",
+    "PlanError",
+    "plan_footholds",
+    "step_durations",
+]

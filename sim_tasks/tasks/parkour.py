@@ -10,9 +10,10 @@ curriculum) changes the course without recompiling.
 Options (config fields, also ``bimanual-record`` flags): ``terrain`` (gaps | stones | boxes | stairs | flat
 | mixed), ``difficulty`` in [0, 1] and the course knobs of ``TerrainConfig`` (``segments``, ``platform_m``,
 ``start_pad_m``, ``end_pad_m``, ``width_m``, ``stones_per_segment``, ``box_length_m``, ``stairs_steps``,
-``stairs_landing_m``, ``tread_m``, ``flat_length_m``, ``mix``); the height scan (``scan_*``), the privileged copy of the scan
-(``privileged_scan``) and the head depth camera (``depth_camera``, ``depth_size``, ``depth_max_m``). A bad
-terrain type, a difficulty outside [0, 1] or a course that cannot be generated is a one-line ValueError.
+``stairs_landing_m``, ``tread_m``, ``flat_length_m``, ``mix``); the height scan (``scan_*``), the
+privileged copy of the scan (``privileged_scan``) and the head depth camera (``depth_camera``,
+``depth_size``, ``depth_max_m``). A bad terrain type, a difficulty outside [0, 1] or a course that cannot be
+generated is a one-line ValueError.
 
 Observation (``environment_state``), in this order:
 
@@ -27,7 +28,7 @@ Observation (``environment_state``), in this order:
 |    | the sides, x-major), with the student's noise (``scan_noise_std_m``, ``scan_offset_std_m``) and delay |
 |    | (``scan_delay_steps``) |
 | N  | ``privileged_scan=True`` only: the same scan without noise or delay (the teacher's, for distillation) |
-| HW | ``depth_camera=True`` only: the ``head`` camera's depth image (``depth_size`` x ``depth_size``, metres, |
+| HW | ``depth_camera=True`` only: the ``head`` camera's depth image (``depth_size`` squared, metres, |
 |    | clipped to ``depth_max_m``, row-major from the top left), rendered only when this option is on |
 
 The true scan is also ``task.true_scan(data)`` and the depth image ``task.depth_image(data)`` (H, W).
@@ -47,7 +48,7 @@ Reward (terms as a dict, summed; the scales are ``reward_<term>`` config fields)
 | ``clearance`` | a foot off the terrain over an obstacle | max(0, ``clearance_target_m`` - its clearance) m |
 | ``landing_impact`` | a foot touches down | (downward sole speed at touchdown)^2 |
 | ``foothold`` | a foot touches down | share of 9 sole points (centre, corners, edges) over lower terrain |
-| ``recovery`` | ``recovery_window_s`` after an obstacle landing, until stable | abs(pelvis angular velocity)^2 |
+| ``recovery`` | ``recovery_window_s`` after an obstacle landing, until stable | abs(pelvis ang. vel.)^2 |
 | ``base_height`` | always | (pelvis z - the lower sole z - 0.96)^2 |
 | ``upright`` | always | abs(projected gravity xy)^2 |
 | ``action_rate`` | always | abs(joint targets - previous joint targets)^2 |
@@ -57,21 +58,21 @@ Reward (terms as a dict, summed; the scales are ``reward_<term>`` config fields)
 
 A foot in the air is *over an obstacle* while its sole (centre, corners and edge midpoints) is not wholly over
 one top: it straddles an edge, or it is over a gap or a pit; its *clearance* is then the sole's height above
-the highest top under those points. Both read the course's blocks (exact edges; the grid's bilinear heights slope
-each edge over a cell). An *obstacle landing* is the touchdown of a foot that was over an obstacle in the air,
-or the end of a flight phase; it is *stable* once abs(pelvis angular velocity) < ``stable_gyro_rad_s`` and
-abs(v_com,z) < ``stable_com_vz_mps``.
+the highest top under those points. Both read the course's blocks (exact edges; the grid's bilinear
+heights slope each edge over a cell). An *obstacle landing* is the touchdown of a foot that was over an
+obstacle in the air, or the end of a flight phase; it is *stable* once abs(pelvis angular velocity) <
+``stable_gyro_rad_s`` and abs(v_com,z) < ``stable_com_vz_mps``.
 
 Falls: the pelvis less than ``fall_height_m`` above the lower sole, tilted more than ``fall_tilt_rad``, or a
 sole below ``hole_fall_m`` (down a gap or a pit) ends the episode and is reported as ``fallen``.
 
 Metrics (``evaluate``): ``success`` (both feet wholly on the end pad, never fallen; stays True), ``fallen``,
 ``fell_into_hole``, ``distance_m`` (farthest pelvis x reached), ``progress`` (that over the course end's x),
-``clearance_m`` (lowest clearance of a foot over an obstacle; 0 when none was crossed), ``obstacle_crossings``,
-``landings`` (obstacle landings), ``landing_impact_bw`` (peak ground force on the feet within
-``impact_window_s`` of an obstacle landing, in body weights), ``touchdown_speed_mps`` (peak downward sole speed
-at an obstacle landing), ``time_to_stable_s`` (mean over obstacle landings; ``recovery_window_s`` for one that
-never settles), ``course_seed``, ``difficulty``, ``course_end_m``.
+``clearance_m`` (lowest clearance of a foot over an obstacle; 0 when none was crossed),
+``obstacle_crossings``, ``landings`` (obstacle landings), ``landing_impact_bw`` (peak ground force on the
+feet within ``impact_window_s`` of an obstacle landing, in body weights), ``touchdown_speed_mps`` (peak
+downward sole speed at an obstacle landing), ``time_to_stable_s`` (mean over obstacle landings;
+``recovery_window_s`` for one that never settles), ``course_seed``, ``difficulty``, ``course_end_m``.
 
 Version history: v0 — first release.
 """
@@ -95,7 +96,6 @@ from sim_tasks.tasks.locomotion import NOMINAL_HEIGHT_M, WalkConfig, WalkTask
 from sim_tasks.terrain import (
     SCAN_PATTERNS,
     TERRAIN_TYPES,
-    Course,
     HeightScanConfig,
     HeightScanner,
     TerrainConfig,
@@ -108,9 +108,22 @@ from sim_tasks.terrain import (
 #: sole half-extents (x, y) of the humanoid family's feet (h1_2), for footprints
 FOOT_HALF_M = (0.11, 0.05)
 #: the TerrainConfig fields a parkour config carries under the same names
-TERRAIN_FIELDS = ("terrain", "difficulty", "segments", "platform_m", "start_pad_m", "end_pad_m", "width_m",
-                  "stones_per_segment", "box_length_m", "stairs_steps", "stairs_landing_m", "tread_m", "flat_length_m",
-                  "mix")
+TERRAIN_FIELDS = (
+    "terrain",
+    "difficulty",
+    "segments",
+    "platform_m",
+    "start_pad_m",
+    "end_pad_m",
+    "width_m",
+    "stones_per_segment",
+    "box_length_m",
+    "stairs_steps",
+    "stairs_landing_m",
+    "tread_m",
+    "flat_length_m",
+    "mix",
+)
 _FOOT = {"left": 1, "right": 2}
 _TERRAIN = 4
 
@@ -184,12 +197,20 @@ class ParkourConfig(WalkConfig):
         self.terrain_config()  # an ungeneratable course raises here, with TerrainConfig's message
         self.terrain_config(difficulty=1.0)  # the compiled pool must hold the hardest course too
         if self.scan_pattern not in SCAN_PATTERNS:
-            raise ValueError(f"unknown scan pattern {self.scan_pattern!r} (known: {', '.join(SCAN_PATTERNS)})")
+            raise ValueError(
+                f"unknown scan pattern {self.scan_pattern!r} (known: {', '.join(SCAN_PATTERNS)})"
+            )
         self.scan_config()
         if not 8 <= self.depth_size <= 256:
             raise ValueError(f"depth_size must be in [8, 256], got {self.depth_size}")
-        positive = ("depth_max_m", "clearance_target_m", "recovery_window_s",
-                    "impact_window_s", "stable_gyro_rad_s", "stable_com_vz_mps")
+        positive = (
+            "depth_max_m",
+            "clearance_target_m",
+            "recovery_window_s",
+            "impact_window_s",
+            "stable_gyro_rad_s",
+            "stable_com_vz_mps",
+        )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -206,9 +227,14 @@ class ParkourConfig(WalkConfig):
 
     def scan_config(self) -> HeightScanConfig:
         return HeightScanConfig(
-            pattern=self.scan_pattern, grid_shape=tuple(self.scan_grid_shape), grid_x_m=tuple(self.scan_grid_x_m),
-            grid_y_m=tuple(self.scan_grid_y_m), noise_std_m=self.scan_noise_std_m,
-            offset_std_m=self.scan_offset_std_m, delay_steps=self.scan_delay_steps, clip_m=self.scan_clip_m,
+            pattern=self.scan_pattern,
+            grid_shape=tuple(self.scan_grid_shape),
+            grid_x_m=tuple(self.scan_grid_x_m),
+            grid_y_m=tuple(self.scan_grid_y_m),
+            noise_std_m=self.scan_noise_std_m,
+            offset_std_m=self.scan_offset_std_m,
+            delay_steps=self.scan_delay_steps,
+            clip_m=self.scan_clip_m,
         )
 
 
@@ -262,13 +288,26 @@ class ParkourTask(WalkTask[ParkourConfig]):
         emb = self.emb
         self._terrain_geoms = terrain_geom_ids(model)
         foot_geoms = {s: model.geom(f"{s}_foot").id for s in emb.sides}
-        self._lut = geom_lut(model, {**{_FOOT[s]: g for s, g in foot_geoms.items()}, _TERRAIN: self._terrain_geoms})
+        self._lut = geom_lut(
+            model, {**{_FOOT[s]: g for s, g in foot_geoms.items()}, _TERRAIN: self._terrain_geoms}
+        )
         self._sole_sites = {s: model.site(f"{s}_sole").id for s in emb.sides}
         self._weight = float(model.body_subtreemass[emb.base_body]) * float(-model.opt.gravity[2])
         hx, hy = FOOT_HALF_M
         # the sole's centre, corners and edge midpoints
-        self._footprint = np.array([[0.0, 0.0], [hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy], [hx, 0.0],
-                                    [-hx, 0.0], [0.0, hy], [0.0, -hy]])
+        self._footprint = np.array(
+            [
+                [0.0, 0.0],
+                [hx, hy],
+                [hx, -hy],
+                [-hx, hy],
+                [-hx, -hy],
+                [hx, 0.0],
+                [-hx, 0.0],
+                [0.0, hy],
+                [0.0, -hy],
+            ]
+        )
         self._depth: DepthRenderer | None = None
         self._force = np.zeros(6)
         self._load_course(0)
@@ -289,7 +328,9 @@ class ParkourTask(WalkTask[ParkourConfig]):
         self._course_seed = int(seed)
         update_boxes(self.model, self.course)
         b = self.course.blocks
-        self._block_arrays = tuple(np.array([getattr(k, a) for k in b]) for a in ("x0", "x1", "y0", "y1", "top_z"))
+        self._block_arrays = tuple(
+            np.array([getattr(k, a) for k in b]) for a in ("x0", "x1", "y0", "y1", "top_z")
+        )
         self._block_arrays += (np.array([k.is_hole for k in b]),)
 
     # ----- episode -----
@@ -315,7 +356,9 @@ class ParkourTask(WalkTask[ParkourConfig]):
         self._scan_obs = np.zeros(self.scanner.size)
         self._scan_rng = np.random.default_rng(0)
 
-    def initialize_episode(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> None:
+    def initialize_episode(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+    ) -> None:
         super().initialize_episode(model, data, rng)
         self._load_course(int(rng.integers(2**31 - 1)))
         self._reset_parkour_state()
@@ -437,7 +480,11 @@ class ParkourTask(WalkTask[ParkourConfig]):
         ):
             self._hole_fall = True
         reached = self.at_course_end(data) and not self._fallen
-        self._events = {"touchdown": touchdown, "takeoff": takeoff, "success_now": reached and not self._reached}
+        self._events = {
+            "touchdown": touchdown,
+            "takeoff": takeoff,
+            "success_now": reached and not self._reached,
+        }
         self._reached = self._reached or reached
         self._scan_obs = self.scanner.observe(pos, self._yaw(data))
 
@@ -519,7 +566,8 @@ class ParkourTask(WalkTask[ParkourConfig]):
         gyro = self.emb.sensor(data, "imu_gyro")
         fallen = self._fallen or self.is_fallen(data)
         return {
-            "approach": c.reward_approach * (min(float(b["vel_heading"][0]), cmd_vx) / cmd_vx if on_ground else 0.0),
+            "approach": c.reward_approach
+            * (min(float(b["vel_heading"][0]), cmd_vx) / cmd_vx if on_ground else 0.0),
             "takeoff": c.reward_takeoff * (float(np.clip(com_vz, 0.0, 1.0)) if ev["takeoff"] else 0.0),
             "flight": c.reward_flight * flight,
             "clearance": c.reward_clearance * sum(max(0.0, target - v) for v in self._clear_now.values()),
@@ -535,7 +583,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
         }
 
     def _foothold_miss(self, data: mujoco.MjData, side: str) -> float:
-        """Share of the footprint (centre and corners) more than 3 cm below the sole: over an edge or a hole."""
+        """Share of the sole's 9 points more than 3 cm above the terrain under them (an edge, a hole)."""
         heights, _ = self._point_tops(self._footprint_points(data, side))
         return float(np.mean(heights < self._sole_z[side] - 0.03))
 
@@ -620,24 +668,39 @@ class ParkourTask(WalkTask[ParkourConfig]):
 class DifficultyCurriculum:
     """The product's difficulty rule for data collection and RL: up ``step`` once the success rate over the
     last ``window`` episodes at the current level is at least ``promote_at`` (70%), down ``step`` on a failure
-    that leaves that rate below ``demote_below`` (judged after ``min_episodes`` at the level, so that one early
-    failure does not throw a level away); each change starts the window afresh.
+    that leaves that rate below ``demote_below`` (judged after ``min_episodes`` at the level, so that one
+    early failure does not throw a level away); each change starts the window afresh.
 
     ``update(success)`` records one episode and returns the next episode's difficulty; ``curve`` holds one
     entry per episode (episode, difficulty, success) for the report.
     """
 
-    def __init__(self, start: float = 0.0, step: float = 0.05, window: int = 10, promote_at: float = 0.7,
-                 demote_below: float = 0.5, min_episodes: int = 4, low: float = 0.0, high: float = 1.0) -> None:
+    def __init__(
+        self,
+        start: float = 0.0,
+        step: float = 0.05,
+        window: int = 10,
+        promote_at: float = 0.7,
+        demote_below: float = 0.5,
+        min_episodes: int = 4,
+        low: float = 0.0,
+        high: float = 1.0,
+    ) -> None:
         if not 0.0 <= low <= start <= high <= 1.0:
             raise ValueError(f"need 0 <= low <= start <= high <= 1, got {low}, {start}, {high}")
         if step <= 0 or window < 1 or not 0 < promote_at <= 1 or not 0 <= demote_below <= promote_at:
-            raise ValueError("need step > 0, window >= 1, 0 < promote_at <= 1 and 0 <= demote_below <= promote_at")
+            raise ValueError(
+                "need step > 0, window >= 1, 0 < promote_at <= 1 and 0 <= demote_below <= promote_at"
+            )
         if not 1 <= min_episodes <= window:
             raise ValueError(f"min_episodes must be in [1, window], got {min_episodes}")
         self.difficulty = float(start)
         self.step, self.window = float(step), int(window)
-        self.promote_at, self.demote_below, self.min_episodes = float(promote_at), float(demote_below), min_episodes
+        self.promote_at, self.demote_below, self.min_episodes = (
+            float(promote_at),
+            float(demote_below),
+            min_episodes,
+        )
         self.low, self.high = float(low), float(high)
         self._recent: deque[bool] = deque(maxlen=self.window)
         self.curve: list[dict[str, Any]] = []
@@ -650,7 +713,9 @@ class DifficultyCurriculum:
     def update(self, success: bool) -> float:
         """Record one episode at the current difficulty; returns the next episode's difficulty."""
         self._recent.append(bool(success))
-        self.curve.append({"episode": len(self.curve), "difficulty": self.difficulty, "success": bool(success)})
+        self.curve.append(
+            {"episode": len(self.curve), "difficulty": self.difficulty, "success": bool(success)}
+        )
         rate = self.success_rate
         new = self.difficulty
         if len(self._recent) == self.window and rate >= self.promote_at:
@@ -664,9 +729,15 @@ class DifficultyCurriculum:
 
     def as_dict(self) -> dict[str, Any]:
         """Settings, the final difficulty and the curve (JSON-serializable)."""
-        return {"step": self.step, "window": self.window, "promote_at": self.promote_at,
-                "demote_below": self.demote_below, "min_episodes": self.min_episodes,
-                "final_difficulty": self.difficulty, "curve": list(self.curve)}
+        return {
+            "step": self.step,
+            "window": self.window,
+            "promote_at": self.promote_at,
+            "demote_below": self.demote_below,
+            "min_episodes": self.min_episodes,
+            "final_difficulty": self.difficulty,
+            "curve": list(self.curve),
+        }
 
 
 __all__ = ["DifficultyCurriculum", "ParkourConfig", "ParkourTask"]

@@ -43,7 +43,9 @@ def test_gym_id_and_defaults():
     d = describe("parkour")
     # 61 locomotion values, base linear velocity, a 17 x 11 scan
     assert d.environment_state_dim == 61 + 3 + 187
-    assert describe("parkour", task_options={"privileged_scan": True}).environment_state_dim == 61 + 3 + 2 * 187
+    assert (
+        describe("parkour", task_options={"privileged_scan": True}).environment_state_dim == 61 + 3 + 2 * 187
+    )
     assert describe("parkour", task_options={"scan_pattern": "line"}).environment_state_dim == 61 + 3 + 41
 
 
@@ -71,7 +73,9 @@ def test_record_cli_takes_the_terrain_flags_and_exits_2_on_bad_ones(tmp_path, ca
     from bimanual.cli.record import main, parse_task_flags
 
     assert parse_task_flags("parkour", ["--terrain", "stairs", "--difficulty", "0.2"]) == {
-        "terrain": "stairs", "difficulty": 0.2}
+        "terrain": "stairs",
+        "difficulty": 0.2,
+    }
     for bad in (["--terrain", "lava"], ["--difficulty", "2"]):
         with pytest.raises(SystemExit) as exc:
             main(["--task", "parkour", "--episodes", "1", "--root", str(tmp_path / "ds"), *bad])
@@ -112,8 +116,16 @@ def test_no_floor_under_a_gap():
     import mujoco
 
     geom = np.zeros(1, dtype=np.int32)
-    dist = mujoco.mj_ray(env.model, env.data, np.array([x, 0.0, 3.0]), np.array([0.0, 0.0, -1.0]),
-                         np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8), 1, -1, geom)
+    dist = mujoco.mj_ray(
+        env.model,
+        env.data,
+        np.array([x, 0.0, 3.0]),
+        np.array([0.0, 0.0, -1.0]),
+        np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8),
+        1,
+        -1,
+        geom,
+    )
     # the ray falls to the gap's floor, depth 0.5 + 1.5 d below the ground
     assert 3.0 - dist == pytest.approx(-seg.params["depth_m"], abs=1e-6)
 
@@ -169,8 +181,9 @@ def test_student_scan_is_noisy_and_delayed_and_the_truth_is_kept_apart():
 
 
 def test_depth_camera_option_renders_the_head_camera():
-    env = BimanualEnv("parkour", render_mode=None, task_options={**NEAR_STAIRS, "depth_camera": True,
-                                                                 "depth_size": 16})
+    env = BimanualEnv(
+        "parkour", render_mode=None, task_options={**NEAR_STAIRS, "depth_camera": True, "depth_size": 16}
+    )
     obs, _ = env.reset(seed=0)
     sl = env_state_slices(env)
     depth = obs["environment_state"][sl["depth"]].reshape(16, 16)
@@ -184,8 +197,17 @@ def test_reward_terms_sum_to_the_reward_and_no_success_at_reset():
     env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": "gaps", "difficulty": 0.3})
     obs, info = env.reset(seed=0)
     assert info["success"] is False and info["is_success"] is False
-    assert {"approach", "takeoff", "flight", "clearance", "landing_impact", "foothold", "recovery",
-            "termination", "success"} <= set(info["reward_terms"])
+    assert {
+        "approach",
+        "takeoff",
+        "flight",
+        "clearance",
+        "landing_impact",
+        "foothold",
+        "recovery",
+        "termination",
+        "success",
+    } <= set(info["reward_terms"])
     for key in ("distance_m", "progress", "fallen", "clearance_m", "landing_impact_bw", "time_to_stable_s"):
         assert key in info
     expert = ParkourExpert(env)
@@ -200,8 +222,11 @@ def test_reward_terms_sum_to_the_reward_and_no_success_at_reset():
 def test_reward_scales_come_from_the_config():
     terms = {}
     for scale in (1.0, 3.0):
-        env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": "flat", "reward_approach": scale,
-                                                                     "reward_upright": -2.0 * scale})
+        env = BimanualEnv(
+            "parkour",
+            render_mode=None,
+            task_options={"terrain": "flat", "reward_approach": scale, "reward_upright": -2.0 * scale},
+        )
         obs, _ = env.reset(seed=0)
         _, _, _, _, info = env.step(env.embodiment.home_action)
         terms[scale] = info["reward_terms"]
@@ -216,7 +241,7 @@ def test_a_fall_into_a_gap_ends_the_episode():
     b = env.embodiment.base_qadr
     env.data.qpos[b] = 0.5 * sum(seg.obstacle_x)  # the robot over the gap's middle
     hold = env.embodiment.home_action
-    for k in range(150):
+    for _ in range(150):
         _, reward, term, _, info = env.step(hold)
         if term:
             break
@@ -230,6 +255,7 @@ def test_foothold_plan_avoids_edges_and_holes():
     feet = {"left": np.array([0.03, 0.1]), "right": np.array([0.03, -0.1])}
     plan = plan_footholds(course, feet)
     assert plan[-1].x > course.end_x
+
     def top_at(x: float, y: float) -> float:
         """The exact surface height at (x, y): the highest block holding the point (stones over the pit)."""
         return max(b.top_z for b in course.blocks if b.x0 <= x <= b.x1 and b.y0 <= y <= b.y1)
@@ -238,7 +264,7 @@ def test_foothold_plan_avoids_edges_and_holes():
         assert not course.is_hole(f.x, f.y)
         for dx in (-0.11, 0.11):
             for dy in (-0.05, 0.05):
-                # every sole corner on the foothold's top (stones are at the ground's height), not over the pit
+                # every sole corner on the foothold's top (stones are at the ground's height), not the pit
                 assert top_at(f.x + dx, f.y + dy) == pytest.approx(f.z, abs=1e-9)
         assert course.edge_distance(f.x, f.y) > 0.05  # the grid's edges are at least a cell away
     sides = [f.side for f in plan]

@@ -1,0 +1,17 @@
+# bimanual-record preset: parkour demos from the privileged teacher (h1_2 humanoid; planned footholds walked by
+# the ZMP controller) on mixed courses at difficulty 0.1, state only: the observation holds the locomotion
+# values, the base velocity and the 17 x 11 height scan, plus the noise-free scan for distillation.
+# Use with `bimanual-record --config configs/record/parkour.yaml`; command-line flags override keys, e.g.
+# `--terrain stairs --difficulty 0.2` (and another --repo-id / --root). Failed crossings are dropped.
+task: parkour
+episodes: 50
+workers: 2
+repo_id: local/parkour
+cameras: none
+image_size: 240x320
+noise: 0.0
+vcodec: h264
+task_options:
+  terrain: mixed
+  difficulty: 0.1
+  privileged_scan: true
