@@ -1,32 +1,39 @@
 """Privileged model-based teacher for the parkour task: planned footholds walked by the ZMP controller.
 
-The teacher sees the true course (``task.course``: its blocks and height grid) and plans the whole crossing at
-reset; then the walking controller of ``sim_tasks.experts.locomotion`` walks the plan.
+The teacher sees the true course (``task.course``: its blocks and height grid), plans the whole crossing at
+reset, and walks the plan with the walking controller of ``sim_tasks.experts.locomotion`` (ZMP preview,
+balance feedback, inverse-dynamics feed-forward), extended here with per-step foot heights, per-step timing
+and swing paths.
 
 1. **Foothold selection** (``plan_footholds``): a shortest path over a 1 cm lattice of sole positions along
-   the course, feet alternating (left first). A sole position is a candidate when the sole rectangle, grown
-   by ``margin_m``, lies wholly on one flat top that is not a hole (the blocks' exact edges; stepping
-   stones: the feet go either side of the stone's centre line); its height is that top's. A step from the
-   stance foot to the next foothold is allowed when it is at most ``max_step_m`` long (less by
-   ``step_per_rise`` per metre of height change), no higher than ``max_rise_m`` up or ``max_drop_m`` down,
-   and keeps the feet ``min_width_m`` apart sideways (the leading foot on a lateral shift is the one on that
-   side). A step costs 1 + ``length_cost`` x (length - ``stride_m``)^2 for a longer step + ``rise_cost`` x
-   abs(rise) + ``edge_cost`` where the grid's edge distance (``Course.edge_distance``) is under 0.1 m.
-   The plan ends with the feet together on the end pad.
-2. **Timing** (``step_durations``): each step lasts ``step_s`` (0.5 s on flat ground), longer for long and
-   high steps (up to ``max_step_s``), with a longer double support for them.
-3. **Swing trajectories with clearance**: a flat step uses the controller's 7 cm arc; a step over higher
-   terrain or onto another height lifts the foot above the highest terrain under its swept footprint plus
-   ``clearance_m`` before it moves forward and lowers it onto the foothold afterwards (the overlap of the
-   three phases is the largest that keeps the clearance, checked on the grid).
-4. **Per-step foot heights and pelvis height**: the controller's feet targets carry the footholds' heights;
-   the pelvis follows the footholds' height profile under the planned centre of mass, kept inside the legs'
-   reach of the stance foot and the next foothold (``leg_reach_m``), at up to ``height_rate_mps``.
+   the course, feet alternating (left first), the state being (position, side, length of the last step):
+   the last step's length says how far the next swing foot travels, which the cost weighs. A sole position
+   is a candidate when the sole rectangle, grown by ``margin_m``, lies wholly on one top that is not a hole
+   (the blocks' exact edges; Course.is_hole in effect) and its centre is not near a grid edge
+   (``Course.edge_distance`` under 0.1 m costs ``edge_cost``). The feet go ``step_width_m`` / 2 either side
+   of a centre line: y = 0, over stepping stones a line through the stones' centres, kept on each stone
+   (``centre_line``). A step is allowed up to ``max_step_m`` long (less by ``step_per_rise`` per metre of
+   height change), ``max_rise_m`` up, ``max_drop_m`` down, its swing up to ``max_swing_m``, the feet
+   ``min_width_m``..``max_width_m`` apart sideways; it costs 1 + ``length_cost`` (length - ``stride_m``)+^2
+   + ``swing_cost`` (swing - ``swing_m``)+^2 + ``rise_cost`` abs(rise). So the plan walks normally on flat
+   ground, steps one tread at a time with both feet on stairs and boxes (short swings), and takes a long
+   step only over a gap. It ends with the feet together on the end pad; PlanError when there is no way.
+2. **Timing** (``step_durations``): ``step_s`` a step on flat ground; longer for long swings, height
+   changes and steps far from the stance foot (up to ``max_step_s``), with a longer double support.
+3. **Swing paths with clearance**: a flat step keeps the controller's 7 cm arc; a step over or onto other
+   heights lifts the foot to ``clearance_m`` above the highest top under its swept footprint, moves it and
+   lowers it, with the largest overlap of the three phases that keeps half the clearance over the exact
+   edges (``SWING_PROFILES``).
+4. **Heights**: the feet targets carry the footholds' heights; the pelvis follows the footholds' height
+   profile under the planned centre of mass, inside the legs' reach of the stance foot and the next
+   foothold (``leg_reach_m``, ``leg_fold_m``), at up to ``height_rate_mps``.
+5. **Plan frame**: the controller moves the feet relative to each other, so landing errors (slips, mostly in
+   yaw) shift the walk; the footholds still to come are given in the controller's frame, whose pose in the
+   world follows the measured stance foot at every step start (``drift_gain``), and a pelvis yaw feedback
+   through the stance hips (``yaw_kp``, ``yaw_kd``) keeps the body from turning on its stance foot.
 
-The balance feedback, the ZMP preview and the inverse-dynamics feed-forward are the walking controller's.
-No flight phase: a gap is crossed by a long step (``max_step_m``), which the foothold search picks only
-where it must; gaps wider than that make the course infeasible for this teacher (``PlanError`` at reset,
-after which it stands still).
+No flight phase: a gap is crossed by a long step, so a gap wider than ``max_step_m`` minus the sole and its
+margins (0.58 m, d = 0.4) has no plan; the expert then stands (``plan_error`` says why).
 
 Randomness: none (the course and the command come from the task).
 """
@@ -83,13 +90,16 @@ class PlanError(RuntimeError):
 
 @dataclass(frozen=True)
 class ParkourPlanParams:
-    """Foothold search, timing and swing settings of the parkour teacher (m, s)."""
+    """Foothold search, timing, swing and feedback settings of the parkour teacher (m, s, rad)."""
 
+    # --- foothold search (``plan_footholds``)
     lattice_m: float = 0.01
     #: sole rectangle grown by this much (x, y) for a foothold to count as on one top
     margin_m: tuple[float, float] = (0.025, 0.02)
+    #: nominal step length (stance foot to the next foothold, along x) and the longest step
     stride_m: float = 0.25
     max_step_m: float = 0.85
+    #: the longest step shortens by this much per metre of height change
     step_per_rise: float = 0.8
     max_rise_m: float = 0.45
     max_drop_m: float = 0.45
@@ -106,29 +116,32 @@ class ParkourPlanParams:
     edge_cost: float = 0.5
     #: the last two footholds, feet together, at least this far past the end pad's start
     end_margin_m: float = 0.3
-    # --- timing
+    # --- timing (``step_durations``)
     step_s: float = 0.55
     double_support_s: float = 0.12
     max_step_s: float = 1.6
+    #: extra seconds per metre of swing beyond two strides, of height change, of a wider-than-normal weight
+    #: transfer, and of distance from the stance foot beyond a stride and a step width
     s_per_m: float = 0.7
     s_per_rise_m: float = 4.0
     s_per_lateral_m: float = 0.0
-    s_per_reach_m: float = 2.5
+    s_per_reach_m: float = 5.0
     # --- swing
     clearance_m: float = 0.06
-    flat_swing_m: float = 0.07
-    # --- drift correction (share of the measured stance-foot error taken per step, largest step)
+    # --- plan frame (share of the measured stance-foot error taken per step, largest shift and turn)
     drift_gain: float = 0.5
     max_correction_m: float = 0.04
     max_turn_rad: float = 0.08
-    # --- pelvis yaw feedback through the stance hips (N m / rad, N m s / rad)
-    swing_from_measured: bool = False
-    #: capture-point step adjustment of the walking controller (share of the CoM error), and its limit (m)
-    step_gain: float = 0.0
-    max_adjust_m: float = 0.05
+    # --- feedback
+    #: pelvis yaw feedback through the stance hips' yaw joints (N m / rad, N m s / rad)
     yaw_kp: float = 300.0
     yaw_kd: float = 20.0
-    # --- pelvis
+    #: the walking controller's capture-point step adjustment (share of the CoM error) and its limit (m)
+    step_gain: float = 0.0
+    max_adjust_m: float = 0.05
+    #: the walking controller's swing-leg IK from the measured pelvis orientation
+    swing_from_measured: bool = False
+    # --- pelvis height: the legs' reach (hip to ankle) kept between these, at up to height_rate_mps
     leg_reach_m: float = 0.83
     leg_fold_m: float = 0.5
     height_rate_mps: float = 0.2
