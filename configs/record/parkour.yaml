@@ -4,6 +4,7 @@
 # Use with `bimanual-record --config configs/record/parkour.yaml`; command-line flags override keys, e.g.
 # `--terrain stairs --difficulty 0.2` (and another --repo-id / --root). Failed crossings are dropped.
 task: parkour
+embodiment: h1_2
 episodes: 50
 workers: 2
 repo_id: local/parkour

@@ -3,6 +3,7 @@
 # and the head depth camera (64 x 64, metres) is in the observation too. Teacher and courses as parkour.yaml.
 # Use with `bimanual-record --config configs/record/parkour_student.yaml`; flags override keys.
 task: parkour
+embodiment: h1_2
 episodes: 50
 workers: 2
 repo_id: local/parkour_student
