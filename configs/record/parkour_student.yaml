@@ -11,8 +11,8 @@ image_size: 240x320
 noise: 0.0
 vcodec: h264
 task_options:
-  terrain: mixed
-  difficulty: 0.1
+  terrain: stairs
+  difficulty: 0.2
   privileged_scan: true
   scan_noise_std_m: 0.02
   scan_offset_std_m: 0.02
