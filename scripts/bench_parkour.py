@@ -12,9 +12,9 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
 * **table**: for each terrain type and difficulty, ``--episodes`` episodes of the ``parkour`` expert on the
   evaluation seeds (from ``EVAL_SEED_START``), written like ``bimanual-eval``'s ``eval_info.json`` to
   ``OUT/<terrain>/d<difficulty>/teacher/eval_info.json`` (``overall`` success rate with its 95% interval,
-  mean metrics, per-episode records), then the table of success rates (markdown) on stdout and in
-  ``OUT/report.md``. A cell runs until the episodes are done; ``--stop-below`` skips the harder
-  difficulties of a terrain once a cell's success rate falls under it.
+  mean metrics, per-episode records), then the table of success rates (markdown) of every cell under
+  ``OUT`` (earlier runs' included) on stdout and in ``OUT/report.md`` (``--report-only`` rebuilds it).
+  ``--stop-below`` skips the harder difficulties of a terrain once a cell's success rate falls under it.
 * **curriculum** (``--curriculum``): ``DifficultyCurriculum`` (up 0.05 at >= 70% success over a window, down
   on failures) drives the difficulty of consecutive teacher episodes on ``--terrains`` (a mix: each episode
   draws its terrain type in turn), as data collection would; the curve goes to ``OUT/curriculum.json``.
@@ -152,16 +152,13 @@ def bench_table(args, pool) -> str:
 
     out = Path(args.out)
     difficulties = [float(d) for d in args.difficulties.split(",")]
-    rows: dict[str, dict[float, dict[str, Any]]] = {}
     seeds = list(range(EVAL_SEED_START, EVAL_SEED_START + args.episodes))
     for terrain in args.terrains.split(","):
-        rows[terrain] = {}
         for d in difficulties:
             options = {"terrain": terrain, "difficulty": d}
             t = time.perf_counter()
             episodes = run_cell(options, seeds, pool)
             result = write_cell(out, terrain, d, options, episodes, seeds)
-            rows[terrain][d] = result
             o = result["overall"]
             m = o["metrics"]
             print(
@@ -178,13 +175,31 @@ def bench_table(args, pool) -> str:
                     flush=True,
                 )
                 break
-    text = table(rows, difficulties)
-    report = (
-        f"# Parkour teacher: success against difficulty\n\n{args.episodes} episodes a cell, evaluation "
-        f"seeds {seeds[0]}-{seeds[-1]}; {load()}\n\n{text}\n"
-    )
-    (out / "report.md").write_text(report)
+    text = write_report(out)
     print("\n" + text)
+    return text
+
+
+def collect(out: Path) -> tuple[dict[str, dict[float, dict[str, Any]]], list[float]]:
+    """Every cell measured under ``out`` (this run's and earlier ones'), by terrain and difficulty."""
+    rows: dict[str, dict[float, dict[str, Any]]] = {}
+    for path in sorted(out.glob(f"*/d*/teacher/{EVAL_FILE}")):
+        result = json.loads(path.read_text())
+        opts = result["task_options"]
+        rows.setdefault(opts["terrain"], {})[float(opts["difficulty"])] = result
+    order = [t for t in (*TERRAINS, "mixed", "flat") if t in rows]
+    difficulties = sorted({d for cells in rows.values() for d in cells})
+    return {t: rows[t] for t in order}, difficulties
+
+
+def write_report(out: Path) -> str:
+    """``OUT/report.md``: the success table of every cell under ``out`` (episodes per cell as measured)."""
+    rows, difficulties = collect(out)
+    text = table(rows, difficulties)
+    seeds = sorted({tuple(c["seeds"]) for cells in rows.values() for c in cells.values()})
+    report = (f"# Parkour teacher: success against difficulty\n\nEvaluation seeds from {seeds[0][0]} "
+              f"(episodes a cell in brackets; '-' not measured); {load()}\n\n{text}\n")
+    (out / "report.md").write_text(report)
     return text
 
 
@@ -289,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--curriculum-start", type=float, default=0.0)
     p.add_argument("--curriculum-window", type=int, default=10)
     p.add_argument("--speed-only", action="store_true")
+    p.add_argument("--report-only", action="store_true", help="rebuild OUT/report.md from the cells in OUT")
     p.add_argument("--speed-steps", type=int, default=1000)
     p.add_argument("--no-speed", action="store_true")
     args = p.parse_args(argv)
@@ -296,6 +312,9 @@ def main(argv: list[str] | None = None) -> int:
         args.episodes, args.difficulties, args.speed_steps = 2, "0,0.3", 300
     if args.speed_only:
         bench_speed(args.speed_steps)
+        return 0
+    if args.report_only:
+        print(write_report(Path(args.out)))
         return 0
     pool = mp.get_context("spawn").Pool(args.workers) if args.workers > 1 else None
     try:

@@ -431,7 +431,13 @@ class ParkourTask(WalkTask[ParkourConfig]):
         return tops, hole[best] | ~np.isfinite(tops)
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        super().after_step(model, data)  # steps, control history, falls (is_fallen below), tracking sums
+        # the walk task's bookkeeping without its velocity-tracking windows (parkour reports none): steps,
+        # joint-target history, falls
+        self._steps += 1
+        self._prev_ctrl = self._cur_ctrl
+        self._cur_ctrl = data.ctrl[self._joint_act].copy()
+        if self.is_fallen(data):
+            self._fallen = True
         c = self.config
         t = float(data.time)
         contacts = self.foot_contacts(data)
@@ -564,7 +570,8 @@ class ParkourTask(WalkTask[ParkourConfig]):
         foothold = sum(self._foothold_miss(data, s) for s in ev["touchdown"])
         recovering = self._landing_t is not None
         gyro = self.emb.sensor(data, "imu_gyro")
-        fallen = self._fallen or self.is_fallen(data)
+        # after_step has judged this state (at reset nothing has fallen yet)
+        fallen = self._fallen
         return {
             "approach": c.reward_approach
             * (min(float(b["vel_heading"][0]), cmd_vx) / cmd_vx if on_ground else 0.0),
