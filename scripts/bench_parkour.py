@@ -210,13 +210,24 @@ def bench_curriculum(args, pool) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     terrains = args.terrains.split(",")
-    cur = DifficultyCurriculum(start=args.curriculum_start, window=args.curriculum_window)
+    window = args.curriculum_window
+    cur = DifficultyCurriculum(start=args.curriculum_start, window=window, min_episodes=min(4, window))
     seed = EVAL_SEED_START + 500_000
     episodes = []
+    from sim_tasks.env import BimanualEnv
+    from sim_tasks.experts.parkour import ParkourExpert
+
+    # one env per terrain type, compiled once: the curriculum moves its difficulty (set_difficulty)
+    envs = {}
+    for terrain in terrains:
+        env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": terrain, "difficulty": 0.0})
+        envs[terrain] = (env, ParkourExpert(env))
     for k in range(args.episodes):
         terrain = terrains[k % len(terrains)]
         d = cur.difficulty
-        rec = run_cell({"terrain": terrain, "difficulty": d}, [seed + k], None)[0]
+        env, expert = envs[terrain]
+        env.task.set_difficulty(d)
+        rec = run_episode(env, expert, seed + k)
         nxt = cur.update(rec["success"])
         episodes.append(
             {
