@@ -10,20 +10,23 @@ Records ``--episodes`` state-only episodes three times into fresh roots, with ``
     where ``ray start`` ran beforehand (the Ray start is timed on its own line);
   * ``ray (started by the run)``: ``--executor ray`` as a user types it, Ray started and stopped inside.
 
-Each figure is episodes / wall time of ``record()`` (checks, worker start, episodes, merges), and the
-ratio to ``local``; ``--rounds R`` repeats the three runs in rotated order and prints medians (a shared
-machine's load drifts). The datasets are compared (actions and states bit for bit). Last, an expected-scaling
-line for N nodes like this one, from the measured per-episode cost and merge cost. Measure on an idle
-machine: the load average is printed first.
+Each figure is episodes / wall time of ``record()`` (checks, worker start, episodes, merges) and its
+ratio to ``local``, with the CPU seconds the run used (this process and its descendants: the workers and
+Ray's daemons), which a shared machine's load moves far less than wall time. ``--rounds R`` repeats the
+three runs in rotated order and prints medians. The datasets are compared (actions and states bit for
+bit). Last, an expected-scaling line for N nodes like this one, from the measured per-episode cost and
+merge cost. Measure on an idle machine: the load average is printed first.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import statistics
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -32,6 +35,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+import psutil  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 
 from bimanual.recorder import RecordConfig, RecordSummary, record  # noqa: E402
@@ -45,7 +49,51 @@ def columns(root: Path) -> dict[str, np.ndarray]:
     return {k: np.concatenate([np.asarray(t[k]) for t in tables]) for k in COLUMNS}
 
 
-def run(base: Path, name: str, args: argparse.Namespace, executor: str) -> tuple[RecordSummary, float]:
+class CpuMeter:
+    """CPU seconds (user + system) used by this process and all its descendants while it runs.
+
+    A shared machine's load stretches wall times by tens of percent from one run to the next; the CPU
+    time an executor spends (its workers, and Ray's raylet, GCS and agents) moves much less. Processes
+    are sampled every 0.2 s; each one counts from its reading at the start (0 when it starts later) to
+    its last reading (children exit before the end).
+    """
+
+    def __init__(self) -> None:
+        self.first: dict[tuple[int, float], float] = {}
+        self.last: dict[tuple[int, float], float] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _sample(self) -> dict[tuple[int, float], float]:
+        me, out = psutil.Process(), {}
+        for proc in [me, *me.children(recursive=True)]:
+            with contextlib.suppress(psutil.Error):
+                t = proc.cpu_times()
+                out[(proc.pid, proc.create_time())] = t.user + t.system
+        return out
+
+    def _loop(self) -> None:
+        while not self._stop.wait(0.2):
+            self.last.update(self._sample())
+
+    def __enter__(self) -> CpuMeter:
+        self.first = self._sample()
+        self.last = dict(self.first)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.last.update(self._sample())
+
+    @property
+    def seconds(self) -> float:
+        return sum(v - self.first.get(k, 0.0) for k, v in self.last.items())
+
+
+def run(base: Path, name: str, args: argparse.Namespace, executor: str) -> tuple[RecordSummary, float, float]:
+    """One recording into a fresh root: its summary, wall seconds and CPU seconds."""
     cfg = RecordConfig(
         task=args.task,
         repo_id=f"bench/{name}",
@@ -59,12 +107,16 @@ def run(base: Path, name: str, args: argparse.Namespace, executor: str) -> tuple
         task_options={"episode_steps": args.episode_steps} if args.episode_steps else {},
         executor=executor,
     )
-    t = time.perf_counter()
-    summary = record(cfg, progress=False, log=lambda *_: None)
-    return summary, time.perf_counter() - t
+    with CpuMeter() as cpu:
+        t = time.perf_counter()
+        summary = record(cfg, progress=False, log=lambda *_: None)
+        wall = time.perf_counter() - t
+    return summary, wall, cpu.seconds
 
 
-def run_ray_up(base: Path, name: str, args: argparse.Namespace) -> tuple[RecordSummary, float, float]:
+def run_ray_up(
+    base: Path, name: str, args: argparse.Namespace
+) -> tuple[RecordSummary, float, float, float]:
     """A run on a Ray session opened before the clock starts; also returns the session's start time."""
     import ray
 
@@ -72,10 +124,10 @@ def run_ray_up(base: Path, name: str, args: argparse.Namespace) -> tuple[RecordS
     ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     ray_start = time.perf_counter() - t
     try:
-        summary, wall = run(base, name, args, "ray")
+        summary, wall, cpu = run(base, name, args, "ray")
     finally:
         ray.shutdown()
-    return summary, wall, ray_start
+    return summary, wall, cpu, ray_start
 
 
 VARIANTS = ("local", "ray (session up)", "ray (started by the run)")
@@ -98,6 +150,7 @@ def main() -> None:
     n, w = args.episodes, args.workers
     print(f"{n} state-only {args.task} episodes, seeds 0-{n - 1}, {w} workers, fresh roots, same seeds")
     walls: dict[str, list[float]] = {v: [] for v in VARIANTS}
+    cpus: dict[str, list[float]] = {v: [] for v in VARIANTS}
     summaries: dict[str, list[RecordSummary]] = {v: [] for v in VARIANTS}
     ray_starts: list[float] = []
     same = True
@@ -107,15 +160,17 @@ def main() -> None:
             order = VARIANTS[r % 3 :] + VARIANTS[: r % 3]  # each variant goes first in turn (load drifts)
             for variant in order:
                 if variant == "local":
-                    summary, wall = run(base, "local", args, "local")
+                    summary, wall, cpu = run(base, "local", args, "local")
                 elif variant == "ray (session up)":
-                    summary, wall, ray_start = run_ray_up(base, "ray_up", args)
+                    summary, wall, cpu, ray_start = run_ray_up(base, "ray_up", args)
                     ray_starts.append(ray_start)
                 else:
-                    summary, wall = run(base, "ray_start", args, "ray")
+                    summary, wall, cpu = run(base, "ray_start", args, "ray")
                 walls[variant].append(wall)
+                cpus[variant].append(cpu)
                 summaries[variant].append(summary)
-                print(f"  round {r + 1}: {variant:<26} {wall:6.1f} s  (load {os.getloadavg()[0]:.2f})")
+                load1 = os.getloadavg()[0]
+                print(f"  round {r + 1}: {variant:<25} {wall:6.1f} s, {cpu:6.1f} s CPU, load {load1:.1f}")
             ref = columns(base / "local")
             for name in ("ray_up", "ray_start"):
                 got = columns(base / name)
@@ -124,15 +179,24 @@ def main() -> None:
     load = os.getloadavg()
     med = {v: statistics.median(walls[v]) for v in VARIANTS}
     local_rate = n / med["local"] * 60
-    head = ("executor", "wall s", "episodes/min", "x local", "episode s", "merge s")
+    cpu_med = {v: statistics.median(cpus[v]) for v in VARIANTS}
+    head = ("executor", "wall s", "episodes/min", "x local", "CPU s", "x local", "episode s", "merge s")
     print(f"medians over {args.rounds} round(s):")
-    print("{:<26} {:>7} {:>13} {:>8} {:>10} {:>8}".format(*head))
+    print("{:<26} {:>7} {:>13} {:>8} {:>7} {:>8} {:>10} {:>8}".format(*head))
     for v in VARIANTS:
         rate = n / med[v] * 60
         eps = [s.episode_s for s in summaries[v] if s.episode_s is not None]
         ep = f"{statistics.median(eps):.2f}" if eps else "-"
         merge = statistics.median(s.merge_s for s in summaries[v])
-        print(f"{v:<26} {med[v]:7.1f} {rate:13.1f} {rate / local_rate:8.2f} {ep:>10} {merge:8.1f}")
+        cpu_x = cpu_med[v] / cpu_med["local"]
+        print(
+            f"{v:<26} {med[v]:7.1f} {rate:13.1f} {rate / local_rate:8.2f} {cpu_med[v]:7.1f} {cpu_x:8.2f} "
+            f"{ep:>10} {merge:8.1f}"
+        )
+    ratios = [
+        f"{walls['local'][r] / walls[v][r]:.2f}" for r in range(args.rounds) for v in VARIANTS[1:]
+    ]
+    print(f"Ray episodes/min / local's, per round (session up, started by the run): {', '.join(ratios)}")
     print(f"ray start (ray.init, {w} CPUs), median: {statistics.median(ray_starts):.1f} s")
     print(f"same actions and states, Ray against local: {'yes' if same else 'NO'}")
     print(f"load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
