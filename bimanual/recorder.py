@@ -192,7 +192,7 @@ class RecordSummary:
     (workers capped, workers died). ``nodes``: per node (``node`` id, ``host``) the ``episodes`` it
     kept and its ``episodes_per_min`` over the recording (from its start to the node's last episode).
     ``episode_s``: median time of a kept episode on its worker as the driver saw it (handed out to
-    finished); ``merge_s``: time spent merging shards into the dataset.
+    finished); ``merge_s``: time spent merging shards into the dataset, in ``merges`` merges.
     """
 
     root: str
@@ -215,6 +215,7 @@ class RecordSummary:
     nodes: list[dict[str, Any]] = field(default_factory=list)
     episode_s: float | None = None
     merge_s: float = 0.0
+    merges: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -459,6 +460,7 @@ class _Recording:
         self.last_merge = time.monotonic()
         if shards:
             self.summary.merge_s += self.last_merge - start
+            self.summary.merges += 1
 
     def maybe_merge(self) -> None:
         if time.monotonic() - self.last_merge >= self.cfg.merge_every_s:

@@ -200,27 +200,24 @@ def main() -> None:
     print(f"ray start (ray.init, {w} CPUs), median: {statistics.median(ray_starts):.1f} s")
     print(f"same actions and states, Ray against local: {'yes' if same else 'NO'}")
     print(f"load average after: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
-    # Expected scaling: every node runs `workers` episodes at once at the measured per-episode cost; the
-    # driver merges serially, so its merge cost per episode bounds the whole cluster.
+    # Expected scaling: each node runs `workers` episodes at once at the measured per-episode cost; the
+    # driver hands out no seed while it merges (one merge every --merge-every-s), so the cluster runs at
+    # (1 - merge time / merge period) of that. A merge copies the dataset, so its time grows with it.
     up = summaries["ray (session up)"]
     c = statistics.median(s.episode_s for s in up if s.episode_s is not None)
-    m = statistics.median(s.merge_s for s in up) / n
-    fixed = med["ray (session up)"] - n * c / w - m * n
-    parts = []
-    for nodes in (1, 2, 4, 8, 16, 64):
-        per_s = min(nodes * w / c, 1 / m) if m else nodes * w / c
-        parts.append(f"{nodes} node{'s' if nodes > 1 else ''} {per_s * 60:.0f}/min")
+    per_merge = statistics.median(s.merge_s / max(s.merges, 1) for s in up)
+    busy = max(0.0, 1 - per_merge / args.merge_every_s) if args.merge_every_s else 1.0
+    fixed = med["ray (session up)"] - n * c / w - statistics.median(s.merge_s for s in up)
+    parts = [f"{k} node{'s' if k > 1 else ''} {k * w / c * busy * 60:.0f}/min" for k in (1, 2, 4, 8, 16, 64)]
     print(
         f"expected on N nodes like this one ({w} workers each, {c:.2f} s an episode on a worker, "
-        f"merge {m * 1000:.0f} ms an episode on the driver, ~{max(fixed, 0):.0f} s fixed start): "
-        + ", ".join(parts)
+        f"{per_merge:.1f} s a merge every {args.merge_every_s:.0f} s on the driver, ~{max(fixed, 0):.0f} s "
+        "fixed start): " + ", ".join(parts)
     )
-    if m:
-        print(
-            f"the driver's merges cap a run at ~{60 / m:.0f} episodes/min at this dataset size; each merge "
-            "copies the dataset, so for long runs raise --merge-every-s"
-        )
-
+    print(
+        "  (a merge copies the dataset: its time grows with the dataset, and once it nears --merge-every-s "
+        "the driver is the bottleneck; raise --merge-every-s for long runs)"
+    )
 
 if __name__ == "__main__":
     main()
