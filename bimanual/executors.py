@@ -14,6 +14,15 @@ ways to run episodes:
   function of an installed package (it is imported by name in the workers); :func:`worker_state` keeps
   what it builds (envs, a policy) for the next seed the same worker process runs.
 
+Evaluation (and DAgger rollouts) call it like this; ``eval_episode`` is a module-level function that
+builds its env and policy through :func:`worker_state` and seeds torch from ``seed``, so that a row
+does not depend on which worker ran it::
+
+    with make_executor(cfg.executor, cfg.ray_address) as ex:
+        ex.start(cfg.workers, len(seeds))
+        rows = ex.map_seeds(eval_episode, payload, seeds, on_row=lambda seed, row: bar.update(1))
+    overall = summarize(rows)  # the driver computes success, the Wilson interval, metrics and tags
+
 Ray retries: a task whose worker process or node dies runs once more (``RAY_MAX_RETRIES``). Recording
 stays exact under retries because a shard is idempotent by seed: a retry that finds its seed's finished
 shard returns it, and a half-written one (``<shard>.tmp``) is discarded by :func:`shard_writer`. Each

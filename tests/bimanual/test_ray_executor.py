@@ -153,7 +153,10 @@ def test_unreachable_ray_address_one_line_exit_2(tmp_path):
     cmd = [sys.executable, "-m", "bimanual.cli.record", "--task", "cube_transfer", "--episodes", "1"]
     cmd += ["--cameras", "none", "--root", str(root), "--executor", "ray", "--ray-address", address]
     t = time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    # Python warnings off: a plugin of another checkout in the same environment may warn; Ray's own
+    # client logs (written by its C++ core, not warnings) must not show.
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and f"cannot reach the Ray cluster at {address}" in lines[0], proc.stderr
