@@ -19,7 +19,7 @@ that matches nothing is an error (the README changed under its annotation).
 
     python scripts/readme_walk.py --out /tmp/walk            # clone HEAD into /tmp/walk/repo, run all
     python scripts/readme_walk.py --list                     # the blocks and their cuts, nothing run
-    python scripts/readme_walk.py --out /tmp/walk --skip 1   # leave out block 1 (the test suite: CI runs it)
+    python scripts/readme_walk.py --out /tmp/walk --skip 1 --bootstrap   # without block 1 (quickstart, tests)
 
 Writes ``OUT/walk.json`` (one row per block: line, status, seconds, cuts) and ``OUT/block_<k>.log``;
 exits 0 when every block that ran exited 0.
@@ -153,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--source", type=Path, default=ROOT, help="repository to clone (its HEAD)")
     p.add_argument("--list", action="store_true", help="print the blocks and their cuts; run nothing")
     p.add_argument("--skip", default="", help="block numbers to leave out, e.g. 1,7")
+    p.add_argument("--bootstrap", action="store_true",
+                   help="run scripts/bootstrap.sh first (the set-up block 1 does, for a walk that skips it)")
     p.add_argument("--timeout-s", type=float, default=7200.0, help="limit per block")
     args = p.parse_args(argv)
 
@@ -186,6 +188,15 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     failed = 0
+    if args.bootstrap:
+        t0 = time.monotonic()
+        with (args.out / "bootstrap.log").open("w") as out:
+            rc = subprocess.run(["bash", "scripts/bootstrap.sh"], cwd=repo, env=user_env(), stdout=out,
+                                stderr=subprocess.STDOUT).returncode
+        print(f"[ 0] scripts/bootstrap.sh: exit {rc} in {time.monotonic() - t0:.0f} s", flush=True)
+        if rc != 0:
+            print(tail(args.out / "bootstrap.log"))
+            return 1
     for b in runnable:
         row = {"block": b.index, "line": b.line, "lang": b.lang, "cuts": [f"{o} => {n}" for o, n in b.cuts]}
         if b.skip or b.index in skipped_by_flag:
