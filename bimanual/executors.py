@@ -44,9 +44,9 @@ import socket
 import sys
 import time
 from abc import ABC, abstractmethod
-from collections import Counter, deque
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -74,6 +74,11 @@ class ExecutorError(Exception):
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0].strip() if text else type(exc).__name__
+
+
+def _row_error(seed: int, exc: BaseException) -> ExecutorError:
+    """The error of a map_seeds row whose function raised ``exc``."""
+    return ExecutorError(f"seed {seed}: {type(exc).__name__}: {_first_line(exc)}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -142,14 +147,16 @@ def ray_record_task(
     return kind, seed, data, where
 
 
-def ray_probe_task(marker: str, token: str) -> dict[str, Any]:
-    """Whether this node reads ``token`` from the driver's ``marker`` file."""
+def ray_probe_task(marker: str, token: str, readable: Sequence[str] = ()) -> dict[str, Any]:
+    """Whether this node reads ``token`` from the driver's ``marker`` file, and the first of the
+    ``readable`` paths it does not see (``missing``, None when it sees them all)."""
     where = _where()
     try:
         where["ok"] = Path(marker).read_text() == token
         where["why"] = None if where["ok"] else "another run's marker"
     except OSError as exc:
         where["ok"], where["why"] = False, f"{type(exc).__name__}: {exc.strerror or exc}"
+    where["missing"] = next((p for p in readable if not Path(p).exists()), None)
     return where
 
 
@@ -194,11 +201,46 @@ class EpisodePool(Protocol):
 
 @dataclass
 class NodeCount:
-    """Episodes one node finished (for the per-node throughput of a summary)."""
+    """Episodes one node finished and its rate (the per-node throughput of a summary).
+
+    ``node`` is the Ray node id, or ``local`` for this machine's worker processes.
+    """
 
     node: str
     host: str
     episodes: int
+    episodes_per_min: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def throughput_line(node: dict[str, Any]) -> str:
+    """A summary's line for one node (a :meth:`NodeCount.to_dict`)."""
+    where = node["host"] if node["node"] == "local" else f"{node['host']} (Ray node {node['node'][:8]})"
+    return f"throughput on {where}: {node['episodes']} episodes, {node['episodes_per_min']:.1f} per minute"
+
+
+class NodeTally:
+    """Episodes per node, each node's rate taken from the tally's start to its own last episode."""
+
+    def __init__(self) -> None:
+        self.started = time.monotonic()
+        #: (node id, host) -> [episodes, when its last one finished]
+        self._nodes: dict[tuple[str, str], list[float]] = {}
+
+    def add(self, node: str, host: str) -> None:
+        now = time.monotonic()
+        entry = self._nodes.setdefault((node, host), [0, now])
+        entry[0] += 1
+        entry[1] = now
+
+    def counts(self) -> list[NodeCount]:
+        """One entry per node, by host then node id."""
+        out = []
+        for (node, host), (n, last) in sorted(self._nodes.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+            out.append(NodeCount(node, host, int(n), 60 * n / max(last - self.started, 1e-9)))
+        return out
 
 
 class Executor(ABC):
@@ -208,8 +250,8 @@ class Executor(ABC):
 
     def __init__(self) -> None:
         self.workers = 0
-        #: episodes (rows) each node returned through map_seeds, by (node id, host)
-        self.node_rows: Counter[tuple[str, str]] = Counter()
+        #: rows each node returned through map_seeds (from the first call on)
+        self._tally: NodeTally | None = None
 
     @abstractmethod
     def start(self, requested: int, episodes: int) -> tuple[int, str | None]:
@@ -217,14 +259,18 @@ class Executor(ABC):
         than ``requested`` (ExecutorError when the executor cannot run at all)."""
 
     @abstractmethod
-    def check_shared(self, scratch: Path) -> None:
-        """ExecutorError unless every worker sees ``scratch`` (the recorder's work directory)."""
+    def check_shared(
+        self, scratch: Path, *, flag: str = "--root", readable: Sequence[tuple[Path, str]] = ()
+    ) -> None:
+        """ExecutorError unless every worker sees ``scratch`` (a directory the driver writes in, created
+        here; the recorder's work directory) and each path of ``readable`` (``(path, flag)`` pairs: what
+        the workers only read, such as a checkpoint). The error names ``flag`` (the option that put
+        ``scratch`` where it is) or the pair's."""
 
     @abstractmethod
     def record_pool(self, payload: dict[str, Any], shard_root: Path, run_id: str) -> EpisodePool:
         """The recorder's pool for one run (its slots are added with ``spawn``)."""
 
-    @abstractmethod
     def map_seeds(
         self,
         fn: Callable[[dict[str, Any], int], Row],
@@ -236,11 +282,28 @@ class Executor(ABC):
 
         ``on_row(seed, row)`` is called in the driver as each row arrives (a progress bar). A seed
         whose worker died is run again (Ray: once, by Ray; local: ExecutorError, the pool is broken).
+        A row's computation that raises is an ExecutorError naming the seed and the exception.
         """
+        if self._tally is None:
+            self._tally = NodeTally()
+        rows: dict[int, Row] = {}
+        for seed, row, node, host in self._rows(fn, payload, list(seeds)) if seeds else ():
+            rows[seed] = row
+            self._tally.add(node, host)
+            if on_row is not None:
+                on_row(seed, row)
+        return [rows[s] for s in seeds]
+
+    @abstractmethod
+    def _rows(
+        self, fn: Callable[[dict[str, Any], int], Row], payload: dict[str, Any], seeds: list[int]
+    ) -> Iterator[tuple[int, Row, str, str]]:
+        """``(seed, row, node id, host)`` for each seed as its row arrives, in any order; what is still
+        running is stopped when the iterator is closed early."""
 
     def nodes(self) -> list[NodeCount]:
-        """Rows per node of the map_seeds calls so far."""
-        return [NodeCount(n, h, c) for (n, h), c in sorted(self.node_rows.items())]
+        """Rows per node of the map_seeds calls so far, with each node's rows per minute."""
+        return self._tally.counts() if self._tally is not None else []
 
     @abstractmethod
     def close(self) -> None:
@@ -253,16 +316,21 @@ class Executor(ABC):
         self.close()
 
 
+def check_flags(name: str, address: str | None) -> None:
+    """ExecutorError for an unknown executor, or a Ray address without ``--executor ray``."""
+    if name not in EXECUTORS:
+        raise ExecutorError(f"--executor must be one of {', '.join(EXECUTORS)}, got {name!r}")
+    if address is not None and name != "ray":
+        raise ExecutorError("--ray-address is for --executor ray")
+    if address is not None and not address.strip():
+        raise ExecutorError("--ray-address must not be empty")
+
+
 def make_executor(name: str, address: str | None = None) -> Executor:
     """The executor called ``name`` (``local`` or ``ray``); ``address`` is the Ray cluster's, or None to
     start Ray on this machine. Nothing is started before :meth:`Executor.start`."""
-    if name == "local":
-        if address is not None:
-            raise ExecutorError("--ray-address is for --executor ray")
-        return LocalExecutor()
-    if name == "ray":
-        return RayExecutor(address)
-    raise ExecutorError(f"--executor must be one of {', '.join(EXECUTORS)}, got {name!r}")
+    check_flags(name, address)
+    return LocalExecutor() if name == "local" else RayExecutor(address)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -285,7 +353,9 @@ class LocalExecutor(Executor):
         self.workers, note = plan_workers(requested, episodes)
         return self.workers, note
 
-    def check_shared(self, scratch: Path) -> None:
+    def check_shared(
+        self, scratch: Path, *, flag: str = "--root", readable: Sequence[tuple[Path, str]] = ()
+    ) -> None:
         """Nothing to check: the workers are this machine's processes."""
 
     def record_pool(self, payload: dict[str, Any], shard_root: Path, run_id: str) -> WorkerPool:
@@ -294,35 +364,33 @@ class LocalExecutor(Executor):
     def close(self) -> None:
         """Nothing to release: each pool stops its own processes."""
 
-    def map_seeds(
-        self,
-        fn: Callable[[dict[str, Any], int], Row],
-        payload: dict[str, Any],
-        seeds: Sequence[int],
-        on_row: Callable[[int, Row], None] | None = None,
-    ) -> list[Row]:
+    def _rows(
+        self, fn: Callable[[dict[str, Any], int], Row], payload: dict[str, Any], seeds: list[int]
+    ) -> Iterator[tuple[int, Row, str, str]]:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
         from concurrent.futures.process import BrokenProcessPool
 
-        if not seeds:
-            return []
-        n = max(1, min(self.workers or 1, len(seeds)))
-        rows: dict[int, Row] = {}
         host = socket.gethostname()
         ctx = mp.get_context("spawn")
+        n = max(1, min(self.workers or 1, len(seeds)))
         with ProcessPoolExecutor(n, mp_context=ctx, initializer=_init_local_worker) as pool:
             futures = {pool.submit(fn, payload, seed): seed for seed in seeds}
             try:
                 for fut in as_completed(futures):
                     seed = futures[fut]
-                    rows[seed] = fut.result()
-                    self.node_rows[("local", host)] += 1
-                    if on_row is not None:
-                        on_row(seed, rows[seed])
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        raise
+                    except Exception as exc:
+                        raise _row_error(seed, exc) from None
+                    yield seed, row, "local", host
             except BrokenProcessPool:
                 raise ExecutorError("a worker process died; its episodes were not run") from None
-        return [rows[s] for s in seeds]
+            finally:
+                for fut in futures:
+                    fut.cancel()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -444,8 +512,11 @@ class RayExecutor(Executor):
     def _nodes(self) -> list[dict[str, Any]]:
         return [n for n in self._ray.nodes() if n.get("Alive") and n.get("Resources", {}).get("CPU", 0) > 0]
 
-    def check_shared(self, scratch: Path) -> None:
-        """Every node with CPUs reads the marker the driver writes in ``scratch``, or ExecutorError."""
+    def check_shared(
+        self, scratch: Path, *, flag: str = "--root", readable: Sequence[tuple[Path, str]] = ()
+    ) -> None:
+        """Every node with CPUs reads the marker the driver writes in ``scratch`` and sees ``readable``,
+        or ExecutorError (``scratch`` is left as it was found)."""
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         ray = self._ray
@@ -460,9 +531,10 @@ class RayExecutor(Executor):
                 num_cpus=0,
                 max_retries=RAY_MAX_RETRIES,
                 scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False),
-            ).remote(str(marker), token): n
+            ).remote(str(marker), token, [str(Path(p).resolve()) for p, _ in readable]): n
             for n in self._nodes()
         }
+        flags = {str(Path(p).resolve()): f for p, f in readable}
         _, pending = ray.wait(list(refs), num_returns=len(refs), timeout=PROBE_TIMEOUT_S)
         try:
             if pending:
@@ -478,10 +550,16 @@ class RayExecutor(Executor):
                         "in the same environment on every node"
                     ) from None
                 if not seen["ok"]:
+                    what = "the dataset's scratch directory" if flag == "--root" else f"{flag}"
                     raise ExecutorError(
-                        f"the dataset's scratch directory {Path(scratch).resolve()} is not visible from Ray "
-                        f"node {host} ({node['NodeID'][:8]}: {seen['why']}); put --root on storage that "
-                        "every node mounts at the same path"
+                        f"{what} {Path(scratch).resolve()} is not visible from Ray node {host} "
+                        f"({node['NodeID'][:8]}: {seen['why']}); put {flag} on storage that every node "
+                        "mounts at the same path"
+                    )
+                if seen["missing"] is not None:
+                    raise ExecutorError(
+                        f"{flags[seen['missing']]} {seen['missing']} is not visible from Ray node {host} "
+                        f"({node['NodeID'][:8]}); put it on storage that every node mounts at the same path"
                     )
         except ExecutorError:
             shutil.rmtree(mine, ignore_errors=True)
@@ -493,18 +571,15 @@ class RayExecutor(Executor):
         claims.mkdir(parents=True, exist_ok=True)
         return RayPool(self._ray, payload, Path(shard_root).resolve(), run_id, claims)
 
-    def map_seeds(
-        self,
-        fn: Callable[[dict[str, Any], int], Row],
-        payload: dict[str, Any],
-        seeds: Sequence[int],
-        on_row: Callable[[int, Row], None] | None = None,
-    ) -> list[Row]:
+    def _rows(
+        self, fn: Callable[[dict[str, Any], int], Row], payload: dict[str, Any], seeds: list[int]
+    ) -> Iterator[tuple[int, Row, str, str]]:
         ray = self._ray
         task = ray.remote(ray_map_task).options(num_cpus=1, max_retries=RAY_MAX_RETRIES)
         fn_ref, payload_ref = ray.put(fn), ray.put(payload)
         # At most `workers` tasks in flight, so that a long list of seeds does not flood the scheduler.
-        todo, busy, rows = deque(seeds), {}, {}
+        todo: deque[int] = deque(seeds)
+        busy: dict[Any, int] = {}
         try:
             while todo or busy:
                 while todo and len(busy) < max(1, self.workers):
@@ -515,20 +590,17 @@ class RayExecutor(Executor):
                     seed = busy.pop(ref)
                     try:
                         row, where = ray.get(ref)
-                    except ray.exceptions.RayTaskError as exc:
-                        raise ExecutorError(f"seed {seed}: {_first_line(exc)}") from None
+                    except ray.exceptions.RayTaskError as exc:  # raised by fn: say what, not Ray's frame
+                        cause = exc.cause if isinstance(exc.cause, BaseException) else exc
+                        raise _row_error(seed, cause) from None
                     except ray.exceptions.RayError as exc:
                         why = _first_line(exc)
                         raise ExecutorError(f"seed {seed} failed after its retry: {why}") from None
-                    rows[seed] = row
-                    self.node_rows[(where["node"], where["host"])] += 1
-                    if on_row is not None:
-                        on_row(seed, row)
+                    yield seed, row, where["node"], where["host"]
         finally:
             for ref in busy:
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
-        return [rows[s] for s in seeds]
 
     def close(self) -> None:
         if self._owned and self._ray is not None:

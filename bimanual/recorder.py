@@ -49,7 +49,7 @@ from bimanual.dataset_store import (
     total_episodes,
     work_dir,
 )
-from bimanual.executors import EXECUTORS, EpisodePool, Executor, ExecutorError, make_executor
+from bimanual.executors import EXECUTORS, EpisodePool, Executor, ExecutorError, NodeTally, make_executor
 from bimanual.features import dataset_features
 from bimanual.paths import repo_id_error
 from bimanual.record_pool import WorkerPool, describe_exit, plan_workers
@@ -333,11 +333,9 @@ class _Recording:
         self.errors: list[str] = []
         self.merged_new = 0
         self.last_merge = time.monotonic()
-        self.started = time.monotonic()
         self.handed_out: dict[int, float] = {}  # seed -> when it went to a worker
         self.episode_s: list[float] = []
-        # (node id, host) -> [kept episodes, when the last one finished]
-        self.per_node: dict[tuple[str, str], list[float]] = {}
+        self.per_node = NodeTally()  # kept episodes per node
 
     # --- scheduling ---
     def _may_start_new(self) -> bool:
@@ -373,17 +371,11 @@ class _Recording:
         if seed in self.handed_out:
             self.episode_s.append(now - self.handed_out[seed])
         data = data or {}
-        node = self.per_node.setdefault((data.get("node", "local"), data.get("host", _HOST)), [0, now])
-        node[0] += 1
-        node[1] = now
+        self.per_node.add(data.get("node", "local"), data.get("host", _HOST))
 
     def node_rates(self) -> list[dict[str, Any]]:
         """Kept episodes and episodes per minute of each node, over this recording."""
-        rows = []
-        for (node, host), (n, last) in sorted(self.per_node.items(), key=lambda kv: kv[0][1]):
-            span = max(last - self.started, 1e-9)
-            rows.append({"node": node, "host": host, "episodes": int(n), "episodes_per_min": 60 * n / span})
-        return rows
+        return [n.to_dict() for n in self.per_node.counts()]
 
     def handle(self, kind: str, seed: int | None, data: Any) -> None:
         if kind == "fatal":

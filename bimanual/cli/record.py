@@ -272,10 +272,10 @@ def print_summary(summary, wanted: int) -> None:
     if summary.worker_deaths:
         redone = f"; redone: seeds {_seed_list(summary.redone_seeds)}" if summary.redone_seeds else ""
         print(f"{summary.worker_deaths} worker(s) died and were replaced{redone}")
+    from bimanual.executors import throughput_line
+
     for node in summary.nodes:
-        where = node["host"] if node["node"] == "local" else f"{node['host']} (Ray node {node['node'][:8]})"
-        rate = node["episodes_per_min"]
-        print(f"throughput on {where}: {node['episodes']} episodes, {rate:.1f} per minute")
+        print(throughput_line(node))
     print("load it with:")
     print("  from lerobot.datasets.lerobot_dataset import LeRobotDataset")
     print(f"  ds = LeRobotDataset({summary.repo_id!r}, root={str(root)!r}, video_backend={VIDEO_BACKEND!r})")
