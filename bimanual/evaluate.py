@@ -8,6 +8,13 @@ any step. The success rate comes with a 95% Wilson score interval; latency is me
 actor's step (per step) and, for a policy, around its ``predict_action_chunk`` (per chunk, when the
 policy actually runs its network; an expert has no chunks and its result has no ``per_chunk``).
 
+With ``executor="ray"`` each seed is one Ray task instead (:func:`eval_episode` through
+:meth:`bimanual.executors.Executor.map_seeds`): a worker builds one env and the actor once, runs the
+same episode loop on a batch of one, and returns the episode's row, its step (and chunk) latencies and
+its video's path; the driver merges the rows in seed order and summarizes them like a local run, so
+``--executor ray`` gives the episodes of a local run with ``batch_size=1``. Torch is seeded with the
+first seed of each batch (each episode, on Ray), so sampling policies do not depend on which worker ran.
+
 The env is rebuilt from the training run: task, embodiment and task options from its
 ``bimanual_train.json`` (found through lerobot's checkpoint layout, ``bimanual.artifacts.Checkpoint``),
 the observation setup (state, or which cameras at what size) from the policy's input features.
@@ -16,7 +23,9 @@ the observation setup (state, or which cameras at what size) from the policy's i
 from __future__ import annotations
 
 import functools
+import json
 import math
+import shutil
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -42,6 +51,7 @@ __all__ = [
     "EvalConfig",
     "EvalError",
     "evaluate",
+    "eval_episode",
     "evaluate_expert",
     "load_policy",
     "percentiles_ms",
@@ -98,6 +108,10 @@ class EvalConfig:
     embodiment: str | None = None
     #: torch threads; None: ``bimanual.runtime.default_threads()``
     threads: int | None = None
+    #: where episodes run: ``local`` (vector envs here) or ``ray`` (one Ray task per episode)
+    executor: str = "local"
+    #: the Ray cluster (``HOST:PORT`` or ``auto``); None with ``executor="ray"``: start Ray here
+    ray_address: str | None = None
 
     def validate(self) -> None:
         if self.n_episodes < 1:
@@ -112,6 +126,14 @@ class EvalConfig:
             raise EvalError(f"--episode_length must be at least 1, got {self.episode_length}")
         if self.threads is not None and self.threads < 1:
             raise EvalError(f"--threads must be at least 1, got {self.threads}")
+        from bimanual.executors import ExecutorError, check_flags
+
+        try:
+            check_flags(self.executor, self.ray_address)
+        except ExecutorError as exc:
+            raise EvalError(str(exc)) from None
+        if self.executor == "ray" and self.async_envs:
+            raise EvalError("--async_envs is for --executor local: on Ray each episode is a task of its own")
         out = Path(self.output_dir)
         if out.exists() and not out.is_dir():
             raise EvalError(f"--output_dir {out} exists and is not a directory")
@@ -340,8 +362,11 @@ class _PolicyActor:
     def chunk_times(self) -> list[float] | None:
         return self.timer.samples
 
-    def reset(self, vec) -> None:
+    def reset(self, vec, seed: int) -> None:
+        import torch
+
         self.policy.reset()
+        torch.manual_seed(seed)  # diffusion sampling noise: same seeds, same rollouts, on any worker
 
     def act(self, obs: dict[str, Any], vec, active: np.ndarray) -> np.ndarray:
         import torch
@@ -375,7 +400,7 @@ class _ExpertActor:
         self.last: list[np.ndarray | None] = []
         self.step_times: list[float] = []
 
-    def reset(self, vec) -> None:
+    def reset(self, vec, seed: int) -> None:
         self.experts = []
         for sub in vec.envs:
             env = sub.unwrapped
@@ -407,6 +432,54 @@ def _render_first(vec) -> np.ndarray:
     return vec.call("render")[0]
 
 
+def _episode_batch(
+    vec, actor, seeds: list[int], n: int, episode_length: int, record: bool
+) -> tuple[list[dict[str, Any]], list[np.ndarray]]:
+    """One batch: the envs reset with ``seeds`` (one each) and run until every episode ended or
+    ``episode_length`` steps; the records of the first ``n`` episodes, and env 0's frames if ``record``."""
+    n_envs = len(seeds)
+    obs, info = vec.reset(seed=seeds)
+    actor.reset(vec, seeds[0])
+    done = np.zeros(n_envs, dtype=bool)
+    success = np.zeros(n_envs, dtype=bool)
+    steps = np.zeros(n_envs, dtype=int)
+    final: list[dict[str, Any] | None] = [None] * n_envs
+    frames: list[np.ndarray] = []
+    for _ in range(episode_length):
+        action = actor.act(obs, vec, ~done)
+        if not np.all(np.isfinite(action)):
+            raise EvalError("the policy produced NaN or inf actions")
+        obs, _, terminated, truncated, info = vec.step(action)
+        if record and not done[0]:
+            frames.append(_render_first(vec))
+        ended = (terminated | truncated) & ~done
+        step_info = info.get("final_info", info) if np.any(ended) else info
+        is_succ = np.asarray(info.get("is_success", np.zeros(n_envs, bool)), dtype=bool)
+        if "final_info" in info:
+            fin = np.asarray(info["final_info"].get("is_success", np.zeros(n_envs, bool)), dtype=bool)
+            is_succ = is_succ | (fin & ended)
+        success |= is_succ & ~done
+        steps += ~done
+        for i in np.flatnonzero(ended):
+            final[i] = _env_info(step_info, i)
+        done |= ended
+        if done.all():
+            break
+    for i in range(n_envs):
+        if final[i] is None:
+            final[i] = _env_info(info, i)
+    records = [episode_record(final[i] or {}, seeds[i], bool(success[i]), int(steps[i])) for i in range(n)]
+    return records, frames
+
+
+def _save_video(out_dir: Path, index: int, seed: int, frames: list[np.ndarray], fps: int) -> str:
+    """Episode ``index`` (its place in the run) as an mp4 under ``out_dir/videos``; the path relative to
+    ``out_dir``."""
+    path = out_dir / "videos" / f"episode_{index:04d}_seed_{seed}.mp4"
+    write_video(path, frames, fps)
+    return str(path.relative_to(out_dir))
+
+
 def _rollouts(
     vec, actor, cfg: EvalConfig, setup: _EnvSetup, out_dir: Path, n_envs: int, desc: str, progress: bool
 ) -> tuple[list[dict[str, Any]], list[str]]:
@@ -420,49 +493,148 @@ def _rollouts(
         for batch_start in range(0, cfg.n_episodes, n_envs):
             n = min(n_envs, cfg.n_episodes - batch_start)
             seeds = [cfg.seed_start + batch_start + i for i in range(n_envs)]
-            obs, info = vec.reset(seed=seeds)
-            actor.reset(vec)
-            done = np.zeros(n_envs, dtype=bool)
-            success = np.zeros(n_envs, dtype=bool)
-            steps = np.zeros(n_envs, dtype=int)
-            final: list[dict[str, Any] | None] = [None] * n_envs
             record = len(videos) < cfg.videos
-            frames: list[np.ndarray] = []
-            for _ in range(setup.episode_length):
-                action = actor.act(obs, vec, ~done)
-                if not np.all(np.isfinite(action)):
-                    raise EvalError("the policy produced NaN or inf actions")
-                obs, _, terminated, truncated, info = vec.step(action)
-                if record and not done[0]:
-                    frames.append(_render_first(vec))
-                ended = (terminated | truncated) & ~done
-                step_info = info.get("final_info", info) if np.any(ended) else info
-                is_succ = np.asarray(info.get("is_success", np.zeros(n_envs, bool)), dtype=bool)
-                if "final_info" in info:
-                    fin = np.asarray(info["final_info"].get("is_success", np.zeros(n_envs, bool)), dtype=bool)
-                    is_succ = is_succ | (fin & ended)
-                success |= is_succ & ~done
-                steps += ~done
-                for i in np.flatnonzero(ended):
-                    final[i] = _env_info(step_info, i)
-                done |= ended
-                if done.all():
-                    break
-            for i in range(n_envs):
-                if final[i] is None:
-                    final[i] = _env_info(info, i)
-            for i in range(n):
-                episodes.append(episode_record(final[i] or {}, seeds[i], bool(success[i]), int(steps[i])))
+            records, frames = _episode_batch(vec, actor, seeds, n, setup.episode_length, record)
+            episodes += records
             if record and frames:
-                path = out_dir / "videos" / f"episode_{batch_start:04d}_seed_{seeds[0]}.mp4"
-                write_video(path, frames, setup.fps)
-                videos.append(str(path.relative_to(out_dir)))
+                videos.append(_save_video(out_dir, batch_start, seeds[0], frames, setup.fps))
             bar.update(n)
             bar.set_postfix(success=f"{np.mean([e['success'] for e in episodes]):.0%}")
     finally:
         bar.close()
         vec.close()
     return episodes, videos
+
+
+# ----- the same episodes as Ray tasks -----
+
+
+@dataclass
+class _EvalWorker:
+    """What one worker process builds once for the evaluation it serves (see ``worker_state``)."""
+
+    setup: _EnvSetup
+    actor: Any
+    vec: Any
+    device: str
+
+
+def _build_worker(payload: dict[str, Any]) -> _EvalWorker:
+    from bimanual.record_worker import _quiet_worker
+
+    _quiet_worker()
+    set_torch_threads(payload["threads"])
+    spec = TaskSpec(payload["task"], payload["embodiment"], dict(payload["task_options"]))
+    cams = CameraSetup.parse(payload["cameras"], payload["image_size"])
+    setup = _probe(spec, cams, payload["episode_length"])
+    if payload["policy"] is None:
+        from sim_tasks.registry import expert_for
+
+        actor, device = _ExpertActor(expert_for(spec.name, spec.embodiment)), "cpu"
+    else:
+        device = payload["device"] or best_device()
+        coeff = payload["temporal_ensemble_coeff"]
+        policy, pre, post, _ = load_policy(Path(payload["policy"]), device, coeff)
+        actor = _PolicyActor(policy, pre, post)
+    return _EvalWorker(setup, actor, _vector_env(setup, 1, False), device)
+
+
+def _drain(samples: list[float] | None) -> list[float] | None:
+    """The latencies gathered so far, and an empty list for the next episode."""
+    if samples is None:
+        return None
+    out = list(samples)
+    samples.clear()
+    return out
+
+
+def eval_episode(payload: dict[str, Any], seed: int) -> dict[str, Any]:
+    """One evaluation episode on a worker: ``episode`` (its ``eval_info.json`` row), ``step_s`` and
+    ``chunk_s`` (latencies, s; ``chunk_s`` None for an expert), ``video`` (its path relative to the
+    output directory, where the worker wrote it, or None) and ``device``.
+
+    ``payload`` (JSON) names the task, the observation setup, the policy or the expert, the output
+    directory and the seeds to film; the env and the actor are built once per worker process.
+    """
+    from bimanual.executors import worker_state
+
+    w = worker_state(json.dumps(payload, sort_keys=True), lambda: _build_worker(payload))
+    record = seed in payload["video_seeds"]
+    (row,), frames = _episode_batch(w.vec, w.actor, [seed], 1, w.setup.episode_length, record)
+    video = None
+    if record and frames:
+        index = seed - payload["seed_start"]
+        video = _save_video(Path(payload["output_dir"]), index, seed, frames, w.setup.fps)
+    step_s, chunk_s = _drain(w.actor.step_times), _drain(w.actor.chunk_times)
+    return {"episode": row, "step_s": step_s, "chunk_s": chunk_s, "video": video, "device": w.device}
+
+
+def _check_visible(ex, out_dir: Path, readable: list[tuple[Path, str]]) -> None:
+    """ExecutorError unless every Ray node sees ``out_dir`` (where workers write videos) and ``readable``;
+    leaves ``out_dir`` as it was (a probe directory inside it comes and goes)."""
+    probe = out_dir / ".ray-check"
+    try:
+        ex.check_shared(probe, flag="--output_dir", readable=readable)
+    finally:
+        shutil.rmtree(probe, ignore_errors=True)
+
+
+def _ray_rollouts(
+    cfg: EvalConfig, setup: _EnvSetup, worker: dict[str, Any], desc: str, progress: bool
+) -> tuple[list[dict[str, Any]], list[str], dict[str, Any], dict[str, Any]]:
+    """The episodes as Ray tasks: records, video paths, latency and the executor's section of the result.
+
+    Ray is started (or joined) and the output directory's visibility checked before anything is
+    written; an output directory this run created is removed again when it fails.
+    """
+    from tqdm import tqdm
+
+    from bimanual.executors import ExecutorError, make_executor
+
+    out_dir = Path(cfg.output_dir).resolve()
+    created = not out_dir.exists()
+    seeds = [cfg.seed_start + i for i in range(cfg.n_episodes)]
+    spec = setup.spec
+    payload = {
+        **worker,
+        "task": spec.name,
+        "embodiment": spec.embodiment,
+        "task_options": dict(spec.options),
+        "cameras": list(setup.cams.cameras),
+        "image_size": list(setup.cams.size.hw) if setup.cams.size else None,
+        "episode_length": setup.episode_length,
+        "threads": cfg.threads,
+        "output_dir": str(out_dir),
+        "seed_start": cfg.seed_start,
+        "video_seeds": seeds[: cfg.videos],
+    }
+    readable = [(Path(worker["policy"]), "--policy.path")] if worker["policy"] else []
+    bar = tqdm(total=cfg.n_episodes, desc=desc, unit="ep", disable=not progress)
+    outcomes: list[bool] = []
+
+    def arrived(_seed: int, row: dict[str, Any]) -> None:
+        outcomes.append(row["episode"]["success"])
+        bar.update(1)
+        bar.set_postfix(success=f"{np.mean(outcomes):.0%}")
+
+    try:
+        with make_executor(cfg.executor, cfg.ray_address) as ex:
+            workers, _ = ex.start(cfg.batch_size, cfg.n_episodes)
+            _check_visible(ex, out_dir, readable)
+            rows = ex.map_seeds(eval_episode, payload, seeds, on_row=arrived)
+            nodes = [n.to_dict() for n in ex.nodes()]
+    except ExecutorError as exc:
+        if created:  # nothing of this run stays behind (videos of episodes that finished)
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise EvalError(str(exc)) from None
+    finally:
+        bar.close()
+    latency: dict[str, Any] = {"per_step": percentiles_ms([t for r in rows for t in r["step_s"]])}
+    if rows[0]["chunk_s"] is not None:
+        latency["per_chunk"] = percentiles_ms([t for r in rows for t in r["chunk_s"]])
+    latency.update(batch_size=1, device=",".join(sorted({r["device"] for r in rows})))
+    section = {"name": cfg.executor, "address": cfg.ray_address, "workers": workers, "nodes": nodes}
+    return [r["episode"] for r in rows], [r["video"] for r in rows if r["video"]], latency, section
 
 
 def _run(
@@ -473,21 +645,30 @@ def _run(
     device: str,
     train_meta: TrainMeta | None,
     progress: bool,
+    worker: dict[str, Any],
 ) -> dict[str, Any]:
-    """Roll ``actor`` out on the evaluation seeds and write ``eval_info.json``; returns its content."""
-    n_envs = min(cfg.batch_size, cfg.n_episodes)
-    try:
-        vec = _vector_env(setup, n_envs, cfg.async_envs)
-    except (KeyError, ValueError) as exc:
-        raise EvalError(str(exc).strip("'\"")) from None
-    out_dir = Path(cfg.output_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """Roll ``actor`` out on the evaluation seeds and write ``eval_info.json``; returns its content.
+
+    With ``cfg.executor == "ray"`` Ray workers build their own actor from ``worker`` (``policy``: the
+    checkpoint's model directory or None for the expert, ``device``, ``temporal_ensemble_coeff``).
+    """
     desc = f"eval {setup.spec.name}" + (" expert" if policy_info["type"] == "expert" else "")
-    episodes, videos = _rollouts(vec, actor, cfg, setup, out_dir, n_envs, desc, progress)
-    latency: dict[str, Any] = {"per_step": percentiles_ms(actor.step_times)}
-    if actor.chunk_times is not None:
-        latency["per_chunk"] = percentiles_ms(actor.chunk_times)
-    latency.update(batch_size=n_envs, device=device)
+    out_dir = Path(cfg.output_dir)
+    extra: dict[str, Any] = {}
+    if cfg.executor == "ray":
+        episodes, videos, latency, extra["executor"] = _ray_rollouts(cfg, setup, worker, desc, progress)
+    else:
+        n_envs = min(cfg.batch_size, cfg.n_episodes)
+        try:
+            vec = _vector_env(setup, n_envs, cfg.async_envs)
+        except (KeyError, ValueError) as exc:
+            raise EvalError(str(exc).strip("'\"")) from None
+        out_dir.mkdir(parents=True, exist_ok=True)
+        episodes, videos = _rollouts(vec, actor, cfg, setup, out_dir, n_envs, desc, progress)
+        latency = {"per_step": percentiles_ms(actor.step_times)}
+        if actor.chunk_times is not None:
+            latency["per_chunk"] = percentiles_ms(actor.chunk_times)
+        latency.update(batch_size=n_envs, device=device)
     info = EvalInfo(
         task=setup.spec,
         policy=policy_info,
@@ -497,6 +678,7 @@ def _run(
         train=train_meta.to_dict() if train_meta is not None else {},
         videos=videos,
         episodes=episodes,
+        extra=extra,
     )
     info.write(out_dir)
     return info.to_dict()
@@ -504,8 +686,6 @@ def _run(
 
 def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     """Evaluate the policy at ``cfg.policy_path``: writes ``output_dir/eval_info.json``, returns it."""
-    import torch
-
     cfg.validate()
     if cfg.policy_path is None:
         raise EvalError("give --policy.path=DIR (or evaluate the scripted expert with --expert)")
@@ -535,14 +715,19 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         raise EvalError(str(exc)) from None
     setup = _probe(spec, cams, cfg.episode_length)
     _check_policy_fits(pcfg, setup, trained)
-    torch.manual_seed(cfg.seed_start)  # diffusion sampling noise: same seeds, same rollouts
     policy_info = {
         "type": pcfg.type,
         "path": str(ckpt.model_dir),
         "obs_mode": train_meta.obs_mode if train_meta else ("pixels" if cams.cameras else "state"),
         "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
     }
-    return _run(cfg, setup, _PolicyActor(policy, pre, post), policy_info, device, train_meta, progress)
+    worker = {
+        "policy": str(ckpt.model_dir),
+        "device": cfg.device,
+        "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
+    }
+    actor = _PolicyActor(policy, pre, post)
+    return _run(cfg, setup, actor, policy_info, device, train_meta, progress, worker)
 
 
 def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
@@ -567,7 +752,8 @@ def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         raise EvalError(str(exc).strip("'\"")) from None
     setup = _probe(spec, CameraSetup(), cfg.episode_length)
     policy_info = {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None}
-    return _run(cfg, setup, _ExpertActor(expert_cls), policy_info, "cpu", None, progress)
+    worker = {"policy": None, "device": "cpu", "temporal_ensemble_coeff": None}
+    return _run(cfg, setup, _ExpertActor(expert_cls), policy_info, "cpu", None, progress, worker)
 
 
 def _env_info(info: dict[str, Any], i: int) -> dict[str, Any]:

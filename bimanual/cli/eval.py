@@ -49,7 +49,12 @@ def build_parser() -> OneLineErrorParser:
         help="robot (default: the one the policy was trained with, else the task's first supported one)",
     )
     p.add_argument("--n_episodes", type=int, default=50, help="episodes to roll out")
-    p.add_argument("--batch_size", type=int, default=10, help="envs run at once")
+    p.add_argument(
+        "--batch_size",
+        type=int,
+        default=10,
+        help="envs run at once (--executor ray: episodes at once, one Ray task each, capped by the CPUs)",
+    )
     p.add_argument("--output_dir", type=Path, required=True, help="where eval_info.json and videos/ go")
     p.add_argument("--seed_start", type=int, default=EVAL_SEED_START, help="seed of the first episode")
     p.add_argument("--videos", type=int, default=2, help="episodes to save as mp4")
@@ -72,6 +77,22 @@ def build_parser() -> OneLineErrorParser:
         type=int,
         default=None,
         help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})",
+    )
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=["local", "ray"],
+        help="where episodes run: vector envs here, or one Ray task per episode (the same episodes as "
+        "--batch_size 1 here; needs pip install 'bimanual[ray]')",
+    )
+    p.add_argument(
+        "--ray-address",
+        "--ray_address",
+        dest="ray_address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster to run on (HOST:PORT of `ray start --head`, or auto); without it --executor ray "
+        "starts Ray here. The output dir and the checkpoint must be on storage every node sees",
     )
     return p
 
@@ -101,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         task_options=args.task_options,
         embodiment=args.embodiment,
         threads=args.threads,
+        executor=args.executor,
+        ray_address=args.ray_address,
     )
     try:
         res = evaluate_expert(cfg) if args.expert else evaluate(cfg)
@@ -119,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     if o["failure_tags"]:
         print("failures: " + ", ".join(f"{t} {s:.1%}" for t, s in o["failure_tags"].items()))
+    if "executor" in res:  # a Ray run: where the episodes ran
+        from bimanual.executors import throughput_line
+
+        for node in res["executor"]["nodes"]:
+            print(throughput_line(node))
     print(f"wrote {Path(args.output_dir) / 'eval_info.json'}")
     return 0
 
