@@ -609,7 +609,6 @@ def _ray_rollouts(
         "video_seeds": seeds[: cfg.videos],
     }
     readable = [(Path(worker["policy"]), "--policy.path")] if worker["policy"] else []
-    bar = tqdm(total=cfg.n_episodes, desc=desc, unit="ep", disable=not progress)
     outcomes: list[bool] = []
 
     def arrived(_seed: int, row: dict[str, Any]) -> None:
@@ -621,14 +620,14 @@ def _ray_rollouts(
         with make_executor(cfg.executor, cfg.ray_address) as ex:
             workers, _ = ex.start(cfg.batch_size, cfg.n_episodes)
             _check_visible(ex, out_dir, readable)
-            rows = ex.map_seeds(eval_episode, payload, seeds, on_row=arrived)
+            # the bar only once the checks passed: a bad address prints one line, no bar
+            with tqdm(total=cfg.n_episodes, desc=desc, unit="ep", disable=not progress) as bar:
+                rows = ex.map_seeds(eval_episode, payload, seeds, on_row=arrived)
             nodes = [n.to_dict() for n in ex.nodes()]
     except ExecutorError as exc:
         if created:  # nothing of this run stays behind (videos of episodes that finished)
             shutil.rmtree(out_dir, ignore_errors=True)
         raise EvalError(str(exc)) from None
-    finally:
-        bar.close()
     latency: dict[str, Any] = {"per_step": percentiles_ms([t for r in rows for t in r["step_s"]])}
     if rows[0]["chunk_s"] is not None:
         latency["per_chunk"] = percentiles_ms([t for r in rows for t in r["chunk_s"]])

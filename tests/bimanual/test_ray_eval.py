@@ -123,7 +123,9 @@ def test_checkpoint_not_visible_to_a_worker_is_refused(ray_session, tiny_policy,
     real = executors.ray_probe_task
 
     def blind(marker: str, token: str, readable=()) -> dict:
-        return real(marker, token, [p + "-elsewhere" for p in readable])
+        seen = real(marker, token, readable)
+        seen["missing"] = readable[0]  # a node that mounts the output dir but not the checkpoint
+        return seen
 
     monkeypatch.setattr(executors, "ray_probe_task", blind)
     out = tmp_path / "eval"
