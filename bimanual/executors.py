@@ -19,9 +19,10 @@ builds its env and policy through :func:`worker_state` and seeds torch from ``se
 does not depend on which worker ran it::
 
     with make_executor(cfg.executor, cfg.ray_address) as ex:
-        ex.start(cfg.workers, len(seeds))
+        ex.start(cfg.batch_size, len(seeds))
+        ex.check_shared(out_dir / ".ray-check", flag="--output_dir", readable=[(ckpt, "--policy.path")])
         rows = ex.map_seeds(eval_episode, payload, seeds, on_row=lambda seed, row: bar.update(1))
-    overall = summarize(rows)  # the driver computes success, the Wilson interval, metrics and tags
+    overall = summarize([r["episode"] for r in rows])  # success, Wilson interval, metrics, tags
 
 Ray retries: a task whose worker process or node dies runs once more (``RAY_MAX_RETRIES``). Recording
 stays exact under retries because a shard is idempotent by seed: a retry that finds its seed's finished
@@ -286,12 +287,16 @@ class Executor(ABC):
         """
         if self._tally is None:
             self._tally = NodeTally()
+        if not seeds:
+            return []
         rows: dict[int, Row] = {}
-        for seed, row, node, host in self._rows(fn, payload, list(seeds)) if seeds else ():
-            rows[seed] = row
-            self._tally.add(node, host)
-            if on_row is not None:
-                on_row(seed, row)
+        # closed at once when on_row raises (Ctrl-C in a progress bar): the tasks in flight stop now
+        with contextlib.closing(self._rows(fn, payload, list(seeds))) as arriving:
+            for seed, row, node, host in arriving:
+                rows[seed] = row
+                self._tally.add(node, host)
+                if on_row is not None:
+                    on_row(seed, row)
         return [rows[s] for s in seeds]
 
     @abstractmethod
