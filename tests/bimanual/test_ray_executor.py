@@ -285,6 +285,16 @@ def test_expert_eval_on_ray_gives_the_local_rows(ray_session, tmp_path):
     assert json.loads((tmp_path / "ray" / "eval_info.json").read_text()) == json.loads(json.dumps(on_ray))
 
 
+def test_eval_cli_on_ray_prints_the_throughput_per_node(ray_session, tmp_path, capsys):
+    from bimanual.cli.eval import main
+
+    args = ["--expert", "--task=cube_transfer", "--n_episodes=2", "--batch_size=2", "--episode_length=20"]
+    assert main([*args, "--videos=0", f"--output_dir={tmp_path / 'e'}", "--executor=ray"]) == 0
+    out = capsys.readouterr().out
+    assert f"throughput on {socket.gethostname()} (Ray node " in out and ": 2 episodes, " in out
+    assert "(batch 1, cpu)" in out
+
+
 def test_policy_eval_on_ray_gives_the_local_rows(ray_session, tiny_policy, tmp_path):
     kw = dict(policy_path=tiny_policy, n_episodes=3, batch_size=1, videos=0, episode_length=25)
     local = evaluate(EvalConfig(output_dir=tmp_path / "local", **kw), progress=False)
