@@ -2,6 +2,7 @@
 
     MUJOCO_GL=egl .venv/bin/python scripts/bench_ray.py                 # 20 state-only cube_transfer demos
     MUJOCO_GL=egl .venv/bin/python scripts/bench_ray.py --episodes 40 --workers 2
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_ray.py --eval --episodes 20  # evaluation instead
 
 Records ``--episodes`` state-only episodes three times into fresh roots, with ``--workers`` workers each:
 
@@ -16,6 +17,10 @@ Ray's daemons), which a shared machine's load moves far less than wall time. ``-
 three runs in rotated order and prints medians. The datasets are compared (actions and states bit for
 bit). Last, an expected-scaling line for N nodes like this one, from the measured per-episode cost and
 merge cost. Measure on an idle machine: the load average is printed first.
+
+``--eval`` times evaluation instead: the task's scripted expert on ``--episodes`` evaluation seeds, the
+local path (one process stepping ``--workers`` envs as a vector env) against ``--executor ray``
+(``--workers`` tasks at once, Ray started by the run), and checks that both give the same episode rows.
 """
 
 from __future__ import annotations
@@ -133,6 +138,44 @@ def run_ray_up(
 VARIANTS = ("local", "ray (session up)", "ray (started by the run)")
 
 
+def bench_eval(args: argparse.Namespace) -> None:
+    """``--eval``: the expert evaluated locally and on Ray; episodes per minute, CPU seconds, same rows."""
+    from bimanual.evaluate import EvalConfig, evaluate_expert
+    from bimanual.executors import throughput_line
+
+    n, w = args.episodes, args.workers
+    print(f"{n} {args.task} expert evaluation episodes, batch / tasks at once {w}, no videos")
+    results = {}
+    with tempfile.TemporaryDirectory(prefix="bench-ray-eval-") as tmp:
+        for executor in ("local", "ray"):
+            cfg = EvalConfig(
+                policy_path=None,
+                output_dir=Path(tmp) / executor,
+                task=args.task,
+                n_episodes=n,
+                batch_size=w,
+                videos=0,
+                episode_length=args.episode_steps,
+                executor=executor,
+            )
+            with CpuMeter() as cpu:
+                t = time.perf_counter()
+                res = evaluate_expert(cfg, progress=False)
+                wall = time.perf_counter() - t
+            results[executor] = res, wall
+            rate = n / wall * 60
+            print(f"  {executor:<6} {wall:6.1f} s, {rate:6.1f} episodes/min, {cpu.seconds:6.1f} s CPU")
+    (local, local_s), (on_ray, ray_s) = results["local"], results["ray"]
+    print(f"Ray episodes/min / local's: {local_s / ray_s:.2f} (Ray's start included)")
+    for node in on_ray["executor"]["nodes"]:
+        print("  " + throughput_line(node))
+    keys = ("seed", "success", "steps", "failure_tags", "metrics")
+    same = [{k: e[k] for k in keys} for e in local["episodes"]] == [
+        {k: e[k] for k in keys} for e in on_ray["episodes"]
+    ]
+    print(f"same episode rows, Ray against local: {'yes' if same else 'NO'}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=20)
@@ -143,10 +186,14 @@ def main() -> None:
     p.add_argument(
         "--rounds", type=int, default=1, help="repeat the three runs, in rotated order; medians are printed"
     )
+    p.add_argument("--eval", action="store_true", help="time evaluation (the expert) instead of recording")
     args = p.parse_args()
 
     load = os.getloadavg()
     print(f"load average before: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
+    if args.eval:
+        bench_eval(args)
+        return
     n, w = args.episodes, args.workers
     print(f"{n} state-only {args.task} episodes, seeds 0-{n - 1}, {w} workers, fresh roots, same seeds")
     walls: dict[str, list[float]] = {v: [] for v in VARIANTS}
