@@ -40,25 +40,33 @@ def _track(renderer: CameraRenderer) -> None:
 
 
 class CameraRenderer:
-    """Renders named cameras of one model at one resolution; only the cameras asked for are drawn."""
+    """Renders named cameras of one model at one resolution; only the cameras asked for are drawn.
 
-    def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
+    ``depth=True`` renders depth images (float32, metres) instead of colour; the model's multisampling and
+    the scene's effect flags are then left as they are (they cost nothing a depth image sees).
+    """
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int, depth: bool = False) -> None:
         if height <= 0 or width <= 0:
             raise ValueError(f"image size must be positive, got {height}x{width}")
         # The offscreen buffer must hold the image; multisampling off is the biggest software-render win.
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-        model.vis.quality.offsamples = 0
+        if not depth:
+            model.vis.quality.offsamples = 0
         self._renderer = mujoco.Renderer(model, height=height, width=width)
-        flags = self._renderer.scene.flags
-        for flag in (
-            mujoco.mjtRndFlag.mjRND_SHADOW,
-            mujoco.mjtRndFlag.mjRND_REFLECTION,
-            mujoco.mjtRndFlag.mjRND_SKYBOX,
-            mujoco.mjtRndFlag.mjRND_FOG,
-            mujoco.mjtRndFlag.mjRND_HAZE,
-        ):
-            flags[flag] = 0
+        if depth:
+            self._renderer.enable_depth_rendering()
+        else:
+            flags = self._renderer.scene.flags
+            for flag in (
+                mujoco.mjtRndFlag.mjRND_SHADOW,
+                mujoco.mjtRndFlag.mjRND_REFLECTION,
+                mujoco.mjtRndFlag.mjRND_SKYBOX,
+                mujoco.mjtRndFlag.mjRND_FOG,
+                mujoco.mjtRndFlag.mjRND_HAZE,
+            ):
+                flags[flag] = 0
         self._option = mujoco.MjvOption()
         # Site and tendon overlays are debugging aids; skip them.
         self._option.sitegroup[:] = 0
@@ -66,7 +74,7 @@ class CameraRenderer:
         _track(self)
 
     def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
-        """An (H, W, 3) uint8 image from ``camera``."""
+        """An (H, W, 3) uint8 image from ``camera`` (with ``depth``: an (H, W) float32 depth image, m)."""
         self._renderer.update_scene(data, camera=camera, scene_option=self._option)
         return self._renderer.render().copy()
 

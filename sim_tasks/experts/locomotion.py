@@ -201,6 +201,11 @@ class WalkingController:
     def _time(self, k: int) -> float:
         return k * self.dt
 
+    def _ticks(self, j: int) -> tuple[int, int]:
+        """(ticks, double-support ticks) of step j: the same for every step of a commanded walk (a planned
+        gait, such as the parkour teacher's, times each step)."""
+        return self.n_step, self.n_ds
+
     def step_of(self, k: int) -> tuple[int, int]:
         """(step index, tick within the step) at tick k; step -1 before the gait starts."""
         if self.t0 is None:
@@ -208,6 +213,10 @@ class WalkingController:
         rel = k - self.k0
         if rel < 0:
             return -1, 0
+        return self._step_at(rel)
+
+    def _step_at(self, rel: int) -> tuple[int, int]:
+        """(step index, tick within the step) ``rel`` ticks after the first step began."""
         return rel // self.n_step, rel % self.n_step
 
     def predict(self, stance: np.ndarray, side: str, cmd: np.ndarray, final: bool) -> np.ndarray:
@@ -253,6 +262,8 @@ class WalkingController:
         return placement[:2]
 
     def zmp_ref(self, k: int, placed: list[np.ndarray]) -> np.ndarray:
+        """The ZMP reference at tick k: the feet midpoint before the gait, the stance sole centre in single
+        support, a linear transfer over each double support, back to the feet midpoint after the last step."""
         j, i = self.step_of(k)
         mid0 = 0.5 * (self.feet0["left"][:2] + self.feet0["right"][:2])
         if j < 0:
@@ -266,8 +277,9 @@ class WalkingController:
             return last + s * (mid - last)
         stance = self.stance_of(j, placed)[:2]
         prev = mid0 if j == 0 else self.stance_of(j - 1, placed)[:2]
-        if i < self.n_ds:
-            s = (i + 1) / self.n_ds
+        n_ds = self._ticks(j)[1]
+        if i < n_ds:
+            s = (i + 1) / n_ds
             return prev + s * (stance - prev)
         return stance
 

@@ -26,7 +26,7 @@ and swing paths.
    edges (``SWING_PROFILES``).
 4. **Heights**: the feet targets carry the footholds' heights; the pelvis follows the footholds' height
    profile under the planned centre of mass, inside the legs' reach of the stance foot and the next
-   foothold (``leg_reach_m``, ``leg_fold_m``), at up to ``height_rate_mps``.
+   foothold (``leg_reach_m``, ``leg_fold_m``), at up to ``walking.height_rate_mps``.
 5. **Plan frame**: the controller moves the feet relative to each other, so landing errors (slips, mostly in
    yaw) shift the walk; the footholds still to come are given in the controller's frame, whose pose in the
    world follows the measured stance foot at every step start (``drift_gain``), and a pelvis yaw feedback
@@ -72,14 +72,17 @@ SWING_PROFILES = (
 )
 
 
+def _block_columns(course: Course) -> tuple[np.ndarray, ...]:
+    """The course blocks' x0, x1, y0, y1, top_z and is_hole, each a column (n_blocks, 1) that broadcasts
+    against a row of rectangles."""
+    b = course.blocks
+    bounds = np.array([(k.x0, k.x1, k.y0, k.y1, k.top_z) for k in b], dtype=float).reshape(-1, 5)
+    return (*bounds.T[:, :, None], np.array([k.is_hole for k in b], dtype=bool)[:, None])
+
+
 def _highest(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np.ndarray) -> np.ndarray:
     """Per rectangle, the highest top of the blocks it overlaps (the exact edges, not the grid's)."""
-    b = course.blocks
-    bx0 = np.array([k.x0 for k in b])[:, None]
-    bx1 = np.array([k.x1 for k in b])[:, None]
-    by0 = np.array([k.y0 for k in b])[:, None]
-    by1 = np.array([k.y1 for k in b])[:, None]
-    bz = np.array([k.top_z for k in b])[:, None]
+    bx0, bx1, by0, by1, bz, _ = _block_columns(course)
     overlap = (bx0 < x1) & (x0 < bx1) & (by0 < y1) & (y0 < by1)
     return np.where(overlap, bz, -np.inf).max(axis=0)
 
@@ -136,15 +139,14 @@ class ParkourPlanParams:
     #: pelvis yaw feedback through the stance hips' yaw joints (N m / rad, N m s / rad)
     yaw_kp: float = 300.0
     yaw_kd: float = 20.0
-    #: the walking controller's capture-point step adjustment (share of the CoM error) and its limit (m)
-    step_gain: float = 0.0
+    #: limit (m) of the walking controller's capture-point step adjustment (``walking.step_gain``)
     max_adjust_m: float = 0.05
-    #: the walking controller's swing-leg IK from the measured pelvis orientation
-    swing_from_measured: bool = False
-    # --- pelvis height: the legs' reach (hip to ankle) kept between these, at up to height_rate_mps
+    # --- pelvis height: the legs' reach (hip to ankle) kept between these, at up to walking.height_rate_mps
     leg_reach_m: float = 0.83
     leg_fold_m: float = 0.5
-    height_rate_mps: float = 0.2
+    #: the walking controller's own settings (its step adjustment, swing-leg IK, pelvis height rate); the
+    #: per-step timing above replaces its fixed step time
+    walking: WalkingParams = WalkingParams(height_rate_mps=0.2)
 
 
 @dataclass(frozen=True)
@@ -167,18 +169,11 @@ def _tops(course: Course, x0: np.ndarray, x1: np.ndarray, y0: np.ndarray, y1: np
     A rectangle stands on a top when a non-hole block contains it and no higher block overlaps it (a stone
     over a pit: the stone is the top; a rectangle half on a stone and half over the pit has none).
     """
-    b = course.blocks
-    bx0 = np.array([k.x0 for k in b])[:, None]
-    bx1 = np.array([k.x1 for k in b])[:, None]
-    by0 = np.array([k.y0 for k in b])[:, None]
-    by1 = np.array([k.y1 for k in b])[:, None]
-    bz = np.array([k.top_z for k in b])[:, None]
-    hole = np.array([k.is_hole for k in b])[:, None]
+    bx0, bx1, by0, by1, bz, hole = _block_columns(course)
     eps = 1e-9
     inside = (bx0 <= x0 + eps) & (x1 <= bx1 + eps) & (by0 <= y0 + eps) & (y1 <= by1 + eps) & ~hole
-    overlap = (bx0 < x1) & (x0 < bx1) & (by0 < y1) & (y0 < by1)
     z_in = np.where(inside, bz, -np.inf).max(axis=0)
-    z_over = np.where(overlap, bz, -np.inf).max(axis=0)
+    z_over = _highest(course, x0, x1, y0, y1)
     ok = np.isfinite(z_in) & (z_over <= z_in + 1e-6)
     return np.where(ok, z_in, np.nan)
 
@@ -366,12 +361,7 @@ class ParkourController(WalkingController):
         plan_params: ParkourPlanParams | None = None,
     ) -> None:
         self.pp = plan_params or ParkourPlanParams()
-        base = params or WalkingParams(
-            height_rate_mps=self.pp.height_rate_mps,
-            swing_from_measured=self.pp.swing_from_measured,
-            step_gain=self.pp.step_gain,
-        )
-        super().__init__(env, base)
+        super().__init__(env, params or self.pp.walking)
 
     # ----- episode -----
     def reset_plan(self, course: Course) -> None:
@@ -410,14 +400,9 @@ class ParkourController(WalkingController):
         """(ticks, double-support ticks) of step j (steps past the plan: the nominal step)."""
         if 0 <= j < len(self._steps):
             return self._steps[j], self._ds[j]
-        return self.n_step, self.n_ds
+        return super()._ticks(j)
 
-    def step_of(self, k: int) -> tuple[int, int]:
-        if self.t0 is None:
-            return -1, 0
-        rel = k - self.k0
-        if rel < 0:
-            return -1, 0
+    def _step_at(self, rel: int) -> tuple[int, int]:
         total = self._starts[-1]
         if rel >= total:
             extra = rel - total
@@ -472,26 +457,6 @@ class ParkourController(WalkingController):
         rotated = np.array([c * planned[0] - s * planned[1], s * planned[0] + c * planned[1]])
         t_new = here + step - rotated
         self.frame = np.array([t_new[0], t_new[1], th_new])
-
-    def zmp_ref(self, k: int, placed: list[np.ndarray]) -> np.ndarray:
-        j, i = self.step_of(k)
-        mid0 = 0.5 * (self.feet0["left"][:2] + self.feet0["right"][:2])
-        if j < 0:
-            return mid0
-        if j > self.stop_step:
-            feet = self.feet_at_end(placed[: self.stop_step + 1])
-            mid = 0.5 * (feet["left"][:2] + feet["right"][:2])
-            last = self.stance_of(self.stop_step + 1, placed)[:2]
-            ticks = (j - self.stop_step - 1) * self.n_step + i
-            s = min(1.0, ticks / (2 * self.n_ds))
-            return last + s * (mid - last)
-        stance = self.stance_of(j, placed)[:2]
-        prev = mid0 if j == 0 else self.stance_of(j - 1, placed)[:2]
-        n_ds = self._ticks(j)[1]
-        if i < n_ds:
-            s = (i + 1) / n_ds
-            return prev + s * (stance - prev)
-        return stance
 
     def _swing_start(self, j: int) -> np.ndarray:
         """Placement (x, y, yaw, z) the swing foot of step j leaves from."""

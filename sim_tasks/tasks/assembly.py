@@ -105,7 +105,7 @@ import numpy as np
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import tilt_of, yaw_of, yaw_quat
 from sim_tasks.registry import embodiments_in_family
-from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.base import Task, TaskConfig, joint_address, place_free_body
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 SCREW_CAP_STAGES = (
@@ -211,8 +211,7 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
 
     @staticmethod
     def _free_joint(model: mujoco.MjModel, body: str) -> tuple[int, int]:
-        j = model.joint(f"{body}_joint")
-        return int(j.qposadr[0]), int(j.dofadr[0])
+        return joint_address(model, f"{body}_joint")
 
     @abc.abstractmethod
     def bind_parts(self, model: mujoco.MjModel) -> None:
@@ -221,7 +220,7 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
     # ----- episode -----
     def _reset_episode_state(self) -> None:
         self._reached = 0
-        self._tags: set[str] = set()
+        self.clear_failure_tags()
         self._left_lost_steps = 0
         self.reset_parts()
 
@@ -230,9 +229,7 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
 
     def place(self, data: mujoco.MjData, qadr: int, dofadr: int, pos: np.ndarray, yaw: float) -> None:
         """Put a free body at ``pos`` with ``yaw``, at rest."""
-        data.qpos[qadr : qadr + 3] = pos
-        data.qpos[qadr + 3 : qadr + 7] = yaw_quat(yaw)
-        data.qvel[dofadr : dofadr + 6] = 0.0
+        place_free_body(data, qadr, dofadr, pos, yaw_quat(yaw))
 
     # ----- contacts and conditions -----
     def contacts(self, data: mujoco.MjData) -> dict[str, bool]:
@@ -296,20 +293,20 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
             self._reached += 1
         # a later stage's condition holding now means it came before an earlier one
         if any(cond[self._reached + 1 :]):
-            self._tags.add("wrong_sequence")
+            self.tag_failure("wrong_sequence")
         if 2 <= self._reached < 3 and c["part_on_table"]:
-            self._tags.add("grasp_slip")
+            self.tag_failure("grasp_slip")
         if 1 <= self._reached < 5:
             self._left_lost_steps = 0 if c["left_on_held"] else self._left_lost_steps + 1
             if self._left_lost_steps >= self.config.slip_steps:
-                self._tags.add("grasp_slip")
+                self.tag_failure("grasp_slip")
         if (
             c["grippers"]
             or c["right_on_held"]
             or c["left_on_part"]
             or self.part_force(model, data) > self.config.impact_force_n
         ):
-            self._tags.add("contact_collision")
+            self.tag_failure("contact_collision")
 
     # ----- reward, success -----
     @property
@@ -337,21 +334,19 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
         """Task metrics (floats / bools) added to ``evaluate``."""
 
-    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
-        return sorted(self._tags)
 
     # ----- state -----
     def get_state(self) -> dict[str, Any]:
         return {
+            **super().get_state(),
             "reached": self._reached,
-            "tags": sorted(self._tags),
             "left_lost_steps": self._left_lost_steps,
             "parts": self.get_parts_state(),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
         self._reached = int(state["reached"])
-        self._tags = set(state["tags"])
+        super().set_state(state)
         self._left_lost_steps = int(state["left_lost_steps"])
         self.set_parts_state(state["parts"])
 
@@ -405,7 +400,6 @@ class ScrewCapConfig(AssemblyConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_ranges("bottle_x_range_m", "bottle_y_range_m", "cap_x_range_m", "cap_y_range_m")
         self.check_within("thread_pitch_m", 0.0005, 0.006)
         # the neck's thread length (1 cm below the rim) bounds the travel
         self.check_within("turns_to_tighten", 0.5, 2.5)
@@ -442,14 +436,11 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
     """Left holds the bottle, right screws the cap on clockwise until tight (see the module docstring)."""
 
     name = "screw_cap"
-    gym_name = "ScrewCap"
     version = 0
     description = (
         "Hold the bottle with the left arm, put the cap on its neck with the right arm and screw it "
         "on clockwise until tight."
     )
-    scene_file = "screw_cap.xml"
-    config_cls = ScrewCapConfig
     stages = SCREW_CAP_STAGES
     held_body = "bottle"
     part_body = "cap"
@@ -492,9 +483,8 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
 
     def bind_parts(self, model: mujoco.MjModel) -> None:
         self._thread_bid = model.body("thread").id
-        hinge, slide = model.joint("thread_hinge"), model.joint("thread_slide")
-        self._hinge_qadr, self._hinge_dofadr = int(hinge.qposadr[0]), int(hinge.dofadr[0])
-        self._slide_qadr, self._slide_dofadr = int(slide.qposadr[0]), int(slide.dofadr[0])
+        self._hinge_qadr, self._hinge_dofadr = joint_address(model, "thread_hinge")
+        self._slide_qadr, self._slide_dofadr = joint_address(model, "thread_slide")
         self._weld = model.equality("cap_on_thread").id
         self._thread_pos = model.body_pos[self._thread_bid].copy()
         c = self.config
@@ -645,9 +635,6 @@ class PegInHoleConfig(AssemblyConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_ranges(
-            "base_x_range_m", "base_y_range_m", "base_yaw_range_rad", "peg_x_range_m", "peg_y_range_m"
-        )
         self.check_within("peg_radius_m", 0.005, 0.015)
         self.check_within("hole_clearance_m", 0.0005, 0.008)
         self.check_within("hole_depth_m", 0.01, 0.04)
@@ -667,11 +654,8 @@ class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
     """Left holds the base, right inserts the peg into its hole (see the module docstring)."""
 
     name = "peg_in_hole"
-    gym_name = "PegInHole"
     version = 0
     description = "Hold the base with the left arm and insert the peg into its hole with the right arm."
-    scene_file = "peg_in_hole.xml"
-    config_cls = PegInHoleConfig
     stages = PEG_IN_HOLE_STAGES
     held_body = "base"
     part_body = "peg"

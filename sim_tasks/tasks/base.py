@@ -12,8 +12,8 @@ metrics, reward terms and failure tags of that state, computed together so that 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
-from typing import Any, ClassVar, cast
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, cast, get_args
 
 import mujoco
 import numpy as np
@@ -28,7 +28,11 @@ FAILURE_TAGS = ("temporal_desync", "grasp_slip", "contact_collision", "wrong_seq
 @dataclass(frozen=True)
 class TaskConfig(ConfigChecks):
     """Settings common to every task; tasks subclass it with their own fields (SI units) and validate them
-    with the ``check_*`` helpers of ``ConfigChecks``."""
+    with the ``check_*`` helpers of ``ConfigChecks``.
+
+    Two rules hold by field name for every task: a ``*_range*`` field (``cube_x_range_m``, ``vx_range``) is
+    a (low, high) pair with low <= high, and a ``reward_*`` scale is a finite number.
+    """
 
     episode_steps: int = 300
     control_hz: int = 50
@@ -36,6 +40,33 @@ class TaskConfig(ConfigChecks):
 
     def __post_init__(self) -> None:
         self.check_positive("episode_steps", "control_hz")
+        names = [f.name for f in fields(self)]
+        self.check_ranges(*(n for n in names if "_range" in n))
+        self.check_finite(*(n for n in names if n.startswith("reward_")))
+
+
+def sample_planar_pose(
+    rng: np.random.Generator,
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
+    yaw_range: tuple[float, float],
+) -> tuple[float, float, float]:
+    """An object's (x, y, yaw) drawn uniformly from the ranges, in that order (one draw each)."""
+    return float(rng.uniform(*x_range)), float(rng.uniform(*y_range)), float(rng.uniform(*yaw_range))
+
+
+def joint_address(model: mujoco.MjModel, name: str) -> tuple[int, int]:
+    """(qpos address, dof address) of the joint ``name``."""
+    joint = model.joint(name)
+    return int(joint.qposadr[0]), int(joint.dofadr[0])
+
+
+def place_free_body(data: mujoco.MjData, qadr: int, dofadr: int, pos: Any, quat: Any) -> None:
+    """Put the free-joint body whose qpos starts at ``qadr`` (qvel at ``dofadr``) at ``pos`` with orientation
+    ``quat`` (wxyz), at rest."""
+    data.qpos[qadr : qadr + 3] = pos
+    data.qpos[qadr + 3 : qadr + 7] = quat
+    data.qvel[dofadr : dofadr + 6] = 0.0
 
 
 @dataclass(frozen=True)
@@ -59,8 +90,13 @@ class StepResult:
 
 class Task[C: TaskConfig](abc.ABC):
     """One manipulation task over its config type ``C``. Subclasses set the class attributes and implement
-    the hooks; ``config_cls`` must be ``C`` (e.g. ``class PourTask(Task[PourConfig])``,
-    ``config_cls = PourConfig``)."""
+    the hooks.
+
+    Three attributes follow from the others unless a class sets them: ``config_cls`` is the config type
+    argument (``class PourTask(Task[PourConfig])`` gives ``PourConfig``), ``gym_name`` is ``name`` in
+    CamelCase (``towel_fold`` -> ``TowelFold``) and ``scene_file`` is ``<name>.xml`` where no base class
+    names one.
+    """
 
     #: registry name (snake_case) and gymnasium id stem (``sim_tasks/<gym_name>-v<version>``)
     name: ClassVar[str] = ""
@@ -74,6 +110,21 @@ class Task[C: TaskConfig](abc.ABC):
     scene_file: ClassVar[str] = ""
     config_cls: ClassVar[type[TaskConfig]] = TaskConfig
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "config_cls" not in cls.__dict__:
+            # the class's own generic bases only: an inherited __orig_bases__ names the parent's argument
+            for base in cls.__dict__.get("__orig_bases__", ()):
+                args = get_args(base)
+                if args and isinstance(args[0], type) and issubclass(args[0], TaskConfig):
+                    cls.config_cls = args[0]
+                    break
+        own_name = cls.__dict__.get("name")
+        if own_name and "gym_name" not in cls.__dict__:
+            cls.gym_name = "".join(part.capitalize() for part in own_name.split("_"))
+        if own_name and not cls.scene_file:
+            cls.scene_file = f"{own_name}.xml"
+
     def __init__(self, config: C | None = None, **overrides: Any) -> None:
         base: TaskConfig = config or self.config_cls()
         if overrides:
@@ -85,6 +136,7 @@ class Task[C: TaskConfig](abc.ABC):
             base = self.config_cls(**fields)
         # config_cls is C by the class contract (a ClassVar cannot name the type parameter)
         self.config: C = cast(C, base)
+        self._tags: set[str] = set()
 
     # ----- scene -----
     def build(self, spec: mujoco.MjSpec) -> None:  # noqa: B027 - optional hook
@@ -128,9 +180,20 @@ class Task[C: TaskConfig](abc.ABC):
         """
         return False
 
+    def tag_failure(self, tag: str) -> None:
+        """Record that failure mode ``tag`` (one of FAILURE_TAGS) happened this episode."""
+        if tag not in FAILURE_TAGS:
+            raise ValueError(f"unknown failure tag {tag!r} (known: {', '.join(FAILURE_TAGS)})")
+        self._tags.add(tag)
+
+    def clear_failure_tags(self) -> None:
+        """Forget the failure modes recorded so far (a new episode)."""
+        self._tags = set()
+
     def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
-        """Failure modes observed so far this episode (subset of FAILURE_TAGS). Default: none."""
-        return []
+        """Failure modes observed so far this episode (subset of FAILURE_TAGS). Default: the ones recorded
+        with ``tag_failure`` since the last ``clear_failure_tags``, sorted."""
+        return sorted(self._tags)
 
     def step_result(self, model: mujoco.MjModel, data: mujoco.MjData) -> StepResult:
         """Metrics, reward terms and failure tags of the current state, in one call.
@@ -145,8 +208,10 @@ class Task[C: TaskConfig](abc.ABC):
 
     # ----- state save / restore for the task's own episode variables -----
     def get_state(self) -> dict[str, Any]:
-        """The task's episode variables (for env save/restore). Default: none."""
-        return {}
+        """The task's episode variables (for env save/restore). Default: the recorded failure tags; a task
+        with more adds its own to ``super().get_state()``."""
+        return {"tags": sorted(self._tags)}
 
-    def set_state(self, state: dict[str, Any]) -> None:  # noqa: B027 - optional hook
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore what ``get_state`` returned."""
+        self._tags = set(state.get("tags", ()))

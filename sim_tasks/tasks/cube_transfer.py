@@ -33,7 +33,7 @@ import numpy as np
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import yaw_quat
 from sim_tasks.registry import embodiments_in_family
-from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.base import Task, TaskConfig, joint_address, place_free_body, sample_planar_pose
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 STAGES = ("touch", "lift", "handover_contact", "held_left_only")
@@ -51,7 +51,6 @@ class CubeTransferConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_ranges("cube_x_range_m", "cube_y_range_m", "cube_yaw_range_rad")
         self.check_within("cube_half_size_m", 0.005, 0.035)
 
 
@@ -62,12 +61,9 @@ class CubeTransferTask(Task[CubeTransferConfig]):
     """Right arm picks the cube, hands it over; success when only the left gripper holds it in the air."""
 
     name = "cube_transfer"
-    gym_name = "CubeTransfer"
     version = 1
     description = "Pick up the red cube with the right arm and hand it over to the left arm."
     supported_embodiments = embodiments_in_family("aloha")
-    scene_file = "cube_transfer.xml"
-    config_cls = CubeTransferConfig
 
     def build(self, spec: mujoco.MjSpec) -> None:
         h = self.config.cube_half_size_m
@@ -77,9 +73,7 @@ class CubeTransferTask(Task[CubeTransferConfig]):
     def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
         self._cube_geom = model.geom("cube").id
         self._table_geom = model.geom("table").id
-        joint = model.joint("cube_joint")
-        self._cube_qadr = int(joint.qposadr[0])
-        self._cube_dofadr = int(joint.dofadr[0])
+        self._cube_qadr, self._cube_dofadr = joint_address(model, "cube_joint")
         self._lut = geom_lut(
             model,
             {
@@ -94,19 +88,14 @@ class CubeTransferTask(Task[CubeTransferConfig]):
     def _reset_episode_state(self) -> None:
         self._max_stage = 0
         self._was_lifted = False
-        self._tags: set[str] = set()
+        self.clear_failure_tags()
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> None:
         c = self.config
-        x = rng.uniform(*c.cube_x_range_m)
-        y = rng.uniform(*c.cube_y_range_m)
-        yaw = rng.uniform(*c.cube_yaw_range_rad)
-        q = self._cube_qadr
-        data.qpos[q : q + 3] = (x, y, c.cube_half_size_m)
-        data.qpos[q + 3 : q + 7] = yaw_quat(yaw)
-        data.qvel[self._cube_dofadr : self._cube_dofadr + 6] = 0.0
+        x, y, yaw = sample_planar_pose(rng, c.cube_x_range_m, c.cube_y_range_m, c.cube_yaw_range_rad)
+        place_free_body(data, self._cube_qadr, self._cube_dofadr, (x, y, c.cube_half_size_m), yaw_quat(yaw))
         self._reset_episode_state()
 
     # ----- observations -----
@@ -154,13 +143,13 @@ class CubeTransferTask(Task[CubeTransferConfig]):
         c = self._contacts(data)
         s = self._stage(c)
         if c["left"] and not self._was_lifted:
-            self._tags.add("wrong_sequence")
+            self.tag_failure("wrong_sequence")
         if s >= 2:
             self._was_lifted = True
         elif self._was_lifted and c["table"] and not c["left"] and self._max_stage < 4:
-            self._tags.add("grasp_slip")
+            self.tag_failure("grasp_slip")
         if c["grippers"]:
-            self._tags.add("contact_collision")
+            self.tag_failure("contact_collision")
         self._max_stage = max(self._max_stage, s)
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
@@ -177,13 +166,11 @@ class CubeTransferTask(Task[CubeTransferConfig]):
             "cube_height_m": float(pos[2]),
         }
 
-    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
-        return sorted(self._tags)
 
     def get_state(self) -> dict[str, Any]:
-        return {"max_stage": self._max_stage, "was_lifted": self._was_lifted, "tags": sorted(self._tags)}
+        return {**super().get_state(), "max_stage": self._max_stage, "was_lifted": self._was_lifted}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self._max_stage = int(state["max_stage"])
         self._was_lifted = bool(state["was_lifted"])
-        self._tags = set(state["tags"])
+        super().set_state(state)

@@ -74,7 +74,7 @@ the walk-target distance covered over the step (it read the distance after the s
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -83,7 +83,7 @@ import numpy as np
 from sim_tasks.embodiments.base import Embodiment, Humanoid
 from sim_tasks.geometry import rot_z, tilt_of, to_heading, yaw_of
 from sim_tasks.registry import EMBODIMENTS, embodiments_in_family
-from sim_tasks.tasks.base import Task, TaskConfig
+from sim_tasks.tasks.base import Task, TaskConfig, joint_address, place_free_body
 
 NOMINAL_HEIGHT_M = 0.96
 ARM_TASKS = ("idle", "reach")
@@ -126,8 +126,7 @@ class WalkConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_ranges("vx_range", "vy_range", "yaw_rate_range", "command_change_s")
-        self.check_finite(*(f.name for f in fields(self) if f.name.startswith("reward_")))
+        self.check_ranges("command_change_s")
         self.check_positive("reward_tracking_sigma", "reach_period_s")
         if self.arm_task not in ARM_TASKS:
             raise ValueError(f"arm_task must be one of {', '.join(ARM_TASKS)}, got {self.arm_task!r}")
@@ -142,7 +141,6 @@ class WalkTask[C: WalkConfig](Task[C]):
     """Track a commanded base velocity (vx, vy, yaw rate) on flat ground without falling."""
 
     name = "walk"
-    gym_name = "Walk"
     version = 1
     description = "Walk on flat ground following the commanded forward, sideways and turning velocity."
     supported_embodiments = embodiments_in_family("humanoid", default="h1_2")
@@ -287,12 +285,16 @@ class WalkTask[C: WalkConfig](Task[C]):
         """True once the robot has fallen (the env ends the episode)."""
         return self._fallen
 
-    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    def count_step(self, data: mujoco.MjData) -> None:
+        """The per-step bookkeeping every walking task keeps: step count, joint-target history, falls."""
         self._steps += 1
         self._prev_ctrl = self._cur_ctrl
         self._cur_ctrl = data.ctrl[self._joint_act].copy()
         if self.is_fallen(data):
             self._fallen = True
+
+    def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.count_step(data)
         b = self.base_state(data)
         cmd = self.command(data)
         i = self._steps % self._window
@@ -463,7 +465,6 @@ class WalkAndReachConfig(WalkConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_ranges("target_distance_range_m", "lateral_offset_range_m")
         self.check_positive("reward_reach_scale_m")
         if self.success_radius_m <= 0 or self.approach_speed_mps <= 0 or self.approach_gain <= 0:
             raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
@@ -473,10 +474,8 @@ class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
     """Walk to a target 2-5 m ahead, then bring a hand within 5 cm of a point at table height."""
 
     name = "walk_and_reach"
-    gym_name = "WalkAndReach"
     version = 2
     description = "Walk to the table ahead and touch the green marker on it with the nearer hand."
-    config_cls = WalkAndReachConfig
     scene_bodies = ("table", "reach_target")
 
     def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
@@ -636,10 +635,8 @@ class CarryTask(WalkTask[CarryConfig]):
     """
 
     name = "carry"
-    gym_name = "Carry"
     version = 1
     description = "Walk following the commanded velocity while carrying the box on both upturned palms."
-    config_cls = CarryConfig
     scene_bodies = ("payload",)
 
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -654,9 +651,7 @@ class CarryTask(WalkTask[CarryConfig]):
         self.has_payload = self.config.payload_mass_kg > 0
         if self.has_payload:
             self.payload_body = model.body("payload").id
-            jnt = model.joint("payload_joint")
-            self._payload_qadr = int(jnt.qposadr[0])
-            self._payload_dofadr = int(jnt.dofadr[0])
+            self._payload_qadr, self._payload_dofadr = joint_address(model, "payload_joint")
             self.payload_half_size = model.geom("payload").size.copy()
         self._dropped = False
 
@@ -687,11 +682,9 @@ class CarryTask(WalkTask[CarryConfig]):
         self._dropped = False
         if self.has_payload:
             mujoco.mj_kinematics(model, data)
-            q = self._payload_qadr
             # 1 mm above the palms, so the box settles onto them in the first substeps
-            data.qpos[q : q + 3] = self.hold_position(data) + np.array([0.0, 0.0, 0.001])
-            data.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)
-            data.qvel[self._payload_dofadr : self._payload_dofadr + 6] = 0.0
+            pos = self.hold_position(data) + np.array([0.0, 0.0, 0.001])
+            place_free_body(data, self._payload_qadr, self._payload_dofadr, pos, (1.0, 0.0, 0.0, 0.0))
 
     def hands_midpoint(self, data: mujoco.MjData) -> np.ndarray:
         return 0.5 * sum(self.emb.effector_pose(data, e)[0] for e in self.emb.effectors)

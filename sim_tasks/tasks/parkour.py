@@ -90,12 +90,13 @@ import numpy as np
 
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import tilt_of
-from sim_tasks.rendering import _track
+from sim_tasks.rendering import CameraRenderer
 from sim_tasks.tasks.contacts import geom_lut
 from sim_tasks.tasks.locomotion import NOMINAL_HEIGHT_M, WalkConfig, WalkTask
 from sim_tasks.terrain import (
     SCAN_PATTERNS,
     TERRAIN_TYPES,
+    CourseLayout,
     HeightScanConfig,
     HeightScanner,
     TerrainConfig,
@@ -108,29 +109,15 @@ from sim_tasks.terrain import (
 #: sole half-extents (x, y) of the humanoid family's feet (h1_2), for footprints
 FOOT_HALF_M = (0.11, 0.05)
 #: the TerrainConfig fields a parkour config carries under the same names
-TERRAIN_FIELDS = (
-    "terrain",
-    "difficulty",
-    "segments",
-    "platform_m",
-    "start_pad_m",
-    "end_pad_m",
-    "width_m",
-    "stones_per_segment",
-    "box_length_m",
-    "stairs_steps",
-    "stairs_landing_m",
-    "tread_m",
-    "flat_length_m",
-    "mix",
-)
+TERRAIN_FIELDS = tuple(f.name for f in dataclasses.fields(CourseLayout))
 _FOOT = {"left": 1, "right": 2}
 _TERRAIN = 4
 
 
 @dataclass(frozen=True)
-class ParkourConfig(WalkConfig):
-    """Course (the ``TerrainConfig`` knobs), height scan, depth camera, reward scales and thresholds (SI)."""
+class ParkourConfig(WalkConfig, CourseLayout):
+    """Course (the ``CourseLayout`` knobs of ``TerrainConfig``), height scan, depth camera, reward scales and
+    thresholds (SI)."""
 
     episode_steps: int = 3000
     terminate_on_success: bool = True
@@ -138,21 +125,9 @@ class ParkourConfig(WalkConfig):
     vy_range: tuple[float, float] = (0.0, 0.0)
     yaw_rate_range: tuple[float, float] = (0.0, 0.0)
     command_change: bool = False
-    # --- the course (sim_tasks.terrain.TerrainConfig; same names and meanings)
+    # --- the course (sim_tasks.terrain.CourseLayout's fields; a mixed course by default)
     terrain: str = "mixed"
     difficulty: float = 0.1
-    segments: int | None = None
-    platform_m: tuple[float, float] = (1.2, 2.0)
-    start_pad_m: float = 2.0
-    end_pad_m: float = 2.0
-    width_m: float = 4.0
-    stones_per_segment: int = 5
-    box_length_m: float = 1.2
-    stairs_steps: int = 4
-    stairs_landing_m: float = 1.0
-    tread_m: float = 0.3
-    flat_length_m: float = 2.0
-    mix: tuple[float, float, float, float, float] = (0.25, 0.2, 0.25, 0.15, 0.15)
     # --- height scan (sim_tasks.terrain.HeightScanConfig)
     scan_pattern: str = "grid"
     scan_grid_shape: tuple[int, int] = (17, 11)
@@ -238,35 +213,13 @@ class ParkourConfig(WalkConfig):
         )
 
 
-class DepthRenderer:
-    """Depth images (m) from one camera at one square size; a GL context only once constructed."""
-
-    def __init__(self, model: mujoco.MjModel, size: int) -> None:
-        model.vis.global_.offheight = max(model.vis.global_.offheight, size)
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, size)
-        self._renderer = mujoco.Renderer(model, height=size, width=size)
-        self._renderer.enable_depth_rendering()
-        self._option = mujoco.MjvOption()
-        self._option.sitegroup[:] = 0
-        _track(self)
-
-    def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
-        self._renderer.update_scene(data, camera=camera, scene_option=self._option)
-        return self._renderer.render().copy()
-
-    def close(self) -> None:
-        self._renderer.close()
-
-
 class ParkourTask(WalkTask[ParkourConfig]):
     """Cross the course to its end pad without falling (see the module docstring for the spec)."""
 
     name = "parkour"
-    gym_name = "Parkour"
     version = 0
     description = "Cross the obstacle course ahead (gaps, stepping stones, boxes, stairs) and reach its end."
     scene_file = "parkour.xml"
-    config_cls = ParkourConfig
 
     #: the camera the depth option renders (the humanoid family's head camera)
     depth_camera_name = "head"
@@ -308,7 +261,7 @@ class ParkourTask(WalkTask[ParkourConfig]):
                 [0.0, -hy],
             ]
         )
-        self._depth: DepthRenderer | None = None
+        self._depth: CameraRenderer | None = None
         self._force = np.zeros(6)
         self._load_course(0)
         self._reset_parkour_state()
@@ -431,13 +384,8 @@ class ParkourTask(WalkTask[ParkourConfig]):
         return tops, hole[best] | ~np.isfinite(tops)
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        # the walk task's bookkeeping without its velocity-tracking windows (parkour reports none): steps,
-        # joint-target history, falls
-        self._steps += 1
-        self._prev_ctrl = self._cur_ctrl
-        self._cur_ctrl = data.ctrl[self._joint_act].copy()
-        if self.is_fallen(data):
-            self._fallen = True
+        # the walk task's bookkeeping without its velocity-tracking windows (parkour reports none)
+        self.count_step(data)
         c = self.config
         t = float(data.time)
         contacts = self.foot_contacts(data)
@@ -540,7 +488,8 @@ class ParkourTask(WalkTask[ParkourConfig]):
     def depth_image(self, data: mujoco.MjData) -> np.ndarray:
         """The head camera's depth image (depth_size x depth_size, m, clipped to depth_max_m)."""
         if self._depth is None:
-            self._depth = DepthRenderer(self.model, self.config.depth_size)
+            size = self.config.depth_size
+            self._depth = CameraRenderer(self.model, size, size, depth=True)
         return np.minimum(self._depth.render(data, self.depth_camera_name), self.config.depth_max_m)
 
     def extra_state(self, data: mujoco.MjData) -> np.ndarray:

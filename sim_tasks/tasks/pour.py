@@ -68,7 +68,14 @@ import numpy as np
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import quat_to_mat, tilt_of, yaw_of, yaw_quat
 from sim_tasks.registry import embodiments_in_family
-from sim_tasks.tasks.base import StepResult, Task, TaskConfig
+from sim_tasks.tasks.base import (
+    StepResult,
+    Task,
+    TaskConfig,
+    joint_address,
+    place_free_body,
+    sample_planar_pose,
+)
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 #: particle count and radius that the default pitcher fill was sized for
@@ -125,17 +132,6 @@ class PourConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_finite(
-            "reward_holding_pitcher", "reward_holding_cup", "reward_water_in_cup", "reward_spill"
-        )
-        self.check_ranges(
-            "pitcher_x_range_m",
-            "pitcher_y_range_m",
-            "pitcher_yaw_range_rad",
-            "cup_x_range_m",
-            "cup_y_range_m",
-            "cup_yaw_range_rad",
-        )
         self.check_within("n_particles", 1, 400)
         if self.particle_radius_m is not None:
             self.check_within("particle_radius_m", 0.002, 0.012)
@@ -257,12 +253,9 @@ class PourTask(Task[PourConfig]):
     """Right arm pours from the pitcher into the cup held by the left arm; both are put down after."""
 
     name = "pour"
-    gym_name = "Pour"
     version = 0
     description = "Pour water from the pitcher into the cup held by the other arm without spilling."
     supported_embodiments = embodiments_in_family("aloha")
-    scene_file = "pour.xml"
-    config_cls = PourConfig
 
     # ----- scene -----
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -296,10 +289,8 @@ class PourTask(Task[PourConfig]):
         #: thickness of the cup's walls (m)
         self.cup_wall_m = float(2 * model.geom_size[model.geom("cup_wall_py").id][1])
         self._lip = np.array([0.0, model.geom_pos[lip][1] - model.geom_size[lip][1], self.pitcher.rim_z])
-        self._pitcher_qadr = int(model.joint("pitcher_joint").qposadr[0])
-        self._pitcher_dofadr = int(model.joint("pitcher_joint").dofadr[0])
-        self._cup_qadr = int(model.joint("cup_joint").qposadr[0])
-        self._cup_dofadr = int(model.joint("cup_joint").dofadr[0])
+        self._pitcher_qadr, self._pitcher_dofadr = joint_address(model, "pitcher_joint")
+        self._cup_qadr, self._cup_dofadr = joint_address(model, "cup_joint")
         qadr = np.array([model.joint(f"particle{i}_joint").qposadr[0] for i in range(n)])
         dofadr = np.array([model.joint(f"particle{i}_joint").dofadr[0] for i in range(n)])
         self._particle_pos_idx = qadr[:, None] + np.arange(3)
@@ -328,7 +319,7 @@ class PourTask(Task[PourConfig]):
 
     def _reset_episode_state(self) -> None:
         self._max_tilt = 0.0
-        self._tags: set[str] = set()
+        self.clear_failure_tags()
         self._lifted = {"pitcher": False, "cup": False}
         self._air_steps = {"pitcher": 0, "cup": 0}
         self._dropped = {"pitcher": False, "cup": False}
@@ -344,12 +335,9 @@ class PourTask(Task[PourConfig]):
              c.pitcher_yaw_range_rad),
             ("cup", self._cup_qadr, self._cup_dofadr, c.cup_x_range_m, c.cup_y_range_m, c.cup_yaw_range_rad),
         ):  # fmt: skip
-            pos = np.array([rng.uniform(*xr), rng.uniform(*yr), 0.0])
-            yaw = rng.uniform(*yawr)
-            quat = yaw_quat(yaw)
-            data.qpos[qadr : qadr + 3] = pos
-            data.qpos[qadr + 3 : qadr + 7] = quat
-            data.qvel[dofadr : dofadr + 6] = 0.0
+            x, y, yaw = sample_planar_pose(rng, xr, yr, yawr)
+            pos, quat = np.array([x, y, 0.0]), yaw_quat(yaw)
+            place_free_body(data, qadr, dofadr, pos, quat)
             poses[obj] = (pos, quat_to_mat(quat))
         pos, mat = poses["pitcher"]
         data.qpos[self._particle_pos_idx] = pos + self._fill @ mat.T
@@ -459,16 +447,16 @@ class PourTask(Task[PourConfig]):
             tipped = not held[obj] and tilt_of(mat) > 0.6
             if self._air_steps[obj] >= 5 or tipped:
                 self._dropped[obj] = True
-                self._tags.add("grasp_slip")
+                self.tag_failure("grasp_slip")
         tilt = tilt_of(poses["pitcher"][1])
         self._max_tilt = max(self._max_tilt, tilt)
         if tilt > c.overshoot_tilt_rad:
-            self._tags.add("overshoot")
+            self.tag_failure("overshoot")
         in_pitcher, _ = self.classify(data)
         if (c.n_particles - int(in_pitcher.sum())) * c.particle_ml > c.cup_capacity_ml:
-            self._tags.add("overshoot")
+            self.tag_failure("overshoot")
         if tilt > c.desync_tilt_rad and not self._lip_above_cup(data):
-            self._tags.add("temporal_desync")
+            self.tag_failure("temporal_desync")
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
         return self._reward_terms(data, self._holding(data), *self.classify(data))
@@ -531,13 +519,11 @@ class PourTask(Task[PourConfig]):
             "max_tilt_rad": max(self._max_tilt, tilt_of(pmat)),
         }
 
-    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
-        return sorted(self._tags)
 
     def get_state(self) -> dict[str, Any]:
         return {
+            **super().get_state(),
             "max_tilt": self._max_tilt,
-            "tags": sorted(self._tags),
             "lifted": dict(self._lifted),
             "air_steps": dict(self._air_steps),
             "dropped": dict(self._dropped),
@@ -545,7 +531,7 @@ class PourTask(Task[PourConfig]):
 
     def set_state(self, state: dict[str, Any]) -> None:
         self._max_tilt = float(state["max_tilt"])
-        self._tags = set(state["tags"])
+        super().set_state(state)
         self._lifted = dict(state["lifted"])
         self._air_steps = dict(state["air_steps"])
         self._dropped = dict(state["dropped"])

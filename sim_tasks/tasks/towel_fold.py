@@ -95,7 +95,7 @@ import numpy as np
 from sim_tasks.embodiments.base import Embodiment, ParallelGripper
 from sim_tasks.geometry import rot_z
 from sim_tasks.registry import embodiments_in_family
-from sim_tasks.tasks.base import StepResult, Task, TaskConfig
+from sim_tasks.tasks.base import StepResult, Task, TaskConfig, sample_planar_pose
 from sim_tasks.tasks.contacts import contact_codes, geom_lut, touching
 
 FOLD_TYPES = ("half", "triangle", "quarter")
@@ -163,7 +163,6 @@ class TowelFoldConfig(TaskConfig):
         if self.timestep_s < 0:
             raise ValueError(f"timestep_s must be >= 0 (0: automatic), got {self.timestep_s}")
         self.check_positive("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m")
-        self.check_ranges("center_x_range_m", "center_y_range_m", "yaw_range_rad")
         if not 0 < self.pinch_opening_m < self.release_opening_m <= 0.04:
             raise ValueError("need 0 < pinch_opening_m < release_opening_m <= 0.04 (the finger travel)")
         self.check_at_least(1, "grasp_vertices")
@@ -299,12 +298,9 @@ class TowelFoldTask(Task[TowelFoldConfig]):
     """Fold a flexcomp towel with both arms (half, triangle or quarter); see the module docstring."""
 
     name = "towel_fold"
-    gym_name = "TowelFold"
     version = 0
     description = "Fold the towel with both arms."
     supported_embodiments = embodiments_in_family("aloha")
-    scene_file = "towel_fold.xml"
-    config_cls = TowelFoldConfig
 
     def __init__(self, config: TowelFoldConfig | None = None, **overrides: Any) -> None:
         # the base class copies the default config's fields, whose episode_steps is already resolved for
@@ -431,15 +427,14 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         self._grasp_from: dict[str, list[list[float]]] = {s: [] for s in SIDES}
         self._events: dict[str, dict[str, int]] = {s: {} for s in SIDES}
         self._max_strain = 0.0
-        self._tags: set[str] = set()
+        self.clear_failure_tags()
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> None:
         c = self.config
-        cx = rng.uniform(*c.center_x_range_m)
-        cy = rng.uniform(*c.center_y_range_m)
-        yaw = BASE_YAW[c.fold_type] + rng.uniform(*c.yaw_range_rad)
+        cx, cy, dyaw = sample_planar_pose(rng, c.center_x_range_m, c.center_y_range_m, c.yaw_range_rad)
+        yaw = BASE_YAW[c.fold_type] + dyaw
         self._frame = (np.array([cx, cy]), float(yaw))
         self.place_cloth(data, self.to_world(self._local))
         model.eq_obj1id[self._all_slots] = self._default_eq[0]
@@ -580,7 +575,7 @@ class TowelFoldTask(Task[TowelFoldConfig]):
                 if opening > c.release_opening_m or slipped:
                     height = max(verts[v, 2] for v in self._held[side]) - self._rest_z
                     if slipped or height > c.slip_height_m:
-                        self._tags.add("grasp_slip")
+                        self.tag_failure("grasp_slip")
                     self._release(data, side)
                     released.append(side)
             elif opening < c.pinch_opening_m <= self._prev_opening[side]:
@@ -597,9 +592,9 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         )
         self._max_strain = max(self._max_strain, float(strain.max()))
         if self._max_strain > c.max_strain:
-            self._tags.add("overshoot")
+            self.tag_failure("overshoot")
         if touching(contact_codes(data, self._lut), _LEFT, _RIGHT):
-            self._tags.add("contact_collision")
+            self.tag_failure("contact_collision")
 
     def _update_phases(self, data: mujoco.MjData, released: list[str]) -> None:
         c = self.config
@@ -628,17 +623,17 @@ class TowelFoldTask(Task[TowelFoldConfig]):
                     phase = max(phase, 3)
                 # how far the vertex went beyond its target, along the direction it was carried
                 if float(np.dot(here, carry / span)) > c.overshoot_m:
-                    self._tags.add("overshoot")
+                    self.tag_failure("overshoot")
             self._hand_phase[side] = phase
         both = [s for s in SIDES if self._held[s]]
         if len(both) == 2:
             heights = [max(verts[v, 2] for v in self._held[s]) for s in SIDES]
             if abs(heights[0] - heights[1]) > c.desync_height_m:
-                self._tags.add("temporal_desync")
+                self.tag_failure("temporal_desync")
         for event in ("grasp", "release"):
             t0, t1 = (self._events[s].get(event) for s in SIDES)
             if t0 is not None and t1 is not None and abs(t0 - t1) * self._control_dt > c.desync_s:
-                self._tags.add("temporal_desync")
+                self.tag_failure("temporal_desync")
         if all(self._hand_phase[s] == 4 for s in SIDES) and self._fold_step + 1 < len(self._steps):
             self._fold_step += 1
             self._hand_phase = {s: 0 for s in SIDES}
@@ -731,13 +726,12 @@ class TowelFoldTask(Task[TowelFoldConfig]):
             "max_strain": self._max_strain,
         }
 
-    def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:
-        return sorted(self._tags)
 
     # ----- save / restore -----
     def get_state(self) -> dict[str, Any]:
         s = self._all_slots
         return {
+            **super().get_state(),
             "step_count": self._step_count,
             "fold_step": self._fold_step,
             "held": {k: list(v) for k, v in self._held.items()},
@@ -746,7 +740,6 @@ class TowelFoldTask(Task[TowelFoldConfig]):
             "grasp_from": {k: list(v) for k, v in self._grasp_from.items()},
             "events": {k: dict(v) for k, v in self._events.items()},
             "max_strain": self._max_strain,
-            "tags": sorted(self._tags),
             "frame": (self._frame[0].tolist(), self._frame[1]),
             "eq_obj1id": self._model.eq_obj1id[s].tolist(),
             "eq_data": self._model.eq_data[s].tolist(),
@@ -762,7 +755,7 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         self._grasp_from = {k: [list(map(float, x)) for x in v] for k, v in state["grasp_from"].items()}
         self._events = {k: {e: int(t) for e, t in v.items()} for k, v in state["events"].items()}
         self._max_strain = float(state["max_strain"])
-        self._tags = set(state["tags"])
+        super().set_state(state)
         self._frame = (np.array(state["frame"][0]), float(state["frame"][1]))
         self._model.eq_obj1id[s] = state["eq_obj1id"]
         self._model.eq_data[s] = state["eq_data"]

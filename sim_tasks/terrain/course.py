@@ -101,16 +101,15 @@ def step_height_m(d: float) -> float:
 
 
 @dataclass(frozen=True)
-class TerrainConfig(ConfigChecks):
-    """What course to generate (SI units); validated on construction (ValueError, one line)."""
+class CourseLayout:
+    """What the course holds (SI units): its type, difficulty and segment sizes. ``TerrainConfig`` adds the
+    grid settings; a task that generates courses (``ParkourConfig``) carries these as its own options,
+    under the same names."""
 
     terrain: str = "flat"
     difficulty: float = 0.0
-    #: grid spacing (m); 0.05 m resolves the narrowest feature (0.3 m) with six cells
-    cell_m: float = 0.05
     width_m: float = 4.0
-    #: flat ground behind the origin and ahead of it before the first obstacle segment
-    start_back_m: float = 1.0
+    #: flat ground ahead of the origin before the first obstacle segment
     start_pad_m: float = 2.0
     #: flat ground after the last obstacle (at least; ``grid_length_m`` may lengthen it)
     end_pad_m: float = 2.0
@@ -126,6 +125,16 @@ class TerrainConfig(ConfigChecks):
     flat_length_m: float = 2.0
     #: shares of gap / stones / box / stairs / flat segments in a mixed course
     mix: tuple[float, float, float, float, float] = DEFAULT_MIX
+
+
+@dataclass(frozen=True)
+class TerrainConfig(CourseLayout, ConfigChecks):
+    """What course to generate (SI units); validated on construction (ValueError, one line)."""
+
+    #: grid spacing (m); 0.05 m resolves the narrowest feature (0.3 m) with six cells
+    cell_m: float = 0.05
+    #: flat ground behind the origin
+    start_back_m: float = 1.0
     #: fixed grid length (m, from -start_back_m): every course of this config then has the same grid shape
     grid_length_m: float | None = None
     #: a height change larger than this between neighbouring vertices is an edge (``Course.edge_distance``)
