@@ -32,7 +32,7 @@ import numpy as np
 
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
-from sim_tasks.experts.base import Segment, Target, WaypointExpert
+from sim_tasks.experts.base import Segment, Target, WaypointExpert, back_off, hold
 from sim_tasks.geometry import rot_z, yaw_of
 from sim_tasks.registry import embodiments_in_family
 
@@ -43,15 +43,6 @@ GoalFn = Callable[[BimanualEnv], np.ndarray]
 
 def tool(env: BimanualEnv, side: str) -> tuple[np.ndarray, np.ndarray]:
     return env.embodiment.effector_pose(env.data, side)
-
-
-def hold(side: str, gripper: float):
-    """A target that keeps ``side`` where it is now, with a new gripper command."""
-
-    def target(env: BimanualEnv) -> Target:
-        return Target(*tool(env, side), gripper)
-
-    return target
 
 
 def facing(env: BimanualEnv, side: str, point: np.ndarray, base: np.ndarray) -> np.ndarray:
@@ -112,15 +103,11 @@ class AssemblyExpert(WaypointExpert):
             pos, mat = tool(env, "right")
             return Target(pos + (0.0, 0.0, 0.08), mat, 1.0)
 
-        def left_back(env: BimanualEnv) -> Target:
-            pos, mat = tool(env, "left")
-            return Target(pos - 0.07 * mat[:, 0], mat, 1.0)
-
         return [
             Segment(0.25, {"right": hold("right", 1.0)}, "open_right"),
             Segment(0.5, {"right": right_up}, "right_up"),
             Segment(0.3, {"left": hold("left", 1.0)}, "open_left"),
-            Segment(0.5, {"left": left_back}, "left_back"),
+            Segment(0.5, {"left": back_off("left", 0.07)}, "left_back"),
             Segment(0.4, {}, "hold"),
         ]
 

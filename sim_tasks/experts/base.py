@@ -39,6 +39,27 @@ class Segment:
     name: str = ""
 
 
+def hold(side: str, gripper: float) -> Callable[[BimanualEnv], Target]:
+    """A target that keeps ``side``'s effector where it is when its segment starts, with a new gripper
+    command (close on a part, let go of it)."""
+
+    def target(env: BimanualEnv) -> Target:
+        return Target(*env.embodiment.effector_pose(env.data, side), gripper)
+
+    return target
+
+
+def back_off(side: str, distance_m: float, rise_m: float = 0.0) -> Callable[[BimanualEnv], Target]:
+    """A target ``distance_m`` back along ``side``'s approach axis (tool x) from where the effector is when
+    its segment starts, and ``rise_m`` up, gripper open: leaving a released part without dragging it."""
+
+    def target(env: BimanualEnv) -> Target:
+        pos, mat = env.embodiment.effector_pose(env.data, side)
+        return Target(pos - distance_m * mat[:, 0] + (0.0, 0.0, rise_m), mat, 1.0)
+
+    return target
+
+
 def min_jerk(s: float) -> float:
     """Minimum-jerk time scaling of s in [0, 1]."""
     s = min(max(s, 0.0), 1.0)

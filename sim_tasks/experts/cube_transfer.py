@@ -16,7 +16,7 @@ import numpy as np
 
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.aloha_poses import LEFT_FORWARD, RIGHT_DOWN, heading_change
-from sim_tasks.experts.base import Segment, Target, WaypointExpert
+from sim_tasks.experts.base import Segment, Target, WaypointExpert, hold
 from sim_tasks.geometry import rot_z
 from sim_tasks.registry import embodiments_in_family
 
@@ -59,16 +59,8 @@ class CubeTransferExpert(WaypointExpert):
                 "lift_and_meet",
             ),
             Segment(0.6, {"left": left_at_cube}, "left_approach"),
-            Segment(
-                0.3,
-                {"left": lambda env: Target(*env.embodiment.effector_pose(env.data, "left"), 0.0)},
-                "close_left",
-            ),
-            Segment(
-                0.3,
-                {"right": lambda env: Target(*env.embodiment.effector_pose(env.data, "right"), 1.0)},
-                "open_right",
-            ),
+            Segment(0.3, {"left": hold("left", 0.0)}, "close_left"),
+            Segment(0.3, {"right": hold("right", 1.0)}, "open_right"),
             Segment(0.6, {"right": right_up}, "retreat_right"),
             Segment(0.8, {}, "hold"),
         ]

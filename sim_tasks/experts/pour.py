@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.base import Segment, Target, WaypointExpert, min_jerk
+from sim_tasks.experts.base import Segment, Target, WaypointExpert, back_off, hold, min_jerk
 from sim_tasks.geometry import orthonormal, rot_x, rot_z, yaw_of
 from sim_tasks.registry import embodiments_in_family
 
@@ -166,20 +166,6 @@ class PourExpert(WaypointExpert):
         def cup_down(env: BimanualEnv) -> Target:
             return holding("left", self.cup_pour_pos * (1.0, 1.0, 0.0) + (0.0, 0.0, 0.003), np.eye(3))
 
-        def release(side: str):
-            def target(env: BimanualEnv) -> Target:
-                return Target(*env.embodiment.effector_pose(env.data, side), 1.0)
-
-            return target
-
-        def back_off(side: str):
-            def target(env: BimanualEnv) -> Target:
-                # straight back out along the fingers, then up
-                pos, mat = env.embodiment.effector_pose(env.data, side)
-                return Target(pos - 0.08 * mat[:, 0] + (0.0, 0.0, 0.06), mat, 1.0)
-
-            return target
-
         segments = [
             Segment(
                 1.4,
@@ -209,17 +195,18 @@ class PourExpert(WaypointExpert):
             duration = max(0.1, (angle - previous) / cfg.tilt_speed_rad_s)
             segments.append(TiltSegment(duration, {}, f"tilt_{i}", previous, angle))
             last = i == len(cfg.tilt_schedule_rad) - 1
-            hold = cfg.pour_hold_s if last else cfg.tilt_pause_s
-            if hold > 0:
-                segments.append(TiltSegment(hold, {}, "pour_hold" if last else f"pause_{i}", angle, angle))
+            hold_s = cfg.pour_hold_s if last else cfg.tilt_pause_s
+            if hold_s > 0:
+                segments.append(TiltSegment(hold_s, {}, "pour_hold" if last else f"pause_{i}", angle, angle))
             previous = angle
         segments += [
             TiltSegment(max(0.6, previous / 1.2), {}, "upright", previous, 0.0),
             Segment(0.8, {"right": pitcher_at(0.0, self.side_offset_m)}, "retreat"),
             Segment(1.2, {"right": pitcher_home_above, "left": cup_down}, "carry_back"),
             Segment(0.8, {"right": pitcher_home}, "place"),
-            Segment(0.4, {"right": release("right"), "left": release("left")}, "open"),
-            Segment(0.6, {"right": back_off("right"), "left": back_off("left")}, "back_off"),
+            Segment(0.4, {"right": hold("right", 1.0), "left": hold("left", 1.0)}, "open"),
+            # straight back out along the fingers, and up
+            Segment(0.6, {side: back_off(side, 0.08, 0.06) for side in ("right", "left")}, "back_off"),
         ]
         return segments
 
