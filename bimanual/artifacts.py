@@ -132,6 +132,63 @@ def _json_copy(value: Any, what: str) -> Any:
         raise ArtifactError(f"{what} must be JSON-serializable ({exc})") from None
 
 
+class _JsonArtifact:
+    """What the three stage files share (each a dataclass deriving from this): a file name under a
+    directory (``path``), the file's keys derived from the dataclass's fields (``known_keys``), keys this
+    version does not know kept in ``extra`` and written back, and an atomic ``write`` of ``to_dict()``."""
+
+    extra: dict[str, Any]
+
+    @staticmethod
+    def path(directory: Path) -> Path:
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file's content: ``schema_version``, the ``task`` spec's flat keys, the other fields in
+        their order, then the kept unknown keys (a subclass whose ``task`` is no TaskSpec overrides it)."""
+        own = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)  # type: ignore[arg-type]  (every subclass is a dataclass)
+            if f.name not in ("task", "extra", "schema_version")
+        }
+        return self._file_dict(self.task.to_dict(), own)  # type: ignore[attr-defined]
+
+    @classmethod
+    def known_keys(cls) -> tuple[str, ...]:
+        """The keys this version reads: the dataclass's fields, a ``task`` as the spec's flat keys."""
+        keys: list[str] = []
+        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+            if f.name != "extra":
+                keys += TaskSpec.KEYS if f.name == "task" else (f.name,)
+        return tuple(dict.fromkeys(keys))
+
+    @classmethod
+    def _kept(cls, data: Mapping[str, Any]) -> dict[str, Any]:
+        """The ``extra`` (keys this version does not know) and ``schema_version`` (1 for a file written
+        before versions existed) of a file read as ``data``: keyword arguments of the constructor."""
+        known = cls.known_keys()
+        return {
+            "extra": {k: v for k, v in data.items() if k not in known},
+            "schema_version": int(data.get("schema_version", 1)),
+        }
+
+    def _file_dict(self, *parts: Mapping[str, Any]) -> dict[str, Any]:
+        """A file's content: this version's ``schema_version``, then ``parts`` in order, then the kept
+        unknown keys (never overriding a known one)."""
+        out: dict[str, Any] = {"schema_version": SCHEMA_VERSION}
+        for part in parts:
+            out.update(part)
+        out.update({k: v for k, v in self.extra.items() if k not in out})
+        return out
+
+    def write(self, directory: Path) -> Path:
+        """Write the file (atomically) into its place under ``directory``; returns its path."""
+        path = self.path(directory)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write_json_atomic(path, self.to_dict())
+        return path
+
+
 def default_embodiment(task: str) -> str | None:
     """The embodiment a task runs with when none is named: its first supported one (None: unknown task)."""
     from sim_tasks import TASKS
@@ -159,6 +216,9 @@ class TaskSpec:
     name: str
     embodiment: str
     options: dict[str, Any] = field(default_factory=dict)
+
+    #: the flat keys a spec is stored under in the three files
+    KEYS: ClassVar[tuple[str, ...]] = ("task", "embodiment", "task_options")
 
     @classmethod
     def resolve(
@@ -429,7 +489,7 @@ class CameraSetup:
 
 
 @dataclass
-class RecordMeta:
+class RecordMeta(_JsonArtifact):
     """The recorder's bookkeeping of a dataset: its task spec, each episode's seed, merged shards.
 
     ``task`` / ``task_options`` / ``embodiment`` are None where a file does not say (an older file, or
@@ -445,15 +505,6 @@ class RecordMeta:
     extra: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
 
-    KNOWN: ClassVar[tuple[str, ...]] = (
-        "episode_seeds",
-        "shards",
-        "next_seed",
-        "task",
-        "task_options",
-        "embodiment",
-        "schema_version",
-    )
 
     @staticmethod
     def path(root: Path) -> Path:
@@ -496,13 +547,12 @@ class RecordMeta:
             task=task,
             task_options=None if options is None else dict(options),
             embodiment=emb,
-            extra={k: v for k, v in data.items() if k not in cls.KNOWN},
-            schema_version=int(data.get("schema_version", 1)),
+            **cls._kept(data),
         )
 
     def to_dict(self) -> dict[str, Any]:
         """The file's content: today's keys (``task`` ... ``next_seed``; the task keys only where known)."""
-        out: dict[str, Any] = {"schema_version": SCHEMA_VERSION}
+        out: dict[str, Any] = {}
         if self.task is not None:
             out["task"] = self.task
         if self.embodiment is not None:
@@ -510,14 +560,7 @@ class RecordMeta:
         if self.task_options is not None:
             out["task_options"] = dict(self.task_options)
         out.update(episode_seeds=list(self.episode_seeds), shards=list(self.shards), next_seed=self.next_seed)
-        out.update({k: v for k, v in self.extra.items() if k not in out})
-        return out
-
-    def write(self, root: Path) -> Path:
-        """Write (atomically) into ``root/meta/``; returns the file's path."""
-        path = self.path(root)
-        _write_json_atomic(path, self.to_dict())
-        return path
+        return self._file_dict(out)
 
     @property
     def task_spec(self) -> TaskSpec | None:
@@ -536,7 +579,7 @@ class RecordMeta:
 
 
 @dataclass
-class TrainMeta:
+class TrainMeta(_JsonArtifact):
     """What bimanual-train knows about a run beyond lerobot's own ``train_config.json``."""
 
     task: TaskSpec
@@ -552,21 +595,6 @@ class TrainMeta:
     extra: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
 
-    KNOWN: ClassVar[tuple[str, ...]] = (
-        "task",
-        "embodiment",
-        "task_options",
-        "obs_mode",
-        "policy_type",
-        "dataset_repo_id",
-        "dataset_root",
-        "demos",
-        "frames",
-        "steps",
-        "batch_size",
-        "train_time_s",
-        "schema_version",
-    )
 
     @staticmethod
     def path(run_dir: Path) -> Path:
@@ -608,35 +636,9 @@ class TrainMeta:
             steps=data.get("steps"),
             batch_size=data.get("batch_size"),
             train_time_s=float(train_time),
-            extra={k: v for k, v in data.items() if k not in cls.KNOWN},
-            schema_version=int(data.get("schema_version", 1)),
+            **cls._kept(data),
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        """The file's content: today's flat keys plus ``embodiment`` and ``schema_version``."""
-        out: dict[str, Any] = {
-            "schema_version": SCHEMA_VERSION,
-            "task": self.task.name,
-            "embodiment": self.task.embodiment,
-            "task_options": dict(self.task.options),
-            "obs_mode": self.obs_mode,
-            "policy_type": self.policy_type,
-            "dataset_repo_id": self.dataset_repo_id,
-            "dataset_root": self.dataset_root,
-            "demos": self.demos,
-            "frames": self.frames,
-            "steps": self.steps,
-            "batch_size": self.batch_size,
-            "train_time_s": self.train_time_s,
-        }
-        out.update({k: v for k, v in self.extra.items() if k not in out})
-        return out
-
-    def write(self, run_dir: Path) -> Path:
-        path = self.path(run_dir)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _write_json_atomic(path, self.to_dict())
-        return path
 
 
 @dataclass(frozen=True)
@@ -696,7 +698,7 @@ class Checkpoint:
 
 
 @dataclass
-class EvalInfo:
+class EvalInfo(_JsonArtifact):
     """One evaluation's result (a policy's or the scripted expert's).
 
     ``latency_ms`` holds ``per_step`` p50/p95/n, ``batch_size`` and ``device``, and ``per_chunk`` only
@@ -715,19 +717,6 @@ class EvalInfo:
     schema_version: int = SCHEMA_VERSION
 
     REQUIRED: ClassVar[tuple[str, ...]] = ("task", "policy", "overall", "latency_ms")
-    KNOWN: ClassVar[tuple[str, ...]] = (
-        "task",
-        "embodiment",
-        "task_options",
-        "policy",
-        "overall",
-        "latency_ms",
-        "seeds",
-        "train",
-        "videos",
-        "episodes",
-        "schema_version",
-    )
 
     @staticmethod
     def path(out_dir: Path) -> Path:
@@ -764,33 +753,12 @@ class EvalInfo:
             train=dict(data.get("train") or {}),
             videos=list(data.get("videos") or []),
             episodes=list(data.get("episodes") or []),
-            extra={k: v for k, v in data.items() if k not in cls.KNOWN},
-            schema_version=int(data.get("schema_version", 1)),
+            **cls._kept(data),
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """The file's content (today's keys plus ``embodiment`` and ``schema_version``)."""
-        out: dict[str, Any] = {
-            "schema_version": SCHEMA_VERSION,
-            "task": self.task.name,
-            "embodiment": self.task.embodiment,
-            "task_options": dict(self.task.options),
-            "policy": self.policy,
-            "overall": self.overall,
-            "latency_ms": self.latency_ms,
-            "seeds": self.seeds,
-            "train": self.train,
-            "videos": self.videos,
-            "episodes": self.episodes,
-        }
-        out.update({k: v for k, v in self.extra.items() if k not in out})
-        return _json_copy(out, "eval result")
-
-    def write(self, out_dir: Path) -> Path:
-        path = self.path(out_dir)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _write_json_atomic(path, self.to_dict())
-        return path
+        """The file's content (as every artifact's), deep-copied through JSON: what a reader gets."""
+        return _json_copy(super().to_dict(), "eval result")
 
 
 # ---------------------------------------------------------------------------------------------
