@@ -1,4 +1,4 @@
-"""What the policy benchmarks share (bench_matrix, bench_seeds, bench_demos, bench_pixels).
+"""What the policy benchmarks share (bench_matrix, bench_seeds, bench_demos, bench_pixels, bench_policies).
 
 Each step of a benchmark runs one of the console scripts (``bimanual-record``, ``-train``, ``-eval``,
 ``-report``) as a subprocess with its output in a log file, so that a benchmark measures exactly what a
@@ -11,6 +11,7 @@ bimanual task".
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -20,7 +21,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -32,6 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 EVAL_INFO = "eval_info.json"
 TRAIN_META = "bimanual_train.json"
+#: the scripted expert's evaluation beside the policies' (bench_policies.py writes it, bench_matrix reads it)
+EXPERT_DIR = "eval_expert"
 
 #: the product's typical share of each failure mode over all failures
 TYPICAL_TAG_SHARES = {
@@ -66,23 +69,27 @@ class Variant:
     #: episode metrics printed beside success (the full set is in bimanual-report's task-metrics tables)
     metrics: tuple[str, ...] = ()
 
+    @classmethod
+    def held_to_product(cls, name: str, task: str, act: float, diffusion: float, **fields: Any) -> Variant:
+        """A variant whose bar is the product's typical ACT / Diffusion figure itself."""
+        figures = {"act": act, "diffusion": diffusion}
+        return cls(name, task, typical=figures, bar=dict(figures), **fields)
+
+    def flags(self, quick: bool) -> list[str]:
+        """bimanual-record flags: the task options, and those of the --quick smoke runs if asked."""
+        return [*self.record_flags, *(QUICK_RECORD_FLAGS if quick else ())]
+
 
 VARIANTS: dict[str, Variant] = {
     v.name: v
     for v in (
-        Variant(
-            "cube_transfer",
-            "cube_transfer",
-            typical={"act": 0.85, "diffusion": 0.82},
-            bar={"act": 0.85, "diffusion": 0.82},
-            metrics=("max_stage",),
-        ),
-        Variant(
+        Variant.held_to_product("cube_transfer", "cube_transfer", 0.85, 0.82, metrics=("max_stage",)),
+        Variant.held_to_product(
             "towel_fold_half",
             "towel_fold",
-            ("--fold-type", "half"),
-            typical={"act": 0.65, "diffusion": 0.72},
-            bar={"act": 0.65, "diffusion": 0.72},
+            0.65,
+            0.72,
+            record_flags=("--fold-type", "half"),
             metrics=("fold_score",),
         ),
         # the product's towel figure is one number; the bar applies to the half fold, triangle is measured
@@ -93,25 +100,32 @@ VARIANTS: dict[str, Variant] = {
             typical={"act": 0.65, "diffusion": 0.72},
             metrics=("fold_score",),
         ),
-        Variant(
+        Variant.held_to_product(
             "pour",
             "pour",
-            typical={"act": 0.78, "diffusion": 0.75},
-            bar={"act": 0.78, "diffusion": 0.75},
+            0.78,
+            0.75,
             metrics=("accuracy", "in_cup_ml", "spilled_ml", "spill_event", "cup_dropped", "pitcher_dropped"),
         ),
-        Variant(
-            "screw_cap",
-            "screw_cap",
-            typical={"act": 0.55, "diffusion": 0.68},
-            bar={"act": 0.55, "diffusion": 0.68},
-            metrics=("stage",),
-        ),
+        Variant.held_to_product("screw_cap", "screw_cap", 0.55, 0.68, metrics=("stage",)),
         Variant("peg_in_hole", "peg_in_hole", bar={"act": 0.68, "diffusion": 0.68}, metrics=("stage",)),
     )
 }
 #: short names that stand for several variants on a command line
 VARIANT_GROUPS = {"towel_fold": ("towel_fold_half", "towel_fold_triangle")}
+
+
+class PolicyRuns(NamedTuple):
+    """Where bench_policies.py keeps one policy's runs under its ``--out`` (and bench_matrix reads them)."""
+
+    train: Path
+    eval: Path
+    latency: Path
+
+    @classmethod
+    def under(cls, out: Path, policy: str) -> PolicyRuns:
+        """``out/train_<policy>``, ``out/eval_<policy>``, ``out/latency_<policy>``."""
+        return cls(*(Path(out) / f"{kind}_{policy}" for kind in cls._fields))
 
 
 class BenchError(Exception):
@@ -146,6 +160,55 @@ def parse_variants(text: str) -> list[Variant]:
 def positive(value: int | None, flag: str) -> None:
     if value is not None and value < 1:
         raise BenchError(f"{flag} must be at least 1, got {value}")
+
+
+def check_positive(args: argparse.Namespace, *names: str) -> None:
+    """BenchError naming the first of the options ``names`` (``eval_episodes`` is ``--eval-episodes``)
+    that was given below 1."""
+    for name in names:
+        positive(getattr(args, name), "--" + name.replace("_", "-"))
+
+
+def parse_ints(text: str, flag: str) -> list[int]:
+    """``"10,25"`` -> ``[10, 25]`` (empty items skipped); BenchError unless every item is an integer."""
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise BenchError(f"{flag} must be comma-separated integers, got {text!r}") from None
+
+
+def bench_parser(prog: str, doc: str, out_help: str) -> argparse.ArgumentParser:
+    """A benchmark's command line: its module docstring as the description, and ``--out``."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = argparse.ArgumentParser(prog=prog, description=doc, formatter_class=fmt)
+    p.add_argument("--out", type=Path, default=None, help=out_help)
+    return p
+
+
+def add_run_args(
+    p: argparse.ArgumentParser,
+    *,
+    per: str,
+    steps_default: str,
+    quick_help: str,
+    threads_help: str = "bimanual-train/-eval --threads",
+) -> None:
+    """The sizes a training benchmark takes: ``--steps``, ``--eval-episodes`` (``per`` what), ``--threads``
+    and ``--quick``."""
+    p.add_argument("--steps", type=int, default=None, help=f"training steps (default: {steps_default})")
+    p.add_argument("--eval-episodes", type=int, default=None, help=f"episodes per {per} (default 100)")
+    p.add_argument("--threads", type=int, default=None, help=threads_help)
+    p.add_argument("--quick", action="store_true", help=quick_help)
+
+
+def thread_flags(threads: int | None) -> list[str]:
+    """bimanual-train / bimanual-eval flags for ``--threads`` (none: their default)."""
+    return [f"--threads={threads}"] if threads else []
+
+
+def preset_path(task: str, policy: str, suffix: str = "") -> Path:
+    """A training preset: ``configs/train/<task>_<policy><suffix>.yaml``."""
+    return ROOT / "configs" / "train" / f"{task}_{policy}{suffix}.yaml"
 
 
 def check_run_sizes(out: Path, want: dict[str, Any]) -> None:

@@ -31,28 +31,20 @@ import bench_common as bc
 
 PROG = "bench_demos.py"
 POLICIES = ("act", "diffusion", "act_sync")
+QUICK_HELP = "1 and 2 demos, 2 steps, 2 episodes of 40 steps"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=None, help="default outputs/bench_demos[_quick]")
+    p = bc.bench_parser(PROG, __doc__, "default outputs/bench_demos[_quick]")
     p.add_argument("--task", default="cube_transfer", help=f"one of {', '.join(bc.VARIANTS)}")
     p.add_argument("--policy", default="act", help=", ".join(POLICIES))
     p.add_argument("--demos", default=None, help="comma-separated demo counts (default 10,25,50,100)")
-    p.add_argument("--steps", type=int, default=None, help="training steps (default: the preset's)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per count (default 100)")
-    p.add_argument("--threads", type=int, default=None, help="bimanual-train/-eval --threads")
-    p.add_argument("--quick", action="store_true", help="1 and 2 demos, 2 steps, 2 episodes of 40 steps")
+    bc.add_run_args(p, per="count", steps_default="the preset's", quick_help=QUICK_HELP)
     return p
 
 
 def parse_counts(text: str) -> list[int]:
-    try:
-        counts = sorted({int(s) for s in text.split(",") if s.strip()})
-    except ValueError:
-        raise bc.BenchError(f"--demos must be comma-separated integers, got {text!r}") from None
+    counts = sorted(set(bc.parse_ints(text, "--demos")))
     if not counts or counts[0] < 1:
         raise bc.BenchError(f"--demos needs positive counts, got {text!r}")
     return counts
@@ -84,9 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             raise bc.BenchError(f"--policy names one policy, got {args.policy!r}")
         policy = policy[0]
         counts = parse_counts(args.demos or ("1,2" if quick else "10,25,50,100"))
-        for flag in ("steps", "eval_episodes", "threads"):
-            bc.positive(getattr(args, flag), "--" + flag.replace("_", "-"))
-        preset = bc.ROOT / "configs" / "train" / f"{variant.task}_{policy}.yaml"
+        bc.check_positive(args, "steps", "eval_episodes", "threads")
+        preset = bc.preset_path(variant.task, policy)
         if not preset.is_file():
             raise bc.BenchError(f"no preset configs/train/{preset.name}")
         # what finished runs depend on (each count has its own directory)
@@ -94,14 +85,13 @@ def main(argv: list[str] | None = None) -> int:
         bc.check_run_sizes(out, {**want, "quick": quick})
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
-    threads = [f"--threads={args.threads}"] if args.threads else []
+    threads = bc.thread_flags(args.threads)
     most = counts[-1]
     data = out / "data" / f"{variant.task}_{most}"
     rows = []
     try:
-        flags = [*variant.record_flags, *(bc.QUICK_RECORD_FLAGS if quick else ())]
         print(f"recording {most} demos into {data}", flush=True)
-        bc.record(variant.task, flags, most, data, out / "record.log")
+        bc.record(variant.task, variant.flags(quick), most, data, out / "record.log")
         lengths = episode_lengths(data, variant.task)
         if len(lengths) < most:
             raise bc.BenchError(f"{data} holds {len(lengths)} episodes, fewer than {most}")

@@ -49,7 +49,7 @@ PROG = "bench_matrix.py"
 POLICIES = ("act", "diffusion", "act_sync")
 DEFAULT_TASKS = ",".join(bc.VARIANTS)
 #: --quick: a smoke run of the whole pipeline (episodes of 40 steps, failed demos kept)
-QUICK = {"demos": 2, "steps": 2, "eval_episodes": 2, "record_flags": bc.QUICK_RECORD_FLAGS}
+QUICK = {"demos": 2, "steps": 2, "eval_episodes": 2}
 OTHER_TAGS = "other"
 
 
@@ -66,44 +66,32 @@ class Cell:
         return self.out / self.variant.name
 
     @property
-    def eval_dir(self) -> Path:
-        return self.dir / f"eval_{self.policy}"
-
-    @property
-    def latency_dir(self) -> Path:
-        return self.dir / f"latency_{self.policy}"
-
-    @property
-    def train_dir(self) -> Path:
-        return self.dir / f"train_{self.policy}"
+    def runs(self) -> bc.PolicyRuns:
+        return bc.PolicyRuns.under(self.dir, self.policy)
 
     @property
     def state_file(self) -> Path:
         return self.dir / f"cell_{self.policy}.json"
 
-    @property
-    def preset(self) -> Path:
-        return bc.ROOT / "configs" / "train" / f"{self.variant.task}_{self.policy}.yaml"
-
     def done(self) -> bool:
-        return (self.eval_dir / bc.EVAL_INFO).is_file() and (self.latency_dir / bc.EVAL_INFO).is_file()
+        return (self.runs.eval / bc.EVAL_INFO).is_file() and (self.runs.latency / bc.EVAL_INFO).is_file()
 
     def state(self) -> dict[str, Any]:
         return json.loads(self.state_file.read_text()) if self.state_file.is_file() else {}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=None, help="default outputs/bench_matrix[_quick]")
+    p = bc.bench_parser(PROG, __doc__, "default outputs/bench_matrix[_quick]")
     p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"comma-separated (default {DEFAULT_TASKS})")
     p.add_argument("--policies", default="act,diffusion", help="comma-separated: act, diffusion, act_sync")
     p.add_argument("--demos", type=int, default=None, help="demos recorded per task (default 50)")
-    p.add_argument("--steps", type=int, default=None, help="training steps (default: each preset's)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per cell (default 100)")
-    p.add_argument("--threads", type=int, default=None, help="passed to bench_policies.py --threads")
-    p.add_argument("--quick", action="store_true", help="2 demos, 2 steps, 2 episodes of 40 steps")
+    bc.add_run_args(
+        p,
+        per="cell",
+        steps_default="each preset's",
+        quick_help="2 demos, 2 steps, 2 episodes of 40 steps",
+        threads_help="passed to bench_policies.py --threads",
+    )
     p.add_argument("--dry-run", action="store_true", help="print the cells and their commands, run nothing")
     p.add_argument("--report-only", action="store_true", help="tables and report from the finished cells")
     return p
@@ -124,10 +112,9 @@ def sizes(args: argparse.Namespace) -> dict[str, Any]:
 def plan(args: argparse.Namespace, out: Path) -> list[Cell]:
     variants = bc.parse_variants(args.tasks)
     policies = bc.parse_list(args.policies, POLICIES, "policies")
-    for flag in ("demos", "steps", "eval_episodes", "threads"):
-        bc.positive(getattr(args, flag), "--" + flag.replace("_", "-"))
+    bc.check_positive(args, "demos", "steps", "eval_episodes", "threads")
     cells = [Cell(v, p, out) for v in variants for p in policies]
-    missing = [c for c in cells if not c.preset.is_file()]
+    missing = [c for c in cells if not bc.preset_path(c.variant.task, c.policy).is_file()]
     if missing:
         names = ", ".join(f"{c.variant.name}/{c.policy}" for c in missing)
         raise bc.BenchError(f"no training preset for {names} (configs/train/<task>_<policy>.yaml)")
@@ -159,7 +146,7 @@ def cell_command(cell: Cell, want: dict[str, Any], threads: int | None) -> list[
     if threads:
         cmd += ["--threads", str(threads)]
     # the rest goes to bimanual-record (task options travel with the dataset to training and evaluation)
-    cmd += [*cell.variant.record_flags, *(QUICK["record_flags"] if want["quick"] else ())]
+    cmd += cell.variant.flags(want["quick"])
     return cmd
 
 
@@ -204,15 +191,26 @@ def _info(path: Path) -> dict[str, Any] | None:
     return json.loads(f.read_text()) if f.is_file() else None
 
 
+def expert_dir(cells: list[Cell], variant: bc.Variant) -> Path:
+    """The variant's scripted-expert evaluation (bench_policies writes it once per task directory)."""
+    return cells[0].out / variant.name / bc.EXPERT_DIR
+
+
+def evaluations(cells: list[Cell], variant: bc.Variant) -> list[tuple[str, Path]]:
+    """(policy, eval dir) of a variant's rows: the expert first, then the cells' policies."""
+    runs = [("expert", expert_dir(cells, variant))]
+    return runs + [(c.policy, c.runs.eval) for c in cells if c.variant == variant]
+
+
 def success_rows(cells: list[Cell]) -> list[list[str]]:
     """The headline table: per variant the expert row, then one row per policy."""
     rows = []
     for variant in variants_of(cells):
-        expert = _info(cells[0].out / variant.name / "eval_expert")
+        expert = _info(expert_dir(cells, variant))
         if expert is not None:
             rows.append([variant.name, "expert", bc.success_cell(expert), *["-"] * 10])
         for c in (c for c in cells if c.variant == variant):
-            info, lat = _info(c.eval_dir), _info(c.latency_dir)
+            info, lat = _info(c.runs.eval), _info(c.runs.latency)
             if info is None:
                 status = c.state().get("status", "not run")
                 rows.append([variant.name, c.policy, status, *["-"] * 10])
@@ -270,9 +268,7 @@ def failure_rows(cells: list[Cell]) -> tuple[list[str], list[list[str]]]:
     header = ["task", "policy", "failed episodes", *tags, OTHER_TAGS]
     rows = [["product typical", "-", "-", *[bc.pct(bc.TYPICAL_TAG_SHARES[t], 0) for t in tags], "0%"]]
     for variant in variants_of(cells):
-        runs = [("expert", cells[0].out / variant.name / "eval_expert")]
-        runs += [(c.policy, c.eval_dir) for c in cells if c.variant == variant]
-        for policy, path in runs:
+        for policy, path in evaluations(cells, variant):
             info = _info(path)
             if info is None:
                 continue
@@ -290,7 +286,7 @@ def other_tags(cells: list[Cell]) -> dict[str, float]:
     """What the ``other`` column holds, over all cells (untagged, physics_unstable, tags off the list)."""
     total: dict[str, float] = {}
     for c in cells:
-        info = _info(c.eval_dir)
+        info = _info(c.runs.eval)
         if info is None:
             continue
         shares, failed = bc.failure_shares(info)
@@ -306,10 +302,8 @@ def metric_rows(cells: list[Cell]) -> list[tuple[str, list[str], list[list[str]]
     for variant in variants_of(cells):
         if not variant.metrics:
             continue
-        runs = [("expert", cells[0].out / variant.name / "eval_expert")]
-        runs += [(c.policy, c.eval_dir) for c in cells if c.variant == variant]
         rows = []
-        for policy, path in runs:
+        for policy, path in evaluations(cells, variant):
             info = _info(path)
             if info is None:
                 continue
@@ -350,7 +344,7 @@ def summarize(cells: list[Cell], out: Path, want: dict[str, Any], report_md: Pat
 def matrix_json(cells: list[Cell]) -> list[dict[str, Any]]:
     rows = []
     for c in cells:
-        info, lat = _info(c.eval_dir), _info(c.latency_dir)
+        info, lat = _info(c.runs.eval), _info(c.runs.latency)
         row: dict[str, Any] = {"task": c.variant.name, "policy": c.policy, **c.state()}
         if info is not None:
             shares, failed = bc.failure_shares(info)
@@ -369,11 +363,7 @@ def finish(cells: list[Cell], out: Path, want: dict[str, Any]) -> Path | None:
     """One bimanual-report over every finished cell and the expert rows; matrix.md / matrix.json."""
     dirs: list[Path] = []
     for variant in variants_of(cells):
-        expert = out / variant.name / "eval_expert"
-        if (expert / bc.EVAL_INFO).is_file():
-            dirs.append(expert)
-        mine = [c for c in cells if c.variant == variant]
-        dirs += [c.eval_dir for c in mine if (c.eval_dir / bc.EVAL_INFO).is_file()]
+        dirs += [path for _, path in evaluations(cells, variant) if (path / bc.EVAL_INFO).is_file()]
     report_md = None
     if dirs:
         title = "Policy matrix, state mode" + (" (--quick)" if want["quick"] else "")

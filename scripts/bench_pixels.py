@@ -49,10 +49,7 @@ SMOKE_POLICY_ARGS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=None, help="default outputs/bench_pixels_<policy>[_smoke]")
+    p = bc.bench_parser(PROG, __doc__, "default outputs/bench_pixels_<policy>[_smoke]")
     p.add_argument("--task", default="cube_transfer", help="a task with a <task>_<policy>_pixels.yaml preset")
     p.add_argument("--policy", default="act", choices=POLICIES)
     p.add_argument("--device", default=None, help="cuda or cpu (default: cuda when available; --smoke: cpu)")
@@ -93,8 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     smoke = args.smoke
     try:
         h, w = parse_size(args.image_size or ("64x64" if smoke else "240x320"))
-        for flag in ("demos", "steps", "batch_size", "eval_episodes"):
-            bc.positive(getattr(args, flag), "--" + flag.replace("_", "-"))
+        bc.check_positive(args, "demos", "steps", "batch_size", "eval_episodes")
         if args.num_workers is not None and args.num_workers < 0:
             raise bc.BenchError(f"--num-workers must be >= 0, got {args.num_workers}")
         device = args.device or ("cpu" if smoke else ("cuda" if cuda_available() else "cpu"))
@@ -102,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
             raise bc.BenchError(f"--device must be cpu or cuda, got {device!r}")
         if device.startswith("cuda") and not cuda_available():
             raise bc.BenchError("--device cuda: torch sees no CUDA device here")
-        preset = bc.ROOT / "configs" / "train" / f"{args.task}_{args.policy}_pixels.yaml"
+        preset = bc.preset_path(args.task, args.policy, "_pixels")
         if not preset.is_file():
             raise bc.BenchError(f"no pixel preset configs/train/{preset.name}")
     except bc.BenchError as exc:

@@ -37,30 +37,22 @@ import bench_common as bc
 PROG = "bench_seeds.py"
 POLICIES = ("act", "act_sync")
 DEFAULT_TASKS = "cube_transfer,towel_fold_half,pour"
+QUICK_HELP = "2 seeds, 2 demos, 2 steps, 2 episodes of 40 steps"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--out", type=Path, default=None, help="default outputs/bench_seeds[_quick]")
+    p = bc.bench_parser(PROG, __doc__, "default outputs/bench_seeds[_quick]")
     p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"comma-separated (default {DEFAULT_TASKS})")
     p.add_argument("--seeds", default="1000,1001,1002", help="training seeds (bimanual-train --seed)")
     p.add_argument("--sync-loss-weight", type=float, default=0.1, help="act_sync's sync_loss_weight")
-    p.add_argument("--demos", type=int, default=None, help="demos per task (default 50)")
-    p.add_argument("--steps", type=int, default=None, help="training steps (default: the ACT preset's)")
-    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per run (default 100)")
     p.add_argument("--data-from", type=Path, default=None, help="a bench_matrix --out to take demos from")
-    p.add_argument("--threads", type=int, default=None, help="bimanual-train/-eval --threads")
-    p.add_argument("--quick", action="store_true", help="2 seeds, 2 demos, 2 steps, 2 episodes of 40 steps")
+    p.add_argument("--demos", type=int, default=None, help="demos per task (default 50)")
+    bc.add_run_args(p, per="run", steps_default="the ACT preset's", quick_help=QUICK_HELP)
     return p
 
 
 def parse_seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise bc.BenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
+    seeds = bc.parse_ints(text, "--seeds")
     if len(seeds) < 2 or len(set(seeds)) != len(seeds):
         raise bc.BenchError(f"--seeds needs at least two different seeds, got {text!r}")
     return seeds
@@ -88,18 +80,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         variants = bc.parse_variants(args.tasks)
         seeds = parse_seeds("1000,1001" if quick and args.seeds == "1000,1001,1002" else args.seeds)
-        for flag in ("demos", "steps", "eval_episodes", "threads"):
-            bc.positive(getattr(args, flag), "--" + flag.replace("_", "-"))
+        bc.check_positive(args, "demos", "steps", "eval_episodes", "threads")
         if args.sync_loss_weight < 0:
             raise bc.BenchError(f"--sync-loss-weight must be >= 0, got {args.sync_loss_weight}")
         for v in variants:
-            if not (bc.ROOT / "configs" / "train" / f"{v.task}_act.yaml").is_file():
+            if not bc.preset_path(v.task, "act").is_file():
                 raise bc.BenchError(f"no ACT preset for {v.name} (configs/train/{v.task}_act.yaml)")
         if args.data_from is not None and not args.data_from.is_dir():
             raise bc.BenchError(f"--data-from {args.data_from} is not a directory")
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
-    threads = [f"--threads={args.threads}"] if args.threads else []
+    threads = bc.thread_flags(args.threads)
     weight = args.sync_loss_weight
     # what a finished run's files depend on (tasks and seeds have directories of their own)
     want = {"demos": demos, "steps": steps, "eval_episodes": episodes, "sync_loss_weight": weight}
@@ -117,10 +108,9 @@ def main(argv: list[str] | None = None) -> int:
             data = (args.data_from or out) / v.name / "data" / data_name
             if args.data_from is not None and not (data / "meta" / "info.json").is_file():
                 raise bc.BenchError(f"--data-from has no dataset {data}")
-            flags = [*v.record_flags, *(bc.QUICK_RECORD_FLAGS if quick else ())]
             print(f"{v.name}: demos {data}", flush=True)
-            bc.record(v.task, flags, demos, data, vdir / "record.log")
-            preset = bc.ROOT / "configs" / "train" / f"{v.task}_act.yaml"
+            bc.record(v.task, v.flags(quick), demos, data, vdir / "record.log")
+            preset = bc.preset_path(v.task, "act")
             results[v.name] = {}
             for policy in POLICIES:
                 results[v.name][policy] = {}
