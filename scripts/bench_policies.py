@@ -17,20 +17,13 @@ assembly 55 / 68). Prints measured numbers next to them.
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
-import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("HF_HUB_OFFLINE", "1")
+import bench_common as bc
 
-from bimanual.artifacts import RecordMeta  # noqa: E402
+from bimanual.artifacts import ArtifactError, RecordMeta
 
-ROOT = Path(__file__).resolve().parents[1]
-BIN = Path(sys.executable).parent
+PROG = "bench_policies.py"
 #: (success bar, chunk-latency bar in ms) per task and policy; success references where no bar is set
 BARS = {
     "cube_transfer": {"act": (0.90, 10.0), "diffusion": (0.80, 25.0), "act_sync": (None, None)},
@@ -38,15 +31,6 @@ BARS = {
     "pour": {"act": (0.78, 10.0), "diffusion": (0.75, 25.0)},
     "screw_cap": {"act": (0.55, 10.0), "diffusion": (0.68, 25.0)},
 }
-
-
-def run(cmd: list[str], log: Path) -> float:
-    t = time.monotonic()
-    with open(log, "w") as fh:
-        res = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT)
-    if res.returncode != 0:
-        sys.exit(f"failed ({res.returncode}): {' '.join(cmd)}; see {log}")
-    return time.monotonic() - t
 
 
 def main() -> None:
@@ -68,118 +52,36 @@ def main() -> None:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     task = args.task
+    policies = args.policies.split(",")
     data = args.dataset or out / "data" / f"{task}_{args.demos}"
-    if args.dataset is None and not (data / "meta" / "info.json").is_file():
-        run(
-            [
-                str(BIN / "bimanual-record"),
-                "--task",
-                task,
-                *task_flags,
-                "--episodes",
-                str(args.demos),
-                "--workers",
-                "2",
-                "--cameras",
-                "none",
-                "--repo-id",
-                f"bench/{task}",
-                "--root",
-                str(data),
-                "--seed",
-                "0",
-                "--quiet",
-            ],
-            out / "record.log",
-        )
-    threads = [f"--threads={args.threads}"] if args.threads else []
+    threads = bc.thread_flags(args.threads)
     rows = []
-    expert_dir = out / "eval_expert"
-    if not (expert_dir / "eval_info.json").is_file():
+    expert_dir = out / bc.EXPERT_DIR
+    try:
+        if args.dataset is None:
+            bc.record(task, task_flags, args.demos, data, out / "record.log")
         options = RecordMeta.read(data).task_options or {}
-        run(
-            [
-                str(BIN / "bimanual-eval"),
-                "--expert",
-                f"--task={task}",
-                f"--task_options={json.dumps(options)}",
-                f"--n_episodes={args.eval_episodes}",
-                f"--output_dir={expert_dir}",
-                "--videos=1",
-            ],
-            out / "eval_expert.log",
-        )
-    for policy in args.policies.split(","):
-        run_dir = out / f"train_{policy}"
-        if not (run_dir / "bimanual_train.json").is_file():
-            run(
-                [
-                    str(BIN / "bimanual-train"),
-                    f"--config={ROOT}/configs/train/{task}_{policy}.yaml",
-                    f"--dataset.repo_id=bench/{task}",
-                    f"--dataset.root={data}",
-                    f"--output_dir={run_dir}",
-                    *([f"--steps={args.steps}"] if args.steps else []),
-                    *threads,
-                ],
-                out / f"train_{policy}.log",
-            )
-        meta = json.loads((run_dir / "bimanual_train.json").read_text())
-        ev = out / f"eval_{policy}"
-        if not (ev / "eval_info.json").is_file():
-            run(
-                [
-                    str(BIN / "bimanual-eval"),
-                    f"--policy.path={run_dir}",
-                    "--n_episodes",
-                    str(args.eval_episodes),
-                    "--batch_size",
-                    "10",
-                    "--output_dir",
-                    str(ev),
-                    "--videos",
-                    "2",
-                    *threads,
-                ],
-                out / f"eval_{policy}.log",
-            )
-        lat_dir = out / f"latency_{policy}"
-        if not (lat_dir / "eval_info.json").is_file():
-            run(
-                [
-                    str(BIN / "bimanual-eval"),
-                    f"--policy.path={run_dir}",
-                    "--n_episodes",
-                    "3",
-                    "--batch_size",
-                    "1",
-                    "--output_dir",
-                    str(lat_dir),
-                    "--videos",
-                    "0",
-                    *threads,
-                ],
-                out / f"latency_{policy}.log",
-            )
-        info = json.loads((ev / "eval_info.json").read_text())
-        lat = json.loads((lat_dir / "eval_info.json").read_text())["latency_ms"]["per_chunk"]
-        rows.append((policy, info["overall"], meta["train_time_s"] / 60, lat))
-    subprocess.run(
-        [
-            str(BIN / "bimanual-report"),
-            str(expert_dir),
-            *[str(out / f"eval_{p}") for p in args.policies.split(",")],
-            "--output_dir",
-            str(out / "report"),
-            "--title",
-            f"{task}, state mode, {meta['demos']} demos",
-        ],
-        check=True,
-    )
+        log = out / "eval_expert.log"
+        expert = bc.evaluate_expert(task, options, expert_dir, log, episodes=args.eval_episodes, videos=1)
+        for policy in policies:
+            runs = bc.PolicyRuns.under(out, policy)
+            over = [*([f"--steps={args.steps}"] if args.steps else []), *threads]
+            preset = bc.preset_path(task, policy)
+            meta = bc.train(preset, data, task, runs.train, out / f"train_{policy}.log", over)
+            n_eval, log = args.eval_episodes, out / f"eval_{policy}.log"
+            info = bc.evaluate(runs.train, runs.eval, log, episodes=n_eval, videos=2, extra=threads)
+            log = out / f"latency_{policy}.log"
+            lat = bc.evaluate(runs.train, runs.latency, log, episodes=3, batch=1, extra=threads)
+            rows.append((policy, info["overall"], meta["train_time_s"] / 60, lat["latency_ms"]["per_chunk"]))
+        dirs = [expert_dir, *(bc.PolicyRuns.under(out, p).eval for p in policies)]
+        title = f"{task}, state mode, {meta['demos']} demos"
+        report_md = bc.report(dirs, out / "report", title, out / "report.log")
+    except (bc.BenchError, ArtifactError) as exc:
+        bc.fail(PROG, str(exc), code=1)
     bars = BARS.get(task, {})
     kind = "bar" if task == "cube_transfer" else "ref"
     train_bar = "45" if task == "cube_transfer" else "-"
-    expert = json.loads((expert_dir / "eval_info.json").read_text())["overall"]
+    expert = expert["overall"]
     lo, hi = expert["success_ci95"]
     print(f"{task}: scripted expert {expert['success_rate']:.1%} ({lo:.1%}-{hi:.1%}) on the same seeds")
     print(
@@ -194,7 +96,7 @@ def main() -> None:
             f"{minutes:>10.1f} {train_bar:>6} {lat['p50']:>14.1f} / {lat['p95']:<11.1f} "
             f"{_bar(lbar, 'ms', kind):>6}"
         )
-    print(f"report: {out / 'report' / 'report.md'}")
+    print(f"report: {report_md}")
 
 
 def _bar(value, unit: str, kind: str = "bar") -> str:
