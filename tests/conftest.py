@@ -8,11 +8,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
 
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Mapping  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 
 TINY = (64, 64)
+#: the console scripts (bimanual-*, lerobot-*) of the environment running the tests
+BIN = Path(sys.executable).parent
 
 #: bimanual-train overrides for tiny models, so that a couple of steps run in seconds on a CPU
 TINY_POLICY_ARGS = {
@@ -117,3 +122,42 @@ def tiny_policy_args() -> dict[str, list[str]]:
 @pytest.fixture
 def repo_root() -> Path:
     return Path(__file__).resolve().parents[1]
+
+
+class ConsoleScripts:
+    """The console scripts as a user runs them: a subprocess each, its output captured as text."""
+
+    #: flags of a two-step training (bimanual-train and lerobot-train alike) that checkpoints at its end
+    TWO_STEPS = ("--steps=2", "--log_freq=1", "--save_freq=2")
+
+    @staticmethod
+    def run(script: str, *args: str | Path, timeout: float = 600, **kwargs) -> subprocess.CompletedProcess:
+        """Run ``script`` (e.g. ``bimanual-eval``) with ``args``; ``kwargs`` go to ``subprocess.run``."""
+        cmd = [str(BIN / script), *map(str, args)]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, **kwargs)
+
+    @staticmethod
+    def dataset_args(dataset: Mapping) -> list[str]:
+        """The ``--dataset.*`` flags of a recorded test dataset (``recorded``, ``tiny_dataset(task)``)."""
+        return [f"--dataset.repo_id={dataset['repo_id']}", f"--dataset.root={dataset['root']}"]
+
+    def train_two_steps(
+        self, preset: str | Path, dataset: Mapping, output_dir: Path, *args: str, batch_size: int = 2
+    ) -> subprocess.CompletedProcess:
+        """``bimanual-train`` of a preset for two steps at ``batch_size`` on a recorded test dataset."""
+        return self.run(
+            "bimanual-train",
+            f"--config={preset}",
+            *self.dataset_args(dataset),
+            f"--output_dir={output_dir}",
+            *self.TWO_STEPS,
+            f"--batch_size={batch_size}",
+            *args,
+            timeout=900,
+        )
+
+
+@pytest.fixture(scope="session")
+def cli() -> ConsoleScripts:
+    """``cli.run(script, *args)`` and ``cli.train_two_steps(preset, dataset, out, *args)``."""
+    return ConsoleScripts()

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -12,7 +10,6 @@ import torch
 from bimanual.policies.act_sync.configuration_act_sync import ACTSyncConfig
 from bimanual.policies.act_sync.modeling_act_sync import sync_loss
 
-BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -116,25 +113,10 @@ def test_registered_with_lerobot():
         ACTSyncConfig(sync_loss_weight=-1.0, pretrained_backbone_weights=None)
 
 
-def test_two_step_training_logs_sync_loss(recorded, tmp_path, tiny_policy_args):
+def test_two_step_training_logs_sync_loss(recorded, tmp_path, tiny_policy_args, cli):
     out = tmp_path / "sync"
-    res = subprocess.run(
-        [
-            str(BIN / "bimanual-train"),
-            f"--config={ROOT}/configs/train/cube_transfer_act_sync.yaml",
-            f"--dataset.repo_id={recorded['repo_id']}",
-            f"--dataset.root={recorded['root']}",
-            f"--output_dir={out}",
-            "--steps=2",
-            "--batch_size=2",
-            "--log_freq=1",
-            "--save_freq=2",
-            *tiny_policy_args["act"],
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    preset = ROOT / "configs" / "train" / "cube_transfer_act_sync.yaml"
+    res = cli.train_two_steps(preset, recorded, out, *tiny_policy_args["act"])
     assert res.returncode == 0, res.stderr[-2500:]
     assert "loss=" in res.stderr  # the progress bar carries the loss
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()

@@ -249,17 +249,9 @@ def test_seeds_summary_says_whether_to_keep_the_claim(bench):
 def test_matrix_quick_one_cell_end_to_end(tmp_path):
     """cube_transfer ACT: 2 demos of 40 steps, 2 training steps, 2 evaluation episodes, then the report."""
     out = tmp_path / "m"
-    res = run_script(
-        "bench_matrix.py",
-        "--quick",
-        "--tasks",
-        "cube_transfer",
-        "--policies",
-        "act",
-        "--out",
-        str(out),
-        timeout=900,
-    )
+    one_cell = ("bench_matrix.py", "--quick", "--tasks", "cube_transfer", "--policies", "act")
+    one_cell += ("--out", str(out))
+    res = run_script(*one_cell, timeout=900)
     assert res.returncode == 0, res.stdout + res.stderr
     info = json.loads((out / "cube_transfer" / "eval_act" / "eval_info.json").read_text())
     assert (
@@ -272,17 +264,7 @@ def test_matrix_quick_one_cell_end_to_end(tmp_path):
     assert state["status"] == "done" and len(state["load_start"]) == 3
     assert "| cube_transfer | act " in (out / "matrix.md").read_text().replace("  ", " ")
     # resumed: the finished cell is skipped
-    again = run_script(
-        "bench_matrix.py",
-        "--quick",
-        "--tasks",
-        "cube_transfer",
-        "--policies",
-        "act",
-        "--out",
-        str(out),
-        timeout=300,
-    )
+    again = run_script(*one_cell, timeout=300)
     assert again.returncode == 0 and "1 done before" in again.stdout
 
 

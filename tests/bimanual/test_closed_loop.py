@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,7 +11,6 @@ import torch
 import bimanual.train
 from bimanual.policies.closed_loop.configuration_closed_loop import ClosedLoopConfig
 
-BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[2]
 PRESET = ROOT / "configs" / "train" / "walk_closed_loop.yaml"
 #: small sizes so that every check here runs in seconds on a CPU
@@ -206,29 +203,21 @@ def test_save_pretrained_round_trip_gives_identical_actions(tmp_path):
         assert torch.equal(policy.select_action(obs), loaded.select_action(obs))
 
 
-def test_stock_lerobot_train_then_bimanual_eval(walk_demos, tmp_path):
+def test_stock_lerobot_train_then_bimanual_eval(walk_demos, tmp_path, cli):
     out = tmp_path / "train"
-    res = subprocess.run(
-        [
-            str(BIN / "lerobot-train"),
-            f"--dataset.repo_id={walk_demos['repo_id']}",
-            f"--dataset.root={walk_demos['root']}",
-            "--dataset.video_backend=pyav",
-            "--policy.type=closed_loop",
-            "--policy.device=cpu",
-            "--policy.push_to_hub=false",
-            *TINY,
-            "--steps=2",
-            "--batch_size=4",
-            "--num_workers=0",
-            "--save_freq=2",
-            "--log_freq=1",
-            f"--output_dir={out}",
-            "--wandb.enable=false",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    res = cli.run(
+        "lerobot-train",
+        *cli.dataset_args(walk_demos),
+        "--dataset.video_backend=pyav",
+        "--policy.type=closed_loop",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        *TINY,
+        *cli.TWO_STEPS,
+        "--batch_size=4",
+        "--num_workers=0",
+        f"--output_dir={out}",
+        "--wandb.enable=false",
     )
     assert res.returncode == 0, res.stderr[-3000:]
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
@@ -264,25 +253,9 @@ def test_stock_lerobot_train_then_bimanual_eval(walk_demos, tmp_path):
     "closed_loop" not in bimanual.train.POLICY_TYPES,
     reason="bimanual/train.py does not list closed_loop in POLICY_TYPES / policy_defaults yet",
 )
-def test_bimanual_train_with_the_walk_preset(walk_demos, tmp_path):
+def test_bimanual_train_with_the_walk_preset(walk_demos, tmp_path, cli):
     out = tmp_path / "run"
-    res = subprocess.run(
-        [
-            str(BIN / "bimanual-train"),
-            f"--config={PRESET}",
-            f"--dataset.repo_id={walk_demos['repo_id']}",
-            f"--dataset.root={walk_demos['root']}",
-            f"--output_dir={out}",
-            "--steps=2",
-            "--batch_size=4",
-            "--log_freq=1",
-            "--save_freq=2",
-            *TINY,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    res = cli.train_two_steps(PRESET, walk_demos, out, *TINY, batch_size=4)
     assert res.returncode == 0, res.stderr[-2500:]
     from bimanual.evaluate import load_policy
 

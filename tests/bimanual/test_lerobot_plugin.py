@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import draccus
 import numpy as np
 import pytest
 import torch
-
-BIN = Path(sys.executable).parent
 
 
 def test_plugin_discovered_by_lerobot():
@@ -59,7 +54,7 @@ def test_make_env_sync_and_async_and_preprocess():
         vec.close()
 
 
-def test_lerobot_train_then_lerobot_eval(recorded, tmp_path):
+def test_lerobot_train_then_lerobot_eval(recorded, tmp_path, cli):
     out = tmp_path / "train"
     common_env = [
         "--env.type=bimanual",
@@ -71,9 +66,7 @@ def test_lerobot_train_then_lerobot_eval(recorded, tmp_path):
         "--env.image_width=64",
     ]
     train = [
-        str(BIN / "lerobot-train"),
-        f"--dataset.repo_id={recorded['repo_id']}",
-        f"--dataset.root={recorded['root']}",
+        *cli.dataset_args(recorded),
         "--dataset.video_backend=pyav",
         "--policy.type=act",
         "--policy.device=cpu",
@@ -87,36 +80,29 @@ def test_lerobot_train_then_lerobot_eval(recorded, tmp_path):
         "--policy.chunk_size=5",
         "--policy.n_action_steps=5",
         "--policy.use_vae=false",
-        "--steps=2",
+        *cli.TWO_STEPS,
         "--batch_size=2",
         "--num_workers=0",
         "--env_eval_freq=2",
         "--eval.n_episodes=1",
         "--eval.batch_size=1",
-        "--save_freq=2",
-        "--log_freq=1",
         f"--output_dir={out}",
         "--wandb.enable=false",
         *common_env,
     ]
-    res = subprocess.run(train, capture_output=True, text=True, timeout=600)
+    res = cli.run("lerobot-train", *train)
     assert res.returncode == 0, res.stderr[-3000:]
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
     assert (ckpt / "config.json").is_file() and (ckpt / "model.safetensors").is_file()
     eval_dir = tmp_path / "eval"
-    res = subprocess.run(
-        [
-            str(BIN / "lerobot-eval"),
-            f"--policy.path={ckpt}",
-            "--policy.device=cpu",
-            *common_env,
-            "--eval.n_episodes=2",
-            "--eval.batch_size=2",
-            f"--output_dir={eval_dir}",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    res = cli.run(
+        "lerobot-eval",
+        f"--policy.path={ckpt}",
+        "--policy.device=cpu",
+        *common_env,
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        f"--output_dir={eval_dir}",
     )
     assert res.returncode == 0, res.stderr[-3000:]
     info = json.loads((eval_dir / "eval_info.json").read_text())

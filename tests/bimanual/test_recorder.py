@@ -160,26 +160,26 @@ def run_cli(
     )
 
 
+#: a valid one-episode request, to which each case below adds one bad option
+ONE_CUBE = ["--task", "cube_transfer", "--episodes", "1"]
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--task", "laundry", "--episodes", "1"], "unknown task 'laundry'"),
         (["--task", "cube_transfer", "--episodes", "0"], "--episodes must be at least 1"),
-        (["--task", "cube_transfer", "--episodes", "1", "--image-size", "240x"], "image size"),
-        (["--task", "cube_transfer", "--episodes", "1", "--image-size", "0x32"], "image size"),
-        (["--task", "cube_transfer", "--episodes", "1", "--image-size", "axb"], "image size"),
-        (["--task", "cube_transfer", "--episodes", "1", "--cameras", "top,belly"], "unknown camera"),
-        (["--task", "cube_transfer", "--episodes", "1", "--repo-id", "noslash"], "ORG/NAME"),
-        (["--task", "cube_transfer", "--episodes", "1", "--seed", "2000000"], "--seed"),
         (["--task", "cube_transfer"], "required"),
         (["--task", "walk", "--episodes", "1", "--noise", "0.003"], "no waypoint noise"),
-        (["--task", "cube_transfer", "--episodes", "1", "--noise", "nan"], "--noise must be a finite"),
-        (["--task", "cube_transfer", "--episodes", "1", "--noise", "inf"], "--noise must be a finite"),
-        (["--task", "cube_transfer", "--episodes", "1", "--merge-every-s", "-1"], "--merge-every-s"),
-        (["--task", "cube_transfer", "--episodes", "1", "--repo-id", ""], "ORG/NAME"),
-        (["--task", "cube_transfer", "--episodes", "1", "--image-size", "100000x100000"], "at most 4096"),
-        (["--task", "cube_transfer", "--episodes", "1", "--embodiment", "h1_2"], "does not support"),
-        (["--task", "cube_transfer", "--episodes", "1", "--embodiment", "r2d2"], "unknown embodiment"),
+        *[([*ONE_CUBE, "--image-size", size], "image size") for size in ("240x", "0x32", "axb")],
+        ([*ONE_CUBE, "--image-size", "100000x100000"], "at most 4096"),
+        *[([*ONE_CUBE, "--noise", noise], "--noise must be a finite") for noise in ("nan", "inf")],
+        *[([*ONE_CUBE, "--repo-id", repo], "ORG/NAME") for repo in ("noslash", "")],
+        ([*ONE_CUBE, "--cameras", "top,belly"], "unknown camera"),
+        ([*ONE_CUBE, "--seed", "2000000"], "--seed"),
+        ([*ONE_CUBE, "--merge-every-s", "-1"], "--merge-every-s"),
+        ([*ONE_CUBE, "--embodiment", "h1_2"], "does not support"),
+        ([*ONE_CUBE, "--embodiment", "r2d2"], "unknown embodiment"),
     ],
 )
 def test_bad_input_one_line_error_nothing_written(tmp_path, args, message):

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,7 +15,6 @@ from bimanual.evaluate import EvalConfig, EvalError, evaluate, load_policy, wils
 from bimanual.report import ReportError, find_runs, write_report
 from bimanual.train import TrainError, build_config
 
-BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures"
 TRAIN_PRESETS = sorted((ROOT / "configs" / "train").glob("*.yaml"))
@@ -35,13 +32,9 @@ def test_wilson_interval_known_values(k, n, lo, hi):
     assert wilson_interval(0, 200)[0] == 0.0 and wilson_interval(200, 200)[1] == 1.0
 
 
-def dataset_args(recorded) -> list[str]:
-    return [f"--dataset.repo_id={recorded['repo_id']}", f"--dataset.root={recorded['root']}"]
-
-
 @pytest.mark.parametrize("preset", TRAIN_PRESETS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("obs_mode", ["state", "pixels"])
-def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tmp_path):
+def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tmp_path, cli):
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.factory import get_policy_class
@@ -51,7 +44,7 @@ def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tm
         [
             f"--config={preset}",
             f"--obs_mode={obs_mode}",
-            *dataset_args(tiny_dataset(task)),
+            *cli.dataset_args(tiny_dataset(task)),
             f"--output_dir={tmp_path / 'out'}",
         ]
     )
@@ -82,31 +75,16 @@ def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tm
     assert sum(p.numel() for p in policy.parameters()) > 0
 
 
-def train_cli(args: list[str]) -> subprocess.CompletedProcess:
-    return subprocess.run([str(BIN / "bimanual-train"), *args], capture_output=True, text=True, timeout=900)
-
-
 @pytest.fixture(scope="module")
-def trained(recorded, tmp_path_factory, tiny_policy_args) -> dict[tuple[str, str], Path]:
+def trained(recorded, tmp_path_factory, tiny_policy_args, cli) -> dict[tuple[str, str], Path]:
     """Two-step trainings of each policy in each observation mode, through the real CLI."""
     out: dict[tuple[str, str], Path] = {}
     base = tmp_path_factory.mktemp("train")
     for ptype in ("act", "diffusion"):
         for mode in ("state", "pixels"):
             run = base / f"{ptype}_{mode}"
-            res = train_cli(
-                [
-                    f"--config={ROOT}/configs/train/cube_transfer_{ptype}.yaml",
-                    f"--obs_mode={mode}",
-                    *dataset_args(recorded),
-                    f"--output_dir={run}",
-                    "--steps=2",
-                    "--batch_size=2",
-                    "--save_freq=2",
-                    "--log_freq=1",
-                    *tiny_policy_args[ptype],
-                ]
-            )
+            preset = ROOT / "configs" / "train" / f"cube_transfer_{ptype}.yaml"
+            res = cli.train_two_steps(preset, recorded, run, f"--obs_mode={mode}", *tiny_policy_args[ptype])
             assert res.returncode == 0, res.stderr[-2500:]
             out[(ptype, mode)] = run
     return out
@@ -137,14 +115,14 @@ def test_two_step_train_save_and_reload(trained, ptype, mode):
     assert action.shape == (1, 14) and torch.isfinite(action).all()
 
 
-def test_resume_continues_a_run(trained, tmp_path):
+def test_resume_continues_a_run(trained, tmp_path, cli):
     run = tmp_path / "resumed"
     shutil.copytree(trained[("act", "state")], run, symlinks=True)
     cfg_path = run / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
     cfg = json.loads(cfg_path.read_text())
     cfg["output_dir"] = str(run)
     cfg_path.write_text(json.dumps(cfg))
-    res = train_cli(["--resume", f"--output_dir={run}", "--steps=4"])
+    res = cli.run("bimanual-train", "--resume", f"--output_dir={run}", "--steps=4", timeout=900)
     assert res.returncode == 0, res.stderr[-2500:]
     assert (run / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
 
@@ -184,22 +162,17 @@ def test_eval_two_episodes_writes_eval_info(trained, mode, tmp_path):
     assert video.is_file() and video.stat().st_size > 1000
 
 
-def test_eval_temporal_ensembling_and_cli(trained, tmp_path):
+def test_eval_temporal_ensembling_and_cli(trained, tmp_path, cli):
     out = tmp_path / "te"
-    res = subprocess.run(
-        [
-            str(BIN / "bimanual-eval"),
-            f"--policy.path={trained[('act', 'state')]}",
-            "--n_episodes=2",
-            "--batch_size=1",
-            f"--output_dir={out}",
-            "--temporal_ensemble_coeff=0.01",
-            "--episode_length=10",
-            "--videos=0",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    res = cli.run(
+        "bimanual-eval",
+        f"--policy.path={trained[('act', 'state')]}",
+        "--n_episodes=2",
+        "--batch_size=1",
+        f"--output_dir={out}",
+        "--temporal_ensemble_coeff=0.01",
+        "--episode_length=10",
+        "--videos=0",
     )
     assert res.returncode == 0, res.stderr[-2000:]
     info = json.loads((out / "eval_info.json").read_text())
@@ -209,21 +182,18 @@ def test_eval_temporal_ensembling_and_cli(trained, tmp_path):
     assert "success" in res.stdout and "95% CI" in res.stdout
 
 
-def test_bad_input_errors(recorded, tmp_path):
-    res = subprocess.run(
-        [str(BIN / "bimanual-eval"), f"--policy.path={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'e'}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
+def test_bad_input_errors(recorded, tmp_path, cli):
+    res = cli.run(
+        "bimanual-eval", f"--policy.path={tmp_path / 'nope'}", f"--output_dir={tmp_path / 'e'}", timeout=300
     )
     assert res.returncode != 0 and "no checkpoint" in res.stderr and len(res.stderr.strip().splitlines()) == 1
-    res = train_cli(
-        [
-            f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
-            "--policy.type=transformer9000",
-            *dataset_args(recorded),
-            f"--output_dir={tmp_path / 't'}",
-        ]
+    res = cli.run(
+        "bimanual-train",
+        f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
+        "--policy.type=transformer9000",
+        *cli.dataset_args(recorded),
+        f"--output_dir={tmp_path / 't'}",
+        timeout=900,
     )
     assert res.returncode != 0 and "unknown policy type 'transformer9000'" in res.stderr
     # a dataset whose features do not match the task
@@ -254,7 +224,7 @@ def test_bad_input_errors(recorded, tmp_path):
         build_config(
             [
                 f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
-                *dataset_args(recorded),
+                *cli.dataset_args(recorded),
                 f"--output_dir={FIXTURES}",
             ]
         )
@@ -262,7 +232,7 @@ def test_bad_input_errors(recorded, tmp_path):
         build_config(
             [
                 f"--config={ROOT}/configs/train/cube_transfer_act.yaml",
-                *dataset_args(recorded),
+                *cli.dataset_args(recorded),
                 "--output_dir=/proc/bimanual-test/run",
             ]
         )
@@ -272,7 +242,7 @@ def test_bad_input_errors(recorded, tmp_path):
         EvalConfig(policy_path=tmp_path, output_dir=tmp_path / "x", seed_start=5).validate()
 
 
-def test_report_renders_from_fixture_results(tmp_path):
+def test_report_renders_from_fixture_results(tmp_path, cli):
     runs = find_runs([FIXTURES / "eval_runs"])
     assert [r.policy for r in runs] == ["act", "diffusion"]
     files = write_report(runs, tmp_path / "report")
@@ -290,12 +260,7 @@ def test_report_renders_from_fixture_results(tmp_path):
     assert html.count("data:image/png;base64,") == 2 and "<table>" in html
     for png in (files["success"], files["latency"]):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
-    res = subprocess.run(
-        [str(BIN / "bimanual-report"), str(FIXTURES / "eval_runs"), "--output_dir", str(tmp_path / "cli")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    res = cli.run("bimanual-report", FIXTURES / "eval_runs", "--output_dir", tmp_path / "cli", timeout=300)
     assert res.returncode == 0 and (tmp_path / "cli" / "report.html").is_file()
 
 
@@ -327,7 +292,7 @@ def test_eval_with_async_envs_matches_sync(trained, tmp_path):
     assert strip(sync) == strip(asyn)  # same seeds, same policy, same outcome in worker processes
 
 
-def test_expert_baseline_eval_and_report(tmp_path):
+def test_expert_baseline_eval_and_report(tmp_path, cli):
     from bimanual.evaluate import evaluate_expert
 
     # --episode_length may lengthen an episode past the task's default (300 steps) too
@@ -346,10 +311,5 @@ def test_expert_baseline_eval_and_report(tmp_path):
     assert row.split(" | ")[7] == "-"
     with pytest.raises(EvalError, match="needs --task"):
         evaluate_expert(EvalConfig(policy_path=None, output_dir=tmp_path / "x", n_episodes=1), progress=False)
-    res = subprocess.run(
-        [str(BIN / "bimanual-eval"), "--expert", f"--output_dir={tmp_path / 'y'}"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    res = cli.run("bimanual-eval", "--expert", f"--output_dir={tmp_path / 'y'}", timeout=120)
     assert res.returncode == 2 and "--expert needs --task" in res.stderr
