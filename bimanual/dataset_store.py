@@ -377,20 +377,16 @@ def shard_frames(shard: Path) -> int:
 
 @contextlib.contextmanager
 def shard_writer(
-    shard_dir: Path,
-    *,
-    repo_id: str,
-    fps: int,
-    features: dict[str, dict[str, Any]],
-    robot_type: str,
-    vcodec: str,
-    record_meta: dict[str, Any],
+    shard_dir: Path, *, vcodec: str, record_meta: dict[str, Any], **dataset: Any
 ) -> Iterator[Any]:
     """A new one-episode LeRobotDataset to fill; it becomes the shard ``shard_dir`` when the block ends.
 
-    The caller adds frames and saves the episode; on a clean exit the dataset is finalized, gets its
-    ``record_meta`` and readable file modes, and is renamed into place (a shard exists whole or not at
-    all). On an error its scratch copy is removed and the error propagates.
+    ``dataset`` is what ``LeRobotDataset.create`` is told the data is (``repo_id``, ``fps``, ``features``,
+    ``robot_type``), passed through as given; the shard chooses where it lives and how its cameras are
+    encoded (``vcodec``, streamed while recording where the features hold videos). The caller adds frames
+    and saves the episode; on a clean exit the dataset is finalized, gets its ``record_meta`` and readable
+    file modes, and is renamed into place (a shard exists whole or not at all). On an error its scratch
+    copy is removed and the error propagates.
     """
     from lerobot.configs.video import RGBEncoderConfig
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -398,16 +394,10 @@ def shard_writer(
     tmp = shard_dir.with_name(shard_dir.name + ".tmp")
     if tmp.exists():  # left by a worker that died on this episode
         shutil.rmtree(tmp)
-    use_videos = any(ft["dtype"] == "video" for ft in features.values())
+    videos = any(ft["dtype"] == "video" for ft in dataset["features"].values())
+    encoder = RGBEncoderConfig(vcodec=vcodec)
     ds = LeRobotDataset.create(
-        repo_id=repo_id,
-        fps=fps,
-        features=features,
-        root=tmp,
-        robot_type=robot_type,
-        use_videos=use_videos,
-        rgb_encoder=RGBEncoderConfig(vcodec=vcodec),
-        streaming_encoding=use_videos,
+        root=tmp, use_videos=videos, rgb_encoder=encoder, streaming_encoding=videos, **dataset
     )
     try:
         yield ds
