@@ -1,6 +1,6 @@
-"""The policy benchmark scripts (scripts/bench_matrix.py, bench_seeds.py, bench_demos.py, bench_pixels.py):
-help, one-line errors, the matrix's cells and tables from constructed results, and (slow) end-to-end smoke
-runs of the matrix and the pixel benchmark."""
+"""The policy benchmark scripts (scripts/bench_matrix.py, bench_seeds.py, bench_demos.py, bench_pixels.py,
+bench_policies.py): help, one-line errors, the matrix's cells and tables from constructed results, and
+(slow) end-to-end smoke runs of the matrix and the pixel benchmark."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPTS = ROOT / "scripts"
-BENCHES = ("bench_matrix.py", "bench_seeds.py", "bench_demos.py", "bench_pixels.py")
+BENCHES = ("bench_matrix.py", "bench_seeds.py", "bench_demos.py", "bench_pixels.py", "bench_policies.py")
 
 
 def run_script(name: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
