@@ -30,6 +30,27 @@ class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def add_executor_args(p: argparse.ArgumentParser, local: str, shared: str) -> None:
+    """``--executor local|ray`` and ``--ray-address`` (also spelled ``--ray_address``), as every command
+    that runs episodes takes them. ``local`` says what the local executor runs episodes on; ``shared``
+    names what must sit on storage every node sees."""
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=["local", "ray"],
+        help=f"where episodes run: {local}, or Ray tasks (needs pip install 'bimanual[ray]')",
+    )
+    p.add_argument(
+        "--ray-address",
+        "--ray_address",
+        dest="ray_address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster to run on (HOST:PORT of `ray start --head`, or auto); without it --executor ray "
+        f"starts Ray on this machine. {shared} must be on storage every node sees",
+    )
+
+
 def fail(prog: str, message: str, code: int = 2) -> None:
     """Print a one-line error and exit non-zero."""
     print(f"{prog}: error: {message}", file=sys.stderr)

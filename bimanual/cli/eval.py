@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bimanual.cli._common import DefaultsHelpFormatter, OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import (
+    DefaultsHelpFormatter,
+    OneLineErrorParser,
+    add_executor_args,
+    fail,
+    setup_runtime,
+)
 from bimanual.constants import EVAL_SEED_START
 
 PROG = "bimanual-eval"
@@ -78,21 +84,10 @@ def build_parser() -> OneLineErrorParser:
         default=None,
         help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})",
     )
-    p.add_argument(
-        "--executor",
-        default="local",
-        choices=["local", "ray"],
-        help="where episodes run: vector envs here, or one Ray task per episode (the same episodes as "
-        "--batch_size 1 here; needs pip install 'bimanual[ray]')",
-    )
-    p.add_argument(
-        "--ray-address",
-        "--ray_address",
-        dest="ray_address",
-        default=None,
-        metavar="ADDR",
-        help="Ray cluster to run on (HOST:PORT of `ray start --head`, or auto); without it --executor ray "
-        "starts Ray here. The output dir and the checkpoint must be on storage every node sees",
+    add_executor_args(
+        p,
+        local="vector envs here (--executor ray: one task per episode, the same episodes as --batch_size 1)",
+        shared="The output dir and the checkpoint",
     )
     return p
 

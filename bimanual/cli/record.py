@@ -8,7 +8,7 @@ import os
 import textwrap
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import OneLineErrorParser, add_executor_args, fail, setup_runtime
 from bimanual.constants import DEFAULT_DATASETS_DIR, VIDEO_BACKEND
 
 PROG = "bimanual-record"
@@ -72,19 +72,7 @@ def build_parser() -> OneLineErrorParser:
         help="parallel workers (local: processes, capped by the CPU cores and the available memory; "
         "ray: tasks at once, capped by the cluster's CPUs)",
     )
-    p.add_argument(
-        "--executor",
-        default="local",
-        choices=["local", "ray"],
-        help="where episodes run: local worker processes, or Ray tasks (needs pip install 'bimanual[ray]')",
-    )
-    p.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="ADDR",
-        help="Ray cluster to run on (HOST:PORT of `ray start --head`, or auto); without it --executor ray "
-        "starts Ray on this machine with one CPU per worker. The root must be on storage every node sees",
-    )
+    add_executor_args(p, local="local worker processes", shared="The root")
     p.add_argument(
         "--cameras",
         default="top,left_wrist,right_wrist",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import tomllib
@@ -48,7 +49,7 @@ def test_eval_help_shows_defaults_and_tasks():
     res = subprocess.run([str(BIN / "bimanual-eval"), "--help"], capture_output=True, text=True, timeout=120)
     out = " ".join(res.stdout.split())  # argparse wraps lines
     assert res.returncode == 0 and "episodes to roll out (default: 50)" in out
-    assert "envs run at once (default: 10)" in out and "(default: 1000000)" in out
+    assert re.search(r"envs run at once \(.*?\) \(default: 10\)", out) and "(default: 1000000)" in out
     from sim_tasks import TASKS
 
     assert all(t in out for t in TASKS.names()) and "--embodiment" in out and "--threads" in out
