@@ -153,6 +153,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--source", type=Path, default=ROOT, help="repository to clone (its HEAD)")
     p.add_argument("--list", action="store_true", help="print the blocks and their cuts; run nothing")
     p.add_argument("--skip", default="", help="block numbers to leave out, e.g. 1,7")
+    p.add_argument("--only", default="", help="run just these block numbers (the others count as skipped)")
+    p.add_argument(
+        "--again",
+        action="store_true",
+        help="walk again in an earlier walk's OUT: fast-forward its clone to the source's HEAD and keep its "
+        "datasets and outputs (with --only: re-run the blocks that changed, on the state the walk left)",
+    )
     p.add_argument("--bootstrap", action="store_true",
                    help="run scripts/bootstrap.sh first (the set-up block 1 does, for a walk that skips it)")
     p.add_argument("--timeout-s", type=float, default=7200.0, help="limit per block")
@@ -164,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             if b.runnable and b.skip is None:
                 b.command()
         skipped_by_flag = {int(s) for s in args.skip.split(",") if s.strip()}
+        only = {int(s) for s in args.only.split(",") if s.strip()}
     except (ValueError, OSError) as exc:
         print(f"readme_walk: {exc}", file=sys.stderr)
         return 2
@@ -176,12 +184,19 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.out is None:
         p.error("--out is required unless --list")
-    if args.out.exists():
-        print(f"readme_walk: {args.out} exists; give a new directory", file=sys.stderr)
-        return 2
-    args.out.mkdir(parents=True)
     repo = args.out / "repo"
-    subprocess.run(["git", "clone", "-q", str(args.source), str(repo)], check=True)
+    if args.again:
+        if not (repo / ".git").is_dir():
+            print(f"readme_walk: {args.out} holds no earlier walk (no {repo}/.git)", file=sys.stderr)
+            return 2
+        pull = ["git", "-C", str(repo), "pull", "-q", "--ff-only", str(args.source), "HEAD"]
+        subprocess.run(pull, check=True)
+    elif args.out.exists():
+        print(f"readme_walk: {args.out} exists; give a new directory (or --again)", file=sys.stderr)
+        return 2
+    else:
+        args.out.mkdir(parents=True)
+        subprocess.run(["git", "clone", "-q", str(args.source), str(repo)], check=True)
     head = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True,
                           text=True, check=True).stdout.strip()
     print(f"walking README.md of {args.source} at {head} in {repo}: {len(runnable)} command blocks")
@@ -199,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
     for b in runnable:
         row = {"block": b.index, "line": b.line, "lang": b.lang, "cuts": [f"{o} => {n}" for o, n in b.cuts]}
-        if b.skip or b.index in skipped_by_flag:
-            row.update(status="skipped", why=b.skip or "--skip")
+        if b.skip or b.index in skipped_by_flag or (only and b.index not in only):
+            row.update(status="skipped", why=b.skip or ("--skip" if b.index in skipped_by_flag else "--only"))
             print(f"[{b.index:2d}] line {b.line:4d}: skipped ({row['why']})")
         else:
             log = args.out / f"block_{b.index:02d}.log"
@@ -213,9 +228,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(tail(log), flush=True)
         rows.append(row)
     summary = {"commit": head, "blocks": rows, "failed": failed, "load_avg": os.getloadavg()}
-    (args.out / "walk.json").write_text(json.dumps(summary, indent=2) + "\n")
+    name = "walk.json"
+    k = 1
+    while args.again and (args.out / name).exists():
+        k += 1
+        name = f"walk_{k}.json"
+    (args.out / name).write_text(json.dumps(summary, indent=2) + "\n")
     ran = sum(r["status"] != "skipped" for r in rows)
-    print(f"{ran - failed} of {ran} blocks exited 0; {len(rows) - ran} skipped -> {args.out / 'walk.json'}")
+    print(f"{ran - failed} of {ran} blocks exited 0; {len(rows) - ran} skipped -> {args.out / name}")
     return 1 if failed else 0
 
 
