@@ -78,8 +78,16 @@ def test_a_walk_runs_blocks_in_order_and_reports_failures(walk, tmp_path):
     rows = json.loads((out / "walk.json").read_text())["blocks"]
     assert [r["status"] for r in rows] == ["ok", "exit 1", "skipped"]
     assert "one" in (out / "block_02.log").read_text()
-    # a second walk into the same directory is refused before any work
+    # a second walk into the same directory is refused before any work ...
     assert walk.main(["--source", str(src), "--out", str(out)]) == 2
+    # ... unless it walks again on the state the first one left: block 1's file is still there
+    (src / "README.md").write_text("```bash\necho one > first.txt\n```\n\n```bash\ncat first.txt\n```\n")
+    git = ["git", "-C", str(src), "-c", "user.email=t@t", "-c", "user.name=t"]
+    subprocess.run([*git, "commit", "-qam", "fix"], check=True)
+    assert walk.main(["--source", str(src), "--out", str(out), "--again", "--only", "2"]) == 0
+    again = json.loads((out / "walk_2.json").read_text())["blocks"]
+    assert [r["status"] for r in again] == ["skipped", "ok"]
+    assert walk.main(["--source", str(src), "--out", str(tmp_path / "none"), "--again"]) == 2
     # the script runs as a program too
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "readme_walk.py"), "--list"],
                           capture_output=True, text=True, cwd=ROOT)
