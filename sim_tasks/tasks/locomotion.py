@@ -50,6 +50,9 @@ exp(-|hand - point| / 0.1) while within 0.5 m of the walk target, and ``arm_phas
 while farther away. The scales and kernel widths are config fields (``reward_<term>``,
 ``reward_tracking_sigma``, ``reward_reach_scale_m``; defaults as given).
 
+Failure tags (carry only; walk and walk_and_reach report none): ``grasp_slip`` once the payload has
+dropped (``payload_dropped``). A fall is not a tag: it ends the episode and is the ``fallen`` metric.
+
 Falls: the pelvis below ``fall_height_m`` or tilted more than ``fall_tilt_rad`` ends the episode
 (``episode_failed``) and is reported as ``fallen``.
 

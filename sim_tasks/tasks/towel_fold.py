@@ -76,10 +76,16 @@ it in the current step; for quarter, a completed first step counts all four) and
 Failure tags: ``grasp_slip``: a hand let go while its held vertex was more than ``slip_height_m`` above
 the table (the corner fell instead of being laid down), or the cloth was pulled more than
 ``slip_distance_m`` out of a grasp. ``temporal_desync``: in a fold step the two hands engaged their
-grasps, or released them, more than ``desync_s`` apart, or while both held cloth their held vertices'
-heights differed by more than ``desync_height_m``. ``contact_collision``: the two grippers touched each
-other. ``overshoot``: a held vertex was carried more than ``overshoot_m`` past its ideal place along its
-fold direction (folding too far), or a cloth edge was stretched by more than ``max_strain`` (too hard).
+grasps, or released them, more than ``desync_s`` apart; or while both held cloth their held vertices'
+heights differed by more than ``desync_height_m``; or, while both held cloth, the two hands' speed ratio
+left [1 / r, r] (r = ``desync_speed_ratio``, 2) for longer than ``desync_ratio_s`` (0.3 s) while the
+faster one moved faster than ``desync_min_speed_mps`` (5 cm/s), each hand's speed being its tool's
+displacement over the last ``desync_window_s`` (0.2 s): the two-handed lift, fold and lay need both
+hands moving together, and one hand carrying the cloth while the other stands still drags it out of
+the fold (the scripted expert's ratio stays under 1.1 whenever a hand moves faster than 5 cm/s).
+``contact_collision``: the two grippers touched each other. ``overshoot``: a held vertex was carried more
+than ``overshoot_m`` past its ideal place along its fold direction (folding too far), or a cloth edge was
+stretched by more than ``max_strain`` (too hard).
 
 Version history: v0 — first release.
 """
@@ -149,6 +155,13 @@ class TowelFoldConfig(TaskConfig):
     slip_height_m: float = 0.05
     desync_s: float = 0.6
     desync_height_m: float = 0.06
+    #: temporal_desync from the hands' speeds while both hold cloth: each tool's speed is its displacement
+    #: over the last ``desync_window_s``; a faster hand above ``desync_min_speed_mps`` moving more than
+    #: ``desync_speed_ratio`` times as fast as the other for longer than ``desync_ratio_s`` is a desync
+    desync_window_s: float = 0.2
+    desync_speed_ratio: float = 2.0
+    desync_ratio_s: float = 0.3
+    desync_min_speed_mps: float = 0.05
     overshoot_m: float = 0.04
     max_strain: float = 0.3
 
@@ -171,8 +184,10 @@ class TowelFoldConfig(TaskConfig):
         self.check_within("poisson", 0, 0.5, open_high=True)
         self.check_positive(
             "lift_height_m", "slip_distance_m", "slip_height_m", "desync_s", "desync_height_m", "overshoot_m",
-            "max_strain",
+            "max_strain", "desync_window_s", "desync_ratio_s", "desync_min_speed_mps",
         )
+        if self.desync_speed_ratio <= 1.0:
+            raise ValueError(f"desync_speed_ratio must be > 1, got {self.desync_speed_ratio}")
 
 
 def auto_timestep(c: TowelFoldConfig) -> float:
@@ -404,6 +419,7 @@ class TowelFoldTask(Task[TowelFoldConfig]):
             model, {_LEFT: embodiment.effector_geoms("left"), _RIGHT: embodiment.effector_geoms("right")}
         )
         self._control_dt = 1.0 / c.control_hz
+        self._speed_window = max(1, round(c.desync_window_s * c.control_hz))
         self._model = model
         self._frame = (np.zeros(2), float(BASE_YAW[c.fold_type]))
         self._reset_episode_state()
@@ -427,6 +443,10 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         self._grasp_from: dict[str, list[list[float]]] = {s: [] for s in SIDES}
         self._events: dict[str, dict[str, int]] = {s: {} for s in SIDES}
         self._max_strain = 0.0
+        #: the two tools' positions over the last ``_speed_window`` control steps (oldest first)
+        self._tool_history: list[list[list[float]]] = []
+        #: consecutive control steps of the hands' speed ratio out of bounds while both hold cloth
+        self._desync_steps = 0
         self.clear_failure_tags()
 
     def initialize_episode(
@@ -586,6 +606,7 @@ class TowelFoldTask(Task[TowelFoldConfig]):
                     self._events[side].setdefault("grasp", self._step_count)
             self._prev_opening[side] = opening
         self._update_phases(data, released)
+        self._check_speed_ratio(data)
         strain = (
             np.linalg.norm(verts[self._edges[:, 0]] - verts[self._edges[:, 1]], axis=1) / self._edge_rest
             - 1.0
@@ -638,6 +659,31 @@ class TowelFoldTask(Task[TowelFoldConfig]):
             self._fold_step += 1
             self._hand_phase = {s: 0 for s in SIDES}
             self._events = {s: {} for s in SIDES}
+
+    def hand_speeds(self) -> tuple[float, float] | None:
+        """The left and right tools' speeds (m/s) over the last ``desync_window_s``; None until that much of
+        the episode has run."""
+        if len(self._tool_history) <= self._speed_window:
+            return None
+        first, last = np.array(self._tool_history[0]), np.array(self._tool_history[-1])
+        v = np.linalg.norm(last - first, axis=1) / (self._speed_window * self._control_dt)
+        return float(v[0]), float(v[1])
+
+    def _check_speed_ratio(self, data: mujoco.MjData) -> None:
+        # Two hands carrying one cloth must move together: one hand sweeping the cloth while the other
+        # stands still (or crawls) drags the towel out of its fold instead of folding it. The scripted
+        # expert's two hands keep a speed ratio under 1.1 whenever either moves faster than 5 cm/s.
+        c = self.config
+        self._tool_history.append([self._emb.effector_pose(data, s)[0].tolist() for s in SIDES])
+        del self._tool_history[: -(self._speed_window + 1)]
+        speeds = self.hand_speeds()
+        out_of_step = False
+        if speeds is not None and all(self._held[s] for s in SIDES):
+            fast, slow = max(speeds), min(speeds)
+            out_of_step = fast > c.desync_min_speed_mps and fast > c.desync_speed_ratio * slow
+        self._desync_steps = self._desync_steps + 1 if out_of_step else 0
+        if self._desync_steps * self._control_dt > c.desync_ratio_s:
+            self.tag_failure("temporal_desync")
 
     # ----- observations -----
     @property
@@ -740,6 +786,8 @@ class TowelFoldTask(Task[TowelFoldConfig]):
             "grasp_from": {k: list(v) for k, v in self._grasp_from.items()},
             "events": {k: dict(v) for k, v in self._events.items()},
             "max_strain": self._max_strain,
+            "tool_history": [[list(p) for p in row] for row in self._tool_history],
+            "desync_steps": self._desync_steps,
             "frame": (self._frame[0].tolist(), self._frame[1]),
             "eq_obj1id": self._model.eq_obj1id[s].tolist(),
             "eq_data": self._model.eq_data[s].tolist(),
@@ -755,6 +803,8 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         self._grasp_from = {k: [list(map(float, x)) for x in v] for k, v in state["grasp_from"].items()}
         self._events = {k: {e: int(t) for e, t in v.items()} for k, v in state["events"].items()}
         self._max_strain = float(state["max_strain"])
+        self._tool_history = [[list(map(float, p)) for p in row] for row in state["tool_history"]]
+        self._desync_steps = int(state["desync_steps"])
         super().set_state(state)
         self._frame = (np.array(state["frame"][0]), float(state["frame"][1]))
         self._model.eq_obj1id[s] = state["eq_obj1id"]
