@@ -14,7 +14,9 @@ only, off the table). Success is the top stage.
 
 Failure tags: ``grasp_slip`` (the cube fell back onto the table after it had been lifted),
 ``contact_collision`` (the two grippers touched each other), ``wrong_sequence`` (the left gripper
-touched the cube before the right one had lifted it).
+touched the cube before the right one had lifted it). No temporal desync tag: the hand-over is sequential
+(the right arm holds the cube still while the left closes on it, then lets go), so no phase needs both arms
+moving together: one arm moving while the other holds still is how the hand-over is done.
 
 Version history: v0 — first release (environment_state also carried the cube quaternion).
 v1 — environment_state is the cube position only: the quaternion's x/y/z parts stay within ~0.002 of zero

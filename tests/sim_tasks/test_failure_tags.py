@@ -11,10 +11,11 @@ constructed fault, not from the seed.
 
 from __future__ import annotations
 
+import inspect
 import re
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,12 +27,13 @@ from sim_tasks import EXPERTS, TASKS
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.aloha_poses import LEFT_FORWARD
 from sim_tasks.experts.towel_fold import down_facing
-from sim_tasks.tasks.base import FAILURE_TAGS
+from sim_tasks.tasks.base import FAILURE_TAGS, Task
+from sim_tasks.tasks.towel_fold import TowelFoldConfig
 
 #: the right tool pointing -x, towards the left arm (the mirror of LEFT_FORWARD)
 RIGHT_FORWARD = np.diag([-1.0, -1.0, 1.0])
-#: the tasks whose failure tags this file audits, and the module docstring that documents them
-DOCUMENTED_TASKS = ("cube_transfer", "towel_fold", "pour", "screw_cap", "peg_in_hole", "carry")
+#: every construction starts from this seed; the expert's episode on it is clean for every task here
+SEED = 0
 
 
 # ----- env helpers -----
@@ -89,7 +91,7 @@ def expert_until(
     env: BimanualEnv, seed: int, stop: Callable[[BimanualEnv, dict], bool], max_steps: int = 2000
 ) -> tuple[Any, dict, dict]:
     """Reset with ``seed`` and follow the task's scripted expert until ``stop(env, info)``: (expert, obs,
-    info). The expert is clean on these seeds (``test_expert_episode_on_each_case_seed_is_clean``)."""
+    info). The expert is clean on these seeds (``test_expert_episode_on_the_case_seed_is_clean``)."""
     obs, info = env.reset(seed=seed)
     expert = EXPERTS.get(env.task.name)(env)
     expert.reset(env.np_random)
@@ -109,7 +111,7 @@ def grippers_meet(env: BimanualEnv, height_m: float = 0.2) -> dict:
 
 # ----- cube transfer -----
 def cube_left_touches_first(env: BimanualEnv) -> dict:
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     cube, _ = env.task.cube_pose(env.data)
     approach = cube + (-0.12, 0.0, 0.01)
     move_tools(env, {"left": (approach, LEFT_FORWARD)}, {"left": 1.0}, 50)
@@ -117,19 +119,19 @@ def cube_left_touches_first(env: BimanualEnv) -> dict:
 
 
 def cube_grippers_collide(env: BimanualEnv) -> dict:
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     return grippers_meet(env)
 
 
 # ----- towel fold -----
 def towel_grippers_collide(env: BimanualEnv) -> dict:
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     return grippers_meet(env, height_m=0.15)
 
 
-def both_hands_hold(env: BimanualEnv, seed: int = 0):
+def both_hands_hold(env: BimanualEnv) -> tuple[Any, dict, dict]:
     """Follow the towel expert until both grippers hold cloth (the end of its ``close`` segment)."""
-    return expert_until(env, seed, lambda e, _: all(e.task.is_holding(s) for s in ("left", "right")))
+    return expert_until(env, SEED, lambda e, _: all(e.task.is_holding(s) for s in ("left", "right")))
 
 
 def towel_right_frozen(env: BimanualEnv) -> dict:
@@ -147,7 +149,7 @@ def towel_right_frozen(env: BimanualEnv) -> dict:
 
 def towel_hands_engage_a_second_apart(env: BimanualEnv) -> dict:
     """The left pinches its corner, and the right pinches its own one second later."""
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     task = env.task
     info: dict = {}
     for side in ("left", "right"):
@@ -162,7 +164,7 @@ def towel_hands_engage_a_second_apart(env: BimanualEnv) -> dict:
 
 def towel_carried_past_the_fold(env: BimanualEnv) -> dict:
     """Both hands carry their corners 10 cm beyond where the fold lays them."""
-    _, _, _ = both_hands_hold(env)
+    both_hands_hold(env)
     task, d = env.task, env.data
     goals = {}
     for side in ("left", "right"):
@@ -171,8 +173,10 @@ def towel_carried_past_the_fold(env: BimanualEnv) -> dict:
         past = target + 0.10 * (target - start) / np.linalg.norm(target - start)
         p = np.array([past[0], past[1], 0.06])
         goals[side] = (p, down_facing(env, side, p))
-    lift = {s: (np.array([*task.vertex_positions(d)[task.grasp_points(0)[s], :2], 0.12]), g[1])
-            for s, g in goals.items()}
+    # up from where each corner lies first, then over and beyond its landing point
+    lift = {}
+    for side, (_, mat) in goals.items():
+        lift[side] = (np.array([*task.vertex_positions(d)[task.grasp_points(0)[side], :2], 0.12]), mat)
     move_tools(env, lift, {"left": 0.0, "right": 0.0}, 25)
     info = move_tools(env, goals, {"left": 0.0, "right": 0.0}, 50)
     assert info["max_strain"] < task.config.max_strain  # the carry went too far, the cloth was not torn
@@ -195,7 +199,7 @@ def towel_hands_pull_the_edge_apart(env: BimanualEnv) -> dict:
 # ----- pour -----
 def pour_more_than_a_cup_left_the_pitcher(env: BimanualEnv) -> dict:
     """Water for 1.2 cup capacities lies outside the pitcher (as after pouring too long)."""
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     task, d = env.task, env.data
     c = task.config
     n_out = int(np.ceil(1.2 * c.cup_capacity_ml / c.particle_ml))
@@ -208,7 +212,7 @@ def pour_more_than_a_cup_left_the_pitcher(env: BimanualEnv) -> dict:
 
 
 def pour_pitcher_knocked_over(env: BimanualEnv) -> dict:
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     task, d = env.task, env.data
     q = task._pitcher_qadr
     d.qpos[q + 2] += 0.03
@@ -224,7 +228,7 @@ def pour_pitcher_knocked_over(env: BimanualEnv) -> dict:
 # ----- assembly -----
 def screw_cap_dropped_on_the_thread(env: BimanualEnv) -> dict:
     """The cap lands on the bottle's thread with neither gripper having held anything."""
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     task, d = env.task, env.data
     q, v = task._part_qadr, task._part_dofadr
     d.qpos[q : q + 3] = task.thread_start(d)
@@ -240,7 +244,7 @@ def screw_cap_dropped_on_the_thread(env: BimanualEnv) -> dict:
 
 def right_gripper_pushes_the_held_part(env: BimanualEnv) -> dict:
     """The closed right gripper drives into the side of the part the left should hold (bottle / base)."""
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     side = env.task.held_pos(env.data) + (0.0, 0.0, 0.03)
     move_tools(env, {"right": (side + (0.12, 0.0, 0.0), RIGHT_FORWARD)}, {"right": 0.0}, 40)
     return move_tools(env, {"right": (side, RIGHT_FORWARD)}, {"right": 0.0}, 40)
@@ -248,7 +252,7 @@ def right_gripper_pushes_the_held_part(env: BimanualEnv) -> dict:
 
 def peg_left_lets_go_of_the_base(env: BimanualEnv) -> dict:
     """After the left has grasped the base, it opens and backs away."""
-    expert_until(env, 0, lambda e, i: i["stage"] >= 1)
+    expert_until(env, SEED, lambda e, i: i["stage"] >= 1)
     pos, mat = env.embodiment.effector_pose(env.data, "left")
     return move_tools(env, {"left": (pos - 0.08 * mat[:, 0] + (0, 0, 0.05), mat)}, {"left": 1.0}, 20)
 
@@ -256,7 +260,7 @@ def peg_left_lets_go_of_the_base(env: BimanualEnv) -> dict:
 def peg_pressed_onto_the_base_top(env: BimanualEnv) -> dict:
     """The peg, lying across the base's top face, is pressed onto it with 200 N (spread over its contacts:
     ~50 N on the most loaded one, above ``impact_force_n``)."""
-    env.reset(seed=0)
+    env.reset(seed=SEED)
     task, d = env.task, env.data
     q, v = task._part_qadr, task._part_dofadr
     d.qpos[q : q + 3] = task.hole_top(d) + (0.0, 0.0, task.config.peg_radius_m + 0.001)
@@ -275,7 +279,7 @@ def peg_pressed_onto_the_base_top(env: BimanualEnv) -> dict:
 # ----- carry -----
 def carry_box_pushed_off_the_palms(env: BimanualEnv) -> dict:
     """The humanoid walks with the box as the expert does; an 80 N sideways shove for 0.3 s knocks it off."""
-    expert, obs, _ = expert_until(env, 0, lambda e, i: e._step_count >= 50)
+    expert, obs, _ = expert_until(env, SEED, lambda e, i: e._step_count >= 50)
     d, body = env.data, env.task.payload_body
     info: dict = {}
     for k in range(60):
@@ -289,15 +293,13 @@ def carry_box_pushed_off_the_palms(env: BimanualEnv) -> dict:
 
 @dataclass(frozen=True)
 class Case:
-    """One constructed failure: the task (with options), the tag it must raise and how it is built."""
+    """One constructed failure: the task, the tag it must raise, how it is built and the function that builds
+    it in a default env of the task (returning the last step's info)."""
 
     task: str
     tag: str
     how: str
     build: Callable[[BimanualEnv], dict]
-    options: dict[str, Any] = field(default_factory=dict)
-    #: the seed the construction starts from (the clean-expert check runs it)
-    seed: int = 0
 
 
 # the coverage table: task, tag, how the failure is constructed, the function that builds it
@@ -335,20 +337,15 @@ COVERED_ELSEWHERE = {
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c.task}-{c.tag}-{c.how.replace(' ', '_')}")
 def test_constructed_failure_raises_its_tag(case: Case):
-    env = make(case.task, **case.options)
-    info = case.build(env)
+    info = case.build(make(case.task))
     assert case.tag in info["failure_tags"], (case.how, info["failure_tags"])
     assert not info["is_success"]
 
 
-def _case_seeds() -> list[tuple[str, int]]:
-    return sorted({(c.task, c.seed) for c in CASES})
-
-
-@pytest.mark.parametrize(("task", "seed"), _case_seeds())
-def test_expert_episode_on_each_case_seed_is_clean(task: str, seed: int):
+@pytest.mark.parametrize("task", sorted({c.task for c in CASES}))
+def test_expert_episode_on_the_case_seed_is_clean(task: str):
     env = make(task)
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=SEED)
     expert = EXPERTS.get(task)(env)
     expert.reset(env.np_random)
     for _ in range(env.episode_steps):
@@ -367,15 +364,27 @@ def documented_tags(task: str) -> set[str]:
     return {t for t in re.findall(r"``(\w+)``", paragraph.group(0)) if t in FAILURE_TAGS}
 
 
-@pytest.mark.parametrize("task", DOCUMENTED_TASKS)
-def test_every_documented_tag_has_a_constructed_case(task: str):
+def emitted_tags(task: str) -> set[str]:
+    """The failure tags named as string literals in the source of ``task``'s class and of its task bases
+    (``tag_failure("...")`` calls, or a ``failure_tags`` override that returns them)."""
+    names = "|".join(FAILURE_TAGS)
+    found: set[str] = set()
+    for cls in TASKS.get(task).__mro__:
+        if isinstance(cls, type) and issubclass(cls, Task) and cls is not Task:
+            found |= set(re.findall(rf"[\"']({names})[\"']", inspect.getsource(cls)))
+    return found
+
+
+@pytest.mark.parametrize("task", TASKS.names())
+def test_every_tag_a_task_emits_is_documented_and_constructed(task: str):
+    emitted = emitted_tags(task)
+    covered = {c.tag for c in CASES if c.task == task} | {tag for (t, tag) in COVERED_ELSEWHERE if t == task}
+    if not emitted:  # walk, walk_and_reach, parkour: no failure tags
+        assert not covered, task
+        return
     documented = documented_tags(task)
-    built = {c.tag for c in CASES if c.task == task}
-    elsewhere = {tag for (t, tag) in COVERED_ELSEWHERE if t == task}
-    assert documented, task
-    assert documented <= built | elsewhere, f"{task}: no case for {sorted(documented - built - elsewhere)}"
-    # and nothing fires that the docstring does not promise
-    assert built | elsewhere <= documented, f"{task}: undocumented {sorted((built | elsewhere) - documented)}"
+    assert emitted == documented, f"{task}: emits {sorted(emitted)}, documents {sorted(documented)}"
+    assert covered == documented, f"{task}: no constructed case for {sorted(documented - covered)}"
 
 
 def test_tests_named_as_covering_elsewhere_exist():
@@ -395,10 +404,17 @@ def test_every_failure_tag_fires_in_some_task():
 SPEED_ONLY = {"desync_s": 100.0, "desync_height_m": 10.0}
 
 
+def test_speed_ratio_options_are_checked():
+    with pytest.raises(ValueError, match="desync_speed_ratio"):
+        TowelFoldConfig(desync_speed_ratio=1.0)
+    with pytest.raises(ValueError, match="desync_window_s"):
+        TowelFoldConfig(desync_window_s=0.0)
+
+
 def test_towel_speed_ratio_desync_both_ways():
     env = make("towel_fold", **SPEED_ONLY)
     # both hands folding together: the speed ratio stays in bounds through the whole episode
-    obs, info = env.reset(seed=0)
+    obs, info = env.reset(seed=SEED)
     expert = EXPERTS.get("towel_fold")(env)
     expert.reset(env.np_random)
     moving_together = 0
@@ -414,5 +430,5 @@ def test_towel_speed_ratio_desync_both_ways():
     # one arm frozen while the other carries the cloth: the ratio leaves its bounds and the tag fires
     info = towel_right_frozen(env)
     assert "temporal_desync" in info["failure_tags"], info["failure_tags"]
-    left, right = env.task.hand_speeds() or (0.0, 0.0)
-    assert right < 0.02  # frozen
+    speeds = env.task.hand_speeds()
+    assert speeds is not None and speeds[1] < 0.02  # the right stood still
