@@ -62,6 +62,29 @@ def hold_action(env: BimanualEnv) -> np.ndarray:
     return emb.action_from_state(emb.observe(env.model, env.data)).astype(np.float64)
 
 
+def place_and_hold(
+    env: BimanualEnv, qadr: int, pos, quat, steps: int, dofadr: int | None = None, push_n: float = 0.0,
+    body: int | None = None,
+) -> dict:
+    """Put a free body at ``pos`` / ``quat`` (at rest when ``dofadr`` is given), then hold every joint
+    for ``steps`` control steps, pressing the body down with ``push_n`` newtons; the last info."""
+    d = env.data
+    d.qpos[qadr : qadr + 3] = pos
+    d.qpos[qadr + 3 : qadr + 7] = quat
+    if dofadr is not None:
+        d.qvel[dofadr : dofadr + 6] = 0.0
+    mujoco.mj_forward(env.model, d)
+    info: dict = {}
+    a = hold_action(env)
+    for _ in range(steps):
+        if push_n:
+            d.xfrc_applied[body, 2] = -push_n
+        _, _, _, _, info = env.step(a)
+    if push_n:
+        d.xfrc_applied[body] = 0.0
+    return info
+
+
 def move_tools(
     env: BimanualEnv,
     goals: dict[str, tuple[np.ndarray, np.ndarray]],
@@ -213,33 +236,18 @@ def pour_more_than_a_cup_left_the_pitcher(env: BimanualEnv) -> dict:
 
 def pour_pitcher_knocked_over(env: BimanualEnv) -> dict:
     env.reset(seed=SEED)
-    task, d = env.task, env.data
-    q = task._pitcher_qadr
-    d.qpos[q + 2] += 0.03
-    d.qpos[q + 3 : q + 7] = (np.cos(0.5), 0.0, np.sin(0.5), 0.0)  # 1 rad about y, off the table
-    mujoco.mj_forward(env.model, d)
-    info: dict = {}
-    a = hold_action(env)
-    for _ in range(10):
-        _, _, _, _, info = env.step(a)
-    return info
+    q = env.task._pitcher_qadr
+    pos = env.data.qpos[q : q + 3] + (0.0, 0.0, 0.03)
+    return place_and_hold(env, q, pos, (np.cos(0.5), 0.0, np.sin(0.5), 0.0), 10)  # 1 rad about y
 
 
 # ----- assembly -----
 def screw_cap_dropped_on_the_thread(env: BimanualEnv) -> dict:
     """The cap lands on the bottle's thread with neither gripper having held anything."""
     env.reset(seed=SEED)
-    task, d = env.task, env.data
-    q, v = task._part_qadr, task._part_dofadr
-    d.qpos[q : q + 3] = task.thread_start(d)
-    d.qpos[q + 3 : q + 7] = (1.0, 0.0, 0.0, 0.0)
-    d.qvel[v : v + 6] = 0.0
-    mujoco.mj_forward(env.model, d)
-    info: dict = {}
-    a = hold_action(env)
-    for _ in range(5):
-        _, _, _, _, info = env.step(a)
-    return info
+    task = env.task
+    pos = task.thread_start(env.data)
+    return place_and_hold(env, task._part_qadr, pos, (1.0, 0.0, 0.0, 0.0), 5, dofadr=task._part_dofadr)
 
 
 def right_gripper_pushes_the_held_part(env: BimanualEnv) -> dict:
@@ -261,19 +269,12 @@ def peg_pressed_onto_the_base_top(env: BimanualEnv) -> dict:
     """The peg, lying across the base's top face, is pressed onto it with 200 N (spread over its contacts:
     ~50 N on the most loaded one, above ``impact_force_n``)."""
     env.reset(seed=SEED)
-    task, d = env.task, env.data
-    q, v = task._part_qadr, task._part_dofadr
-    d.qpos[q : q + 3] = task.hole_top(d) + (0.0, 0.0, task.config.peg_radius_m + 0.001)
-    d.qpos[q + 3 : q + 7] = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0)  # axis horizontal
-    d.qvel[v : v + 6] = 0.0
-    mujoco.mj_forward(env.model, d)
-    info: dict = {}
-    a = hold_action(env)
-    for _ in range(5):
-        d.xfrc_applied[task._part_bid, 2] = -200.0
-        _, _, _, _, info = env.step(a)
-    d.xfrc_applied[task._part_bid] = 0.0
-    return info
+    task = env.task
+    pos = task.hole_top(env.data) + (0.0, 0.0, task.config.peg_radius_m + 0.001)
+    quat = (np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0)  # axis horizontal
+    return place_and_hold(
+        env, task._part_qadr, pos, quat, 5, dofadr=task._part_dofadr, push_n=200.0, body=task._part_bid
+    )
 
 
 # ----- carry -----
