@@ -434,6 +434,10 @@ class RecordMeta:
 
     ``task`` / ``task_options`` / ``embodiment`` are None where a file does not say (an older file, or
     the empty meta of a dataset bimanual-record did not write).
+
+    ``episode_action_noise`` and ``episode_dagger_round`` run alongside ``episode_seeds``: each episode's
+    ``--action-noise`` sigma and DAgger round (0: an expert demo). A file written before they existed
+    reads as 0.0 and 0 for every episode (the only values there were).
     """
 
     episode_seeds: list[int] = field(default_factory=list)
@@ -444,6 +448,8 @@ class RecordMeta:
     embodiment: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
+    episode_action_noise: list[float] = field(default_factory=list)
+    episode_dagger_round: list[int] = field(default_factory=list)
 
     KNOWN: ClassVar[tuple[str, ...]] = (
         "episode_seeds",
@@ -453,7 +459,14 @@ class RecordMeta:
         "task_options",
         "embodiment",
         "schema_version",
+        "episode_action_noise",
+        "episode_dagger_round",
     )
+
+    @property
+    def dagger_round(self) -> int:
+        """The last DAgger round whose episodes the dataset holds (0: expert demos only)."""
+        return max(self.episode_dagger_round, default=0)
 
     @staticmethod
     def path(root: Path) -> Path:
@@ -489,6 +502,15 @@ class RecordMeta:
         emb = data.get("embodiment")
         if emb is not None:
             _check(path, "embodiment", emb, str, "an embodiment name")
+        per_episode = {}
+        per_episode_keys = (("episode_action_noise", (int, float), 0.0), ("episode_dagger_round", int, 0))
+        for key, types, default in per_episode_keys:
+            values = _check(path, key, data.get(key, [default] * len(seeds)), list, "a list, one per episode")
+            if len(values) != len(seeds):
+                raise ArtifactError(f"{path}: {key} has {len(values)} entries for {len(seeds)} episodes")
+            for v in values:
+                _check(path, key, v, types, "a list of numbers, one per episode")
+            per_episode[key] = [type(default)(v) for v in values]
         return cls(
             episode_seeds=list(seeds),
             shards=list(shards),
@@ -498,6 +520,7 @@ class RecordMeta:
             embodiment=emb,
             extra={k: v for k, v in data.items() if k not in cls.KNOWN},
             schema_version=int(data.get("schema_version", 1)),
+            **per_episode,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -510,6 +533,10 @@ class RecordMeta:
         if self.task_options is not None:
             out["task_options"] = dict(self.task_options)
         out.update(episode_seeds=list(self.episode_seeds), shards=list(self.shards), next_seed=self.next_seed)
+        out.update(
+            episode_action_noise=list(self.episode_action_noise),
+            episode_dagger_round=list(self.episode_dagger_round),
+        )
         out.update({k: v for k, v in self.extra.items() if k not in out})
         return out
 

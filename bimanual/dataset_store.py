@@ -478,10 +478,13 @@ def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> No
         _fix_bookkeeping_stats(merging)
         fix_permissions(merging)
         seeds = list(meta["episode_seeds"])
+        noise, rounds = list(meta["episode_action_noise"]), list(meta["episode_dagger_round"])
         variant: dict[str, Any] = {}
         for shard in shards:
             shard_meta = read_record_meta(shard)
             seeds += shard_meta["episode_seeds"]
+            noise += shard_meta["episode_action_noise"]
+            rounds += shard_meta["episode_dagger_round"]
             for key in ("task", "embodiment", "task_options"):
                 if key in shard_meta:
                     variant.setdefault(key, shard_meta[key])
@@ -489,6 +492,8 @@ def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> No
             **variant,
             **meta,
             "episode_seeds": seeds,
+            "episode_action_noise": noise,
+            "episode_dagger_round": rounds,
             "shards": list(meta["shards"]) + [s.name for s in shards],
             "next_seed": max([meta.get("next_seed", 0), *(s + 1 for s in seeds)]),
         }

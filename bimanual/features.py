@@ -4,12 +4,23 @@ from __future__ import annotations
 
 from typing import Any
 
-from bimanual.constants import ACTION, EPISODE_SEED, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS, image_key
+from bimanual.constants import (
+    ACTION,
+    DAGGER_ROUND,
+    EPISODE_SEED,
+    OBS_ENV_STATE,
+    OBS_STATE,
+    REWARD,
+    SUCCESS,
+    image_key,
+)
 from sim_tasks.env import BimanualEnv
 
 
-def dataset_features(env: BimanualEnv) -> dict[str, dict[str, Any]]:
-    """Features for ``LeRobotDataset.create``: state, env state, action, videos, reward, success, seed."""
+def dataset_features(env: BimanualEnv, dagger_round: bool = True) -> dict[str, dict[str, Any]]:
+    """Features for ``LeRobotDataset.create``: state, env state, action, videos, reward, success, seed,
+    and (``dagger_round``) the episode's DAgger round (0 for expert demos; a dataset recorded before the
+    feature existed has none, and appending to it leaves it out)."""
     emb, task = env.embodiment, env.task
     features: dict[str, dict[str, Any]] = {
         OBS_STATE: {"dtype": "float32", "shape": (len(emb.state_names),), "names": list(emb.state_names)},
@@ -30,6 +41,8 @@ def dataset_features(env: BimanualEnv) -> dict[str, dict[str, Any]]:
     features[REWARD] = {"dtype": "float32", "shape": (1,), "names": None}
     features[SUCCESS] = {"dtype": "bool", "shape": (1,), "names": None}
     features[EPISODE_SEED] = {"dtype": "int64", "shape": (1,), "names": None}
+    if dagger_round:
+        features[DAGGER_ROUND] = {"dtype": "int64", "shape": (1,), "names": None}
     return features
 
 

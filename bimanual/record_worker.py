@@ -33,7 +33,16 @@ from typing import Any
 
 import numpy as np
 
-from bimanual.constants import ACTION, EPISODE_SEED, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS, image_key
+from bimanual.constants import (
+    ACTION,
+    DAGGER_ROUND,
+    EPISODE_SEED,
+    OBS_ENV_STATE,
+    OBS_STATE,
+    REWARD,
+    SUCCESS,
+    image_key,
+)
 from bimanual.dataset_store import is_disk_full, shard_name, shard_writer
 from bimanual.features import dataset_features
 
@@ -41,29 +50,77 @@ from bimanual.features import dataset_features
 StepCallback = Callable[[str, int, int], None]
 
 
+#: second word of the action-noise generator's seed (the first is the episode seed): a stream of its own,
+#: so that the expert's plan (drawn from the env's generator) is the same with and without noise
+ACTION_NOISE_STREAM = 0xDA27
+
+
 @dataclass
 class Rollout:
-    """An expert episode run without rendering: its actions and how it ended."""
+    """An episode run without rendering: the actions the env executed and how it ended.
+
+    ``labels`` are the actions the dataset records as ``action`` for those steps (the expert's, clean);
+    None means the executed ones. They differ under action noise (DART: the env executes the expert's
+    action plus noise) and in a DAgger episode (the env executes the learner's action, or the expert's
+    with probability beta; the expert labels every state). ``action_noise`` (the sigma) and
+    ``dagger_round`` (0 for expert demos) go into the dataset with the episode.
+    """
 
     seed: int
     actions: list[np.ndarray]
     success: bool
     unstable: str | None
     info: dict[str, Any]
+    labels: list[np.ndarray] | None = None
+    action_noise: float = 0.0
+    dagger_round: int = 0
+
+    @property
+    def label_actions(self) -> list[np.ndarray]:
+        """What the dataset records as ``action``, one per executed step."""
+        return self.actions if self.labels is None else self.labels
+
+
+def action_noise_rng(seed: int) -> np.random.Generator:
+    """The generator of an episode's action noise, seeded from the episode seed (bit-reproducible)."""
+    return np.random.default_rng([seed, ACTION_NOISE_STREAM])
+
+
+def noisy_action(env, label: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """``label`` plus N(0, (sigma * scale_j)^2) per dimension (``Embodiment.action_noise_scale``), clipped
+    to the action box: what the env executes while ``label`` stays the recorded action."""
+    emb = env.embodiment
+    noise = rng.normal(0.0, 1.0, len(label)) * (sigma * emb.action_noise_scale())
+    low, high = emb.action_bounds()
+    return np.clip(np.asarray(label, dtype=np.float64) + noise, low, high).astype(np.float32)
 
 
 def expert_rollout(
-    env, expert_cls, seed: int, noise_m: float, on_step: StepCallback | None = None
+    env,
+    expert_cls,
+    seed: int,
+    noise_m: float,
+    on_step: StepCallback | None = None,
+    action_noise: float = 0.0,
 ) -> Rollout:
-    """Run the task's expert for one episode on a state-only env."""
+    """Run the task's expert for one episode on a state-only env.
+
+    ``action_noise`` > 0: the env executes the expert's action plus Gaussian noise of that sigma per
+    joint (radians; grippers scaled, see ``Embodiment.action_noise_scale``), drawn from
+    :func:`action_noise_rng`; the rollout's labels are the expert's clean actions.
+    """
     obs, info = env.reset(seed=seed)
     expert = expert_cls(env, noise_m=noise_m)
     expert.reset(env.np_random)
+    rng = action_noise_rng(seed) if action_noise > 0 else None
     actions: list[np.ndarray] = []
+    labels: list[np.ndarray] = []
     unstable = None
     steps = env.episode_steps
     for step in range(steps):
-        action = expert.act(obs)
+        label = np.asarray(expert.act(obs), dtype=np.float32)
+        action = label if rng is None else noisy_action(env, label, action_noise, rng)
+        labels.append(label)
         actions.append(action)
         obs, _, terminated, truncated, info = env.step(action)
         if on_step is not None:
@@ -73,7 +130,16 @@ def expert_rollout(
             break
         if terminated or truncated:
             break
-    return Rollout(seed, actions, bool(info["is_success"]) and unstable is None, unstable, info)
+    success = bool(info["is_success"]) and unstable is None
+    return Rollout(
+        seed,
+        actions,
+        success,
+        unstable,
+        info,
+        labels=labels if rng is not None else None,
+        action_noise=float(action_noise),
+    )
 
 
 def drop_reason(r: Rollout) -> str:
@@ -92,19 +158,30 @@ def write_episode_shard(
     vcodec: str,
     record_meta: dict[str, Any],
     on_step: StepCallback | None = None,
+    dagger_feature: bool = True,
 ) -> int:
     """Replay a rollout with rendering into a new one-episode shard; returns its frame count.
 
+    The replay executes the rollout's executed actions and records its labels as ``action``.
     ``record_meta`` (task, embodiment, task options: what the env was built with) goes into the
-    shard's record metadata with the episode's seed, so that training and evaluation rebuild the same
-    task variant.
+    shard's record metadata with the episode's seed, action noise and DAgger round, so that training and
+    evaluation rebuild the same task variant. ``dagger_feature`` False leaves the ``dagger_round`` frame
+    feature out (appending to a dataset recorded before it existed).
     """
-    meta = {**record_meta, "episode_seeds": [rollout.seed], "shards": [], "next_seed": rollout.seed + 1}
+    meta = {
+        **record_meta,
+        "episode_seeds": [rollout.seed],
+        "episode_action_noise": [rollout.action_noise],
+        "episode_dagger_round": [rollout.dagger_round],
+        "shards": [],
+        "next_seed": rollout.seed + 1,
+    }
+    labels = rollout.label_actions
     with shard_writer(
         shard_dir,
         repo_id=repo_id,
         fps=round(1.0 / env.control_dt),
-        features=dataset_features(env),
+        features=dataset_features(env, dagger_round=dagger_feature),
         robot_type=env.embodiment.name,
         vcodec=vcodec,
         record_meta=meta,
@@ -118,12 +195,14 @@ def write_episode_shard(
             frame = {
                 OBS_STATE: obs["agent_pos"],
                 OBS_ENV_STATE: obs["environment_state"],
-                ACTION: np.asarray(action, dtype=np.float32),
+                ACTION: np.asarray(labels[step], dtype=np.float32),
                 REWARD: np.array([reward], dtype=np.float32),
                 SUCCESS: np.array([success]),
                 EPISODE_SEED: np.array([rollout.seed], dtype=np.int64),
                 "task": env.task_description,
             }
+            if dagger_feature:
+                frame[DAGGER_ROUND] = np.array([rollout.dagger_round], dtype=np.int64)
             for cam in env.cameras:
                 frame[image_key(cam)] = obs["pixels"][cam]
             ds.add_frame(frame)
@@ -221,12 +300,22 @@ def record_seed(
     """Record episode ``seed`` into its shard; returns ``(kind, data)`` as the table above says
     (``kept``, ``dropped``, ``error`` or ``disk_full``). Every executor records an episode through this."""
     try:
-        rollout = expert_rollout(envs.dry, envs.expert_cls, seed, cfg["noise_m"], on_step)
+        noise = float(cfg.get("action_noise", 0.0))
+        rollout = expert_rollout(envs.dry, envs.expert_cls, seed, cfg["noise_m"], on_step, action_noise=noise)
         if not rollout.success and not cfg["keep_failed"]:
             return "dropped", drop_reason(rollout)
         shard = Path(shard_root) / shard_name(run_id, seed)
         record_meta = {k: cfg[k] for k in ("task", "embodiment", "task_options")}
-        n = write_episode_shard(envs.rec, rollout, cfg["repo_id"], shard, cfg["vcodec"], record_meta, on_step)
+        n = write_episode_shard(
+            envs.rec,
+            rollout,
+            cfg["repo_id"],
+            shard,
+            cfg["vcodec"],
+            record_meta,
+            on_step,
+            dagger_feature=cfg.get("dagger_feature", True),
+        )
         return "kept", {"frames": n, "success": rollout.success}
     except Exception as exc:
         if is_disk_full(exc):

@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bimanual.constants import DEFAULT_DATASETS_DIR, EVAL_SEED_START
+from bimanual.constants import DAGGER_ROUND, DEFAULT_DATASETS_DIR, EVAL_SEED_START
 from bimanual.dataset_store import (
     StoreError,
     check_compatible,
@@ -90,6 +90,10 @@ class RecordConfig:
     ``embodiment`` None means the task's first supported embodiment. ``executor`` is where episodes
     run (``local`` worker processes or ``ray`` tasks); ``ray_address`` the Ray cluster's (None: start
     Ray on this machine, with one CPU per worker).
+
+    ``action_noise`` (DART): sigma of the Gaussian noise added to the expert's action before the env
+    executes it, per joint in radians (grippers scaled by ``Embodiment.action_noise_scale``); the
+    dataset's ``action`` stays the expert's clean label.
     """
 
     task: str
@@ -102,6 +106,7 @@ class RecordConfig:
     seed: int | None = None
     keep_failed: bool = False
     noise_m: float = 0.0
+    action_noise: float = 0.0
     vcodec: str = "h264"
     merge_every_s: float = 30.0
     max_attempts: int | None = None
@@ -137,6 +142,8 @@ class RecordConfig:
             raise RecordError(f"--seed must be in [0, {EVAL_SEED_START}) (higher seeds are for evaluation)")
         if not (math.isfinite(self.noise_m) and self.noise_m >= 0):
             raise RecordError(f"--noise must be a finite number >= 0, got {self.noise_m}")
+        if not (math.isfinite(self.action_noise) and self.action_noise >= 0):
+            raise RecordError(f"--action-noise must be a finite number >= 0, got {self.action_noise}")
         if not (math.isfinite(self.merge_every_s) and self.merge_every_s >= 0):
             raise RecordError(f"--merge-every-s must be a finite number >= 0, got {self.merge_every_s}")
         if self.vcodec not in VCODECS:
@@ -232,6 +239,16 @@ class RecordInterrupted(Exception):
 # ---------------------------------------------------------------------------------------------
 # checks before recording
 # ---------------------------------------------------------------------------------------------
+
+
+def dataset_has_feature(root: Path, key: str) -> bool:
+    """True unless ``root`` holds a dataset (with a readable info.json) that lacks the feature ``key``."""
+    if not has_dataset(root):
+        return True
+    try:
+        return key in json.loads((Path(root) / "meta" / "info.json").read_text())["features"]
+    except (OSError, ValueError, KeyError):
+        return True  # a damaged root is reported under the lock
 
 
 def probe_features(cfg: RecordConfig) -> dict[str, dict[str, Any]]:
@@ -556,6 +573,7 @@ def _worker_payload(cfg: RecordConfig) -> dict[str, Any]:
         "cameras": list(cfg.cameras),
         "image_size": list(cfg.image_size),
         "noise_m": cfg.noise_m,
+        "action_noise": cfg.action_noise,
         "keep_failed": cfg.keep_failed,
         "vcodec": cfg.vcodec,
         "task_options": dict(cfg.task_options),
@@ -576,6 +594,7 @@ def _record_episodes(
     executor: Executor,
     progress: bool,
     log,
+    dagger_feature: bool = True,
 ) -> int | None:
     """Run the workers until ``cfg.episodes`` are kept (or the attempts run out), merging as they finish.
 
@@ -589,7 +608,8 @@ def _record_episodes(
     shard_root = wdir / "shards"
     shard_root.mkdir(exist_ok=True)
     run_id = time.strftime("%Y%m%d%H%M%S") + f"-{os.getpid()}"
-    pool = executor.record_pool(_worker_payload(cfg), shard_root, run_id)
+    payload = {**_worker_payload(cfg), "dagger_feature": dagger_feature}
+    pool = executor.record_pool(payload, shard_root, run_id)
     bar = tqdm(total=cfg.episodes, desc=f"recording {cfg.task}", unit="ep", disable=not progress)
     say = bar.write if progress else log
     rec = _Recording(cfg, root, wdir, run_id, pool, plan, summary, say)
@@ -637,6 +657,9 @@ def record(cfg: RecordConfig, progress: bool = True, log: Callable[[str], Any] =
     cfg = cfg.resolved()
     features = probe_features(cfg)
     root, wdir = cfg.dataset_root, work_dir(cfg.dataset_root)
+    if not dataset_has_feature(root, DAGGER_ROUND):
+        # a dataset recorded before the feature existed keeps its features when appended to
+        features.pop(DAGGER_ROUND, None)
     summary = RecordSummary(
         root=str(root), repo_id=cfg.repo_id, embodiment=cfg.embodiment or "", executor=cfg.executor
     )
@@ -683,7 +706,9 @@ def _record_under_lock(
                 # Workers must see the scratch space before the root is touched (a leftover merge included).
                 executor.check_shared(wdir)
                 meta = _prepare_root(cfg, root, wdir, features, summary, log)
-                interrupted = _record_episodes(cfg, root, wdir, meta, summary, executor, progress, log)
+                interrupted = _record_episodes(
+                    cfg, root, wdir, meta, summary, executor, progress, log, DAGGER_ROUND in features
+                )
             except KeyboardInterrupt as exc:  # before the workers started, or during the final merge
                 interrupted = getattr(exc, "signum", signal.SIGINT)
             except OSError as exc:

@@ -99,6 +99,15 @@ def build_parser() -> OneLineErrorParser:
         "are passed over",
     )
     p.add_argument("--noise", type=float, default=0.0, help="std (m) of noise added to expert waypoints")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="DART: the env executes the expert's action plus N(0, SIGMA^2) per joint (rad; gripper "
+        "commands 0..1 scaled by 0.3), drawn from the episode seed, while the dataset's action stays the "
+        "expert's clean label",
+    )
     p.add_argument("--keep-failed", action="store_true", help="also keep episodes the expert failed")
     p.add_argument("--vcodec", default="h264", choices=["h264", "libsvtav1"], help="video codec")
     p.add_argument(
@@ -211,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         keep_failed=args.keep_failed,
         noise_m=args.noise,
+        action_noise=args.action_noise,
         vcodec=args.vcodec,
         merge_every_s=args.merge_every_s,
         task_options=options,

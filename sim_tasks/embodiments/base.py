@@ -143,6 +143,8 @@ class Embodiment(abc.ABC):
     default_cameras: ClassVar[tuple[str, ...]] = ()
     #: the camera that shows the robot best in videos and reports (None: the scene's first camera)
     video_camera: ClassVar[str | None] = None
+    #: action-noise scale of a gripper command (see ``action_noise_scale``)
+    gripper_noise_scale: ClassVar[float] = 0.3
 
     @property
     @abc.abstractmethod
@@ -247,6 +249,21 @@ class Embodiment(abc.ABC):
     def leg_action_slices(self) -> dict[str, slice]:
         """Side -> where its leg's joints sit in the action (empty for a robot without legs)."""
         return {}
+
+    def action_noise_scale(self) -> np.ndarray:
+        """Per action dimension, what one unit of action noise (``bimanual-record --action-noise``) is.
+
+        A joint position target is in radians and scales by 1, so sigma is in radians there; a gripper
+        command spans 0 (open) .. 1 (closed) and scales by ``gripper_noise_scale`` (0.3: about the share
+        of its range that one radian is of a typical joint's ~3 rad), so that sigma disturbs a gripper
+        as much as a joint, relative to its range.
+        """
+        scale = np.ones(len(self.action_names))
+        for effector in self.effectors:
+            index = self.gripper_action_index(effector)
+            if index is not None:
+                scale[index] = self.gripper_noise_scale
+        return scale
 
     def arm_base(self, data: mujoco.MjData, effector: str) -> tuple[np.ndarray, float]:
         """World position of the arm's first (yaw) joint axis and the heading the arm faces at zero yaw."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import abc
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -49,6 +50,10 @@ class Expert(abc.ABC):
     """A demonstrator for one task: ``reset(rng)`` after ``env.reset``, then ``act(obs)`` every step."""
 
     name: str = ""
+    #: True when ``act(obs)`` gives a sound label in any state the env reaches, not only along its own
+    #: plan: it plans from the measured state (or absolute targets), so that it can label the states a
+    #: learner visits (DAgger, ``bimanual-dagger``). False: only its own rollouts are demonstrations.
+    labels_any_state: ClassVar[bool] = False
 
     def __init__(self, env: BimanualEnv, noise_m: float = 0.0) -> None:
         if noise_m < 0:
@@ -71,7 +76,13 @@ class Expert(abc.ABC):
 
 
 class WaypointExpert(Expert):
-    """Follows a list of ``Segment``s with min-jerk Cartesian interpolation and per-step IK."""
+    """Follows a list of ``Segment``s with min-jerk Cartesian interpolation and per-step IK.
+
+    It labels any state: its targets are absolute poses (objects' poses read when a segment starts) and
+    the IK solves from the measured joints, so off its own path it still points at the plan.
+    """
+
+    labels_any_state = True
 
     @abc.abstractmethod
     def plan(self, rng: np.random.Generator) -> list[Segment]:

@@ -536,6 +536,9 @@ class WalkExpert(Expert):
     name = "walk"
     #: the walking controller is written for this robot (its closed-form leg IK and foot geometry)
     embodiments = ("h1_2",)
+    #: every tick feeds back the measured CoM, stance feet, pelvis tilt and gyro, and moves the next
+    #: footstep by the measured CoM error (``step_gain``), so its action fits the state it is in
+    labels_any_state = True
 
     #: seconds to move a hand to a new reach target
     reach_move_s: float = 0.8
@@ -546,7 +549,10 @@ class WalkExpert(Expert):
         super().__init__(env, noise_m)
         if noise_m > 0:
             # a balance controller has no waypoints to perturb; silently recording clean demos would mislead
-            raise ValueError("the humanoid experts take no waypoint noise (--noise must be 0)")
+            raise ValueError(
+                "the humanoid experts take no waypoint noise (--noise must be 0; --action-noise perturbs "
+                "the executed joint targets)"
+            )
         self.controller = WalkingController(env, params)
 
     def reset(self, rng: np.random.Generator) -> None:

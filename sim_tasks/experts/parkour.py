@@ -626,7 +626,10 @@ class ParkourExpert(Expert):
     ) -> None:
         super().__init__(env, noise_m)
         if noise_m > 0:
-            raise ValueError("the humanoid experts take no waypoint noise (--noise must be 0)")
+            raise ValueError(
+                "the humanoid experts take no waypoint noise (--noise must be 0; --action-noise perturbs "
+                "the executed joint targets)"
+            )
         self.controller = ParkourController(env, plan_params=params)
 
     def reset(self, rng: np.random.Generator) -> None:
