@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from bimanual.artifacts import ArtifactError, RecordMeta
-from bimanual.constants import RECORD_META_FILE
+from bimanual.constants import EVAL_SEED_START, RECORD_META_FILE
 from bimanual.features import comparable
 from bimanual.paths import nearest_existing, write_error
 
@@ -495,7 +495,8 @@ def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> No
             "episode_action_noise": noise,
             "episode_dagger_round": rounds,
             "shards": list(meta["shards"]) + [s.name for s in shards],
-            "next_seed": max([meta.get("next_seed", 0), *(s + 1 for s in seeds)]),
+            # seeds from the evaluation range up (DAgger rollouts) do not move the recorder's next seed
+            "next_seed": max([meta.get("next_seed", 0), *(s + 1 for s in seeds if s < EVAL_SEED_START)]),
         }
         # The marker is written last: a merged copy without it is incomplete and is discarded on recovery.
         write_record_meta(merging, meta)

@@ -1,4 +1,5 @@
-"""bimanual-record --action-noise (DART): the env executes noisy expert actions, the dataset keeps clean labels."""
+"""bimanual-record --action-noise (DART): the env executes noisy expert actions, the dataset keeps the
+clean labels."""
 
 from __future__ import annotations
 
@@ -92,7 +93,9 @@ def test_record_writes_action_noise_into_the_meta(tmp_path):
 
 @pytest.mark.parametrize("sigma", [-0.1, float("nan"), float("inf")])
 def test_bad_action_noise_is_refused(tmp_path, sigma):
-    cfg = RecordConfig(task="cube_transfer", repo_id="me/bad", episodes=1, root=tmp_path / "ds", action_noise=sigma)
+    cfg = RecordConfig(
+        task="cube_transfer", repo_id="me/bad", episodes=1, root=tmp_path / "ds", action_noise=sigma
+    )
     with pytest.raises(RecordError, match="--action-noise must be a finite number >= 0"):
         record(cfg, progress=False)
     assert not (tmp_path / "ds").exists()
@@ -100,9 +103,21 @@ def test_bad_action_noise_is_refused(tmp_path, sigma):
 
 def test_cli_refuses_bad_action_noise_with_one_line(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "bimanual.cli.record", "--task", "cube_transfer", "--episodes", "1",
-         "--root", str(tmp_path / "ds"), "--action-noise", "-1"],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "bimanual.cli.record",
+            "--task",
+            "cube_transfer",
+            "--episodes",
+            "1",
+            "--root",
+            str(tmp_path / "ds"),
+            "--action-noise",
+            "-1",
+        ],
+        capture_output=True,
+        text=True,
     )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [

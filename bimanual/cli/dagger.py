@@ -1,0 +1,117 @@
+"""bimanual-dagger: DAgger rounds from a checkpoint and its dataset (see ``bimanual.dagger``)."""
+
+from __future__ import annotations
+
+import os
+import textwrap
+from pathlib import Path
+
+from bimanual.cli._common import DefaultsHelpFormatter, OneLineErrorParser, fail, setup_runtime
+
+PROG = "bimanual-dagger"
+
+
+def build_parser() -> OneLineErrorParser:
+    p = OneLineErrorParser(
+        prog=PROG,
+        description=textwrap.fill(
+            "DAgger: roll the policy out (mixed with the expert with probability beta, decaying per round), "
+            "let the expert label every visited state, append the labelled episodes to the dataset "
+            "(dagger_round = K), fine-tune, evaluate; one atomic round at a time in OUT/round_K (a rerun of "
+            "the same command resumes after the last complete round). Writes OUT/dagger_rounds.json and "
+            "OUT/dagger_rounds.md.",
+            width=100,
+        ),
+        formatter_class=DefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--policy.path",
+        dest="policy_path",
+        type=Path,
+        required=True,
+        help="bimanual-train run (or checkpoint) to start from",
+    )
+    p.add_argument("--dataset.repo_id", dest="repo_id", required=True, help="dataset id ORG/NAME")
+    p.add_argument(
+        "--dataset.root",
+        dest="root",
+        type=Path,
+        required=True,
+        help="the dataset the policy was trained on; the rounds append to it",
+    )
+    p.add_argument("--output_dir", type=Path, required=True, help="where the rounds go (OUT/round_K)")
+    p.add_argument("--rounds", type=int, default=3, help="DAgger rounds")
+    p.add_argument("--episodes", type=int, default=10, help="rollouts labelled per round")
+    p.add_argument("--steps", type=int, default=1000, help="fine-tuning steps per round")
+    p.add_argument(
+        "--beta",
+        type=float,
+        default=0.5,
+        help="probability that a step executes the expert's action in round 1",
+    )
+    p.add_argument("--beta_decay", type=float, default=0.5, help="beta of round K: beta * beta_decay^(K-1)")
+    p.add_argument(
+        "--target_success",
+        type=float,
+        default=None,
+        help="stop once a round's evaluation success rate reaches this (0..1)",
+    )
+    p.add_argument("--eval_episodes", type=int, default=20, help="evaluation episodes per round")
+    p.add_argument("--device", default=None, help="torch device for training and evaluation (default: best)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: bimanual's rule)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="rollout workers (local processes or Ray tasks at once)",
+    )
+    p.add_argument("--executor", default="local", choices=["local", "ray"], help="where rollouts run")
+    p.add_argument(
+        "--ray-address",
+        "--ray_address",
+        dest="ray_address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster (HOST:PORT); without it --executor ray starts Ray here",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_runtime()
+    os.environ["HF_HUB_OFFLINE"] = "1"  # local checkpoint, local dataset
+    from bimanual.dagger import DaggerConfig, DaggerError, run_dagger
+
+    cfg = DaggerConfig(
+        policy_path=args.policy_path,
+        repo_id=args.repo_id,
+        root=args.root,
+        output_dir=args.output_dir,
+        rounds=args.rounds,
+        episodes=args.episodes,
+        steps=args.steps,
+        beta=args.beta,
+        beta_decay=args.beta_decay,
+        target_success=args.target_success,
+        eval_episodes=args.eval_episodes,
+        device=args.device,
+        executor=args.executor,
+        ray_address=args.ray_address,
+        workers=args.workers,
+        threads=args.threads,
+    )
+    try:
+        rows = run_dagger(cfg, progress=not args.quiet)
+    except DaggerError as exc:
+        fail(PROG, str(exc), code=exc.exit_code)
+    except KeyboardInterrupt:
+        fail(PROG, f"interrupted; complete rounds are kept in {cfg.output_dir}, rerun to resume", code=130)
+    print((Path(cfg.output_dir) / "dagger_rounds.md").read_text(), end="")
+    print(f"rows: {Path(cfg.output_dir) / 'dagger_rounds.json'} ({len(rows)} rounds incl. round 0)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

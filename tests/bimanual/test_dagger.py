@@ -1,0 +1,192 @@
+"""bimanual-dagger: a 1-round DAgger on cube_transfer (state only, tiny policy), resume, and bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from bimanual.constants import DAGGER_ROUND, EPISODE_SEED
+from bimanual.dagger import ROLLOUT_SEED_START, ROLLOUT_SEED_STRIDE, DaggerConfig, DaggerError, run_dagger
+from bimanual.recorder import RecordConfig, read_record_meta, record
+
+STEPS = 30
+REPO = "me/dagger"
+
+
+@pytest.fixture(scope="module")
+def start(tmp_path_factory, tiny_policy_args):
+    """Two short expert demos and a tiny ACT trained on them for two steps."""
+    from bimanual.train import train
+
+    base = tmp_path_factory.mktemp("dagger")
+    root = base / "ds"
+    record(
+        RecordConfig(
+            task="cube_transfer",
+            repo_id=REPO,
+            episodes=2,
+            root=root,
+            workers=1,
+            cameras=(),
+            keep_failed=True,
+            task_options={"episode_steps": STEPS},
+        ),
+        progress=False,
+        log=lambda *_: None,
+    )
+    run = base / "run"
+    train(
+        [
+            "--task=cube_transfer",
+            "--policy.type=act",
+            f"--dataset.repo_id={REPO}",
+            f"--dataset.root={root}",
+            f"--output_dir={run}",
+            "--steps=2",
+            "--batch_size=4",
+            *tiny_policy_args["act"],
+        ]
+    )
+    return {"base": base, "root": root, "run": run}
+
+
+def _fresh_copy(start, name: str) -> Path:
+    """A copy of the start dataset (each test grows its own)."""
+    root = start["base"] / name
+    shutil.copytree(start["root"], root)
+    return root
+
+
+def _cfg(start, root: Path, out: Path, **kw) -> DaggerConfig:
+    base = dict(
+        policy_path=start["run"],
+        repo_id=REPO,
+        root=root,
+        output_dir=out,
+        rounds=1,
+        episodes=2,
+        steps=2,
+        eval_episodes=2,
+        workers=1,
+    )
+    return DaggerConfig(**{**base, **kw})
+
+
+def _column(root: Path, key: str) -> np.ndarray:
+    files = sorted((root / "data").glob("chunk-*/file-*.parquet"))
+    return np.concatenate([np.ravel(pq.read_table(f, columns=[key])[key].to_pylist()) for f in files])
+
+
+def test_one_round_grows_the_dataset_and_writes_the_round(start):
+    root = _fresh_copy(start, "ds_one")
+    out = start["base"] / "out_one"
+    rows = run_dagger(_cfg(start, root, out), progress=False, log=lambda *_: None)
+    assert [r["round"] for r in rows] == [0, 1]
+    first = ROLLOUT_SEED_START + ROLLOUT_SEED_STRIDE
+    meta = read_record_meta(root)
+    assert meta["episode_seeds"] == [0, 1, first, first + 1]
+    assert meta["episode_dagger_round"] == [0, 0, 1, 1]
+    assert meta["next_seed"] == 2  # rollout seeds do not move the recorder's next seed
+    rounds, seeds = _column(root, DAGGER_ROUND), _column(root, EPISODE_SEED)
+    assert len(rounds) == rows[1]["total_frames"] == 2 * STEPS + rows[1]["frames_added"]
+    assert set(rounds[seeds < first]) == {0} and set(rounds[seeds >= first]) == {1}
+    assert rows[1]["episodes_added"] == 2 and rows[1]["frames_added"] > 0
+    assert rows[1]["beta"] == 0.5 and 0.0 < rows[1]["expert_share"] < 1.0
+    for k in (0, 1):
+        assert (out / f"round_{k}" / "eval_info.json").is_file()
+        info = json.loads((out / f"round_{k}" / "eval_info.json").read_text())
+        assert info["overall"]["n_episodes"] == 2 and ".tmp" not in json.dumps(info)
+    ckpt = Path(rows[1]["checkpoint"])
+    assert (ckpt / "model.safetensors").is_file() and str(out / "round_1") in str(ckpt)
+    assert json.loads((out / "dagger_rounds.json").read_text()) == rows
+    table = (out / "dagger_rounds.md").read_text().splitlines()
+    assert len(table) == 4 and table[3].startswith("| 1 | 0.5 | 2 |")
+    assert not list(out.glob("*.tmp"))
+
+
+def test_interrupted_round_is_redone_without_appending_twice(start):
+    root = _fresh_copy(start, "ds_resume")
+    out = start["base"] / "out_resume"
+    run_dagger(_cfg(start, root, out), progress=False, log=lambda *_: None)
+    episodes = len(read_record_meta(root)["episode_seeds"])
+    # a kill during round 1's training: the dataset holds its episodes, the round is still a temp dir
+    (out / "round_1").rename(out / "round_1.tmp")
+    (out / "round_1.tmp" / "round.json").unlink()
+    said: list[str] = []
+    rows = run_dagger(_cfg(start, root, out), progress=False, log=said.append)
+    assert [r["round"] for r in rows] == [0, 1] and (out / "round_1" / "round.json").is_file()
+    assert len(read_record_meta(root)["episode_seeds"]) == episodes  # no episode appended twice
+    assert rows[1]["episodes_added"] == 2
+    assert not any("round 0" in line for line in said)  # the complete round 0 was not redone
+    # a rerun of a finished run does nothing
+    again: list[str] = []
+    assert run_dagger(_cfg(start, root, out), progress=False, log=again.append) == rows
+    assert not any("rollouts" in line for line in again)
+
+
+def _refused(cfg: DaggerConfig, match: str) -> None:
+    before = (Path(cfg.root) / "meta" / "bimanual_record.json").read_text()
+    existed = Path(cfg.output_dir).exists()
+    with pytest.raises(DaggerError, match=match) as err:
+        run_dagger(cfg, progress=False, log=lambda *_: None)
+    assert err.value.exit_code == 2 and "\n" not in str(err.value)
+    assert Path(cfg.output_dir).exists() == existed
+    assert (Path(cfg.root) / "meta" / "bimanual_record.json").read_text() == before
+
+
+def test_bad_input_is_refused_and_nothing_is_written(start, monkeypatch, tmp_path):
+    root = start["root"]
+    _refused(_cfg(start, root, tmp_path / "o1", rounds=0), "--rounds must be an integer >= 1")
+    _refused(_cfg(start, root, tmp_path / "o2", beta=1.5), "--beta must be a number in")
+    # a dataset of another task than the checkpoint's
+    other = tmp_path / "other_task"
+    shutil.copytree(root, other)
+    meta_path = other / "meta" / "bimanual_record.json"
+    meta_path.write_text(json.dumps({**json.loads(meta_path.read_text()), "task": "towel_fold"}))
+    _refused(_cfg(start, other, tmp_path / "o3"), "trained on task 'cube_transfer'.*'towel_fold'")
+    # a dataset of other features
+    feats = tmp_path / "other_features"
+    shutil.copytree(root, feats)
+    info_path = feats / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    info["features"]["action"]["shape"] = [7]
+    info_path.write_text(json.dumps(info))
+    _refused(_cfg(start, feats, tmp_path / "o4"), "has other features.*action")
+    # an output dir under a file, and one that holds something else
+    (tmp_path / "a_file").write_text("x")
+    _refused(_cfg(start, root, tmp_path / "a_file" / "out"), "--output_dir")
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    _refused(_cfg(start, root, tmp_path / "busy"), "holds no DAgger run")
+    # an expert that cannot label states off its own plan
+    from sim_tasks.experts.cube_transfer import CubeTransferExpert
+
+    monkeypatch.setattr(CubeTransferExpert, "labels_any_state", False)
+    _refused(_cfg(start, root, tmp_path / "o5"), "cannot label states")
+
+
+def test_cli_one_line_error_exit_2(start, tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bimanual.cli.dagger",
+            f"--policy.path={start['run']}",
+            f"--dataset.repo_id={REPO}",
+            f"--dataset.root={start['root']}",
+            "--rounds=0",
+            f"--output_dir={tmp_path / 'out'}",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["bimanual-dagger: error: --rounds must be an integer >= 1, got 0"]
+    assert not (tmp_path / "out").exists()
