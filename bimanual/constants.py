@@ -9,7 +9,7 @@ ACTION = "action"
 REWARD = "next.reward"
 SUCCESS = "next.success"
 EPISODE_SEED = "episode_seed"
-#: per-frame DAgger round of an episode: 0 for expert demos, K for the episodes bimanual-dagger added in round K
+#: per-frame DAgger round of an episode: 0 for expert demos, K for those bimanual-dagger added in round K
 DAGGER_ROUND = "dagger_round"
 
 #: recording seeds live in [0, EVAL_SEED_START); evaluation seeds start at EVAL_SEED_START

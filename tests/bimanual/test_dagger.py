@@ -188,5 +188,6 @@ def test_cli_one_line_error_exit_2(start, tmp_path):
         text=True,
     )
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines() == ["bimanual-dagger: error: --rounds must be an integer >= 1, got 0"]
+    want = "bimanual-dagger: error: --rounds must be an integer >= 1, got 0"
+    assert out.stderr.strip().splitlines() == [want]
     assert not (tmp_path / "out").exists()
