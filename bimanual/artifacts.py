@@ -533,10 +533,11 @@ class RecordMeta:
         if self.task_options is not None:
             out["task_options"] = dict(self.task_options)
         out.update(episode_seeds=list(self.episode_seeds), shards=list(self.shards), next_seed=self.next_seed)
-        out.update(
-            episode_action_noise=list(self.episode_action_noise),
-            episode_dagger_round=list(self.episode_dagger_round),
-        )
+        if self.episode_seeds:  # the empty meta of a dataset not yet recorded stays as it was
+            out.update(
+                episode_action_noise=list(self.episode_action_noise),
+                episode_dagger_round=list(self.episode_dagger_round),
+            )
         out.update({k: v for k, v in self.extra.items() if k not in out})
         return out
 

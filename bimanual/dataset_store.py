@@ -478,7 +478,8 @@ def merge_shards(root: Path, repo_id: str, shards: list[Path], wdir: Path) -> No
         _fix_bookkeeping_stats(merging)
         fix_permissions(merging)
         seeds = list(meta["episode_seeds"])
-        noise, rounds = list(meta["episode_action_noise"]), list(meta["episode_dagger_round"])
+        noise = list(meta.get("episode_action_noise", []))
+        rounds = list(meta.get("episode_dagger_round", []))
         variant: dict[str, Any] = {}
         for shard in shards:
             shard_meta = read_record_meta(shard)
