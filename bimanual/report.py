@@ -431,6 +431,9 @@ def extra_sections(runs: list[Run], out_dir: Path) -> tuple[list[str], list[str]
             title = html.escape(f"{r.task} / {r.policy} [{r.name}]")
             items.append(f"<h3>{title}</h3><div class='clips'>{clips}</div>")
         frag.append("<h2>Rollout videos</h2>" + "".join(items))
+    dagger_md, dagger_html = dagger_sections(runs)
+    md += dagger_md
+    frag += dagger_html
     curves, missing = loss_curves(runs)
     if curves or missing:
         md += ["", "## Training loss", ""]
@@ -446,6 +449,25 @@ def extra_sections(runs: list[Run], out_dir: Path) -> tuple[list[str], list[str]
         md.append(line)
         frag.append(f"<p>{html.escape(line)}</p>")
     return md, frag, files
+
+
+#: the per-round table bimanual-dagger writes in its output dir (OUT/round_K/eval_info.json beside it)
+DAGGER_TABLE = "dagger_rounds.md"
+
+
+def dagger_sections(runs: list[Run]) -> tuple[list[str], list[str]]:
+    """(markdown lines, HTML fragments) of the per-round table of every DAgger run the results come from."""
+    dirs = sorted({r.path.parent.parent for r in runs if (r.path.parent.parent / DAGGER_TABLE).is_file()})
+    if not dirs:
+        return [], []
+    md, frag = ["", "## DAgger rounds"], ["<h2>DAgger rounds</h2>"]
+    for d in dirs:
+        lines = [ln for ln in (d / DAGGER_TABLE).read_text().splitlines() if ln.startswith("|")]
+        md += ["", f"### {d.name}", "", *lines]
+        cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines]
+        body = [row for row in cells[1:] if not all(set(c) <= {"-"} for c in row)]
+        frag.append(f"<h3>{html.escape(d.name)}</h3>" + (_html_table(cells[0], body) if cells else ""))
+    return md, frag
 
 
 FAILURE_NOTE = (

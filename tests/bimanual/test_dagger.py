@@ -109,6 +109,13 @@ def test_one_round_grows_the_dataset_and_writes_the_round(start):
     table = (out / "dagger_rounds.md").read_text().splitlines()
     assert len(table) == 4 and table[3].startswith("| 1 | 0.5 | 2 |")
     assert not list(out.glob("*.tmp"))
+    # bimanual-report shows each round's evaluation and the per-round table
+    from bimanual.report import find_runs, write_report
+
+    runs = find_runs([out])
+    assert sorted(r.name for r in runs) == ["round_0", "round_1"]
+    report = write_report(runs, start["base"] / "report_one")["md"].read_text()
+    assert "## DAgger rounds" in report and table[3] in report
 
 
 def test_interrupted_round_is_redone_without_appending_twice(start):
