@@ -198,3 +198,13 @@ def test_cli_one_line_error_exit_2(start, tmp_path):
     want = "bimanual-dagger: error: --rounds must be an integer >= 1, got 0"
     assert out.stderr.strip().splitlines() == [want]
     assert not (tmp_path / "out").exists()
+
+
+def test_rollouts_run_as_ray_tasks(start):
+    pytest.importorskip("ray")
+    root = _fresh_copy(start, "ds_ray")
+    out = start["base"] / "out_ray"
+    rows = run_dagger(_cfg(start, root, out, executor="ray", workers=2), progress=False, log=lambda *_: None)
+    first = ROLLOUT_SEED_START + ROLLOUT_SEED_STRIDE
+    assert read_record_meta(root)["episode_seeds"] == [0, 1, first, first + 1]
+    assert rows[1]["episodes_added"] == 2 and set(_column(root, DAGGER_ROUND)) == {0, 1}
