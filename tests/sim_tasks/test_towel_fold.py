@@ -257,6 +257,7 @@ def test_expert_succeeds_on_fixed_seeds_and_stays_finite(fold_type, seed):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(2400)  # 100 towel episodes (quarter fold: 8.5 min at load 3-4)
 @pytest.mark.parametrize("fold_type", FOLD_TYPES)
 def test_expert_success_over_100_seeds(fold_type):
     env = make(fold_type)
