@@ -195,7 +195,7 @@ def test_expert_succeeds_on_fixed_seeds(env, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(2400)  # 100 pour episodes: ~8 min idle, well over the default 10 min on a shared CPU
+@pytest.mark.timeout(2400)  # 100 pour episodes ran past the default 10 min at load 3-4
 def test_expert_over_100_seeds(env):
     infos = [run_expert(env, seed) for seed in range(100)]
     assert sum(i["is_success"] for i in infos) >= 90
