@@ -366,7 +366,7 @@ def dagger_rollout(state: _WorkerState, seed: int, beta: float, round_k: int):
     Returns a ``bimanual.record_worker.Rollout`` (executed actions, expert labels) and the number of
     steps the expert's action was executed.
     """
-    from bimanual.record_worker import Rollout
+    from bimanual.record_worker import Rollout, step_episode
 
     env = state.env
     obs, info = env.reset(seed=seed)
@@ -387,11 +387,8 @@ def dagger_rollout(state: _WorkerState, seed: int, beta: float, round_k: int):
         by_expert += int(use_expert)
         labels.append(label)
         actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
-        if info["physics_unstable"]:
-            unstable = info.get("physics_error", "physics unstable")
-            break
-        if terminated or truncated:
+        obs, info, unstable, ended = step_episode(env, action)
+        if ended:
             break
     success = bool(info["is_success"]) and unstable is None
     rollout = Rollout(seed, actions, success, unstable, info, labels=labels, dagger_round=round_k)

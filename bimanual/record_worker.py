@@ -95,6 +95,14 @@ def noisy_action(env, label: np.ndarray, sigma: float, rng: np.random.Generator)
     return np.clip(np.asarray(label, dtype=np.float64) + noise, low, high).astype(np.float32)
 
 
+def step_episode(env, action: np.ndarray) -> tuple[Any, dict[str, Any], str | None, bool]:
+    """One env step of a rollout: (obs, info, why the physics blew up or None, whether the episode ended)."""
+    obs, _, terminated, truncated, info = env.step(action)
+    if info["physics_unstable"]:
+        return obs, info, info.get("physics_error", "physics unstable"), True
+    return obs, info, None, bool(terminated or truncated)
+
+
 def expert_rollout(
     env,
     expert_cls,
@@ -122,13 +130,10 @@ def expert_rollout(
         action = label if rng is None else noisy_action(env, label, action_noise, rng)
         labels.append(label)
         actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, info, unstable, ended = step_episode(env, action)
         if on_step is not None:
             on_step("rollout", step + 1, steps)
-        if info["physics_unstable"]:
-            unstable = info.get("physics_error", "physics unstable")
-            break
-        if terminated or truncated:
+        if ended:
             break
     success = bool(info["is_success"]) and unstable is None
     return Rollout(
