@@ -79,7 +79,18 @@ ROUNDS_JSON = "dagger_rounds.json"
 ROUNDS_MD = "dagger_rounds.md"
 ROUND_FILE = "round.json"
 #: the fields of dagger.json that must agree for a rerun to resume the run in the same output dir
-RESUME_KEYS = ("policy_path", "repo_id", "root", "episodes", "steps", "beta", "beta_decay", "eval_episodes")
+RESUME_KEYS = (
+    "policy_path",
+    "repo_id",
+    "root",
+    "episodes",
+    "steps",
+    "beta",
+    "beta_decay",
+    "eval_episodes",
+    "expert_actions",
+    "policy_overrides",
+)
 
 
 class DaggerError(Exception):
@@ -112,6 +123,11 @@ class DaggerConfig:
     ray_address: str | None = None
     workers: int = 1
     threads: int | None = None
+    #: an action group of the robot (``arms``, ``legs``) that the expert always drives in the rollouts and
+    #: the evaluations, the policy the rest (a leg policy learning under the expert's arms); None: none
+    expert_actions: str | None = None
+    #: policy settings changed for the fine-tuning (``{"train_parts": "all", "optimizer_lr": 1e-4}``)
+    policy_overrides: dict[str, Any] = field(default_factory=dict)
 
     def beta_of(self, round_k: int) -> float:
         """Probability that the expert's action is executed at a step of round ``round_k`` (1-based)."""
@@ -243,6 +259,13 @@ def check_start(cfg: DaggerConfig) -> _Start:
             f"the expert of task {spec.name!r} ({expert_cls.__name__}) cannot label states off its own plan "
             "(labels_any_state is False); DAgger needs one that can"
         )
+    if cfg.expert_actions is not None:
+        from bimanual.evaluate import EvalError, expert_action_index
+
+        try:
+            expert_action_index(spec, cfg.expert_actions)
+        except EvalError as exc:
+            raise DaggerError(str(exc)) from None
     _check_output_dir(cfg)
     return _Start(spec=spec, train_meta=train_meta, checkpoint=ckpt, features=info["features"])
 
@@ -360,8 +383,11 @@ def _add_batch_dim(obs: Any) -> Any:
     return np.asarray(obs)[None]
 
 
-def dagger_rollout(state: _WorkerState, seed: int, beta: float, round_k: int):
+def dagger_rollout(
+    state: _WorkerState, seed: int, beta: float, round_k: int, expert_index: list[int] | None = None
+):
     """One DAgger episode: the policy (or, with probability ``beta``, the expert) acts, the expert labels.
+    ``expert_index``: actions the expert always drives (the policy's values there are not executed).
 
     Returns a ``bimanual.record_worker.Rollout`` (executed actions, expert labels) and the number of
     steps the expert's action was executed.
@@ -382,6 +408,9 @@ def dagger_rollout(state: _WorkerState, seed: int, beta: float, round_k: int):
         learner = _policy_action(state, obs, env.task_description)  # every step: the policy keeps its history
         use_expert = beta > 0 and coin.random() < beta
         action = label if use_expert else learner
+        if expert_index and not use_expert:
+            action = learner.copy()
+            action[expert_index] = label[expert_index]
         if not np.all(np.isfinite(action)):
             raise RuntimeError("the policy produced NaN or inf actions")
         by_expert += int(use_expert)
@@ -393,6 +422,14 @@ def dagger_rollout(state: _WorkerState, seed: int, beta: float, round_k: int):
     success = bool(info["is_success"]) and unstable is None
     rollout = Rollout(seed, actions, success, unstable, info, labels=labels, dagger_round=round_k)
     return rollout, by_expert
+
+
+def _expert_index(cfg: DaggerConfig, start: _Start) -> list[int]:
+    if cfg.expert_actions is None:
+        return []
+    from bimanual.evaluate import expert_action_index
+
+    return [int(i) for i in expert_action_index(start.spec, cfg.expert_actions)]
 
 
 def dagger_episode(payload: dict[str, Any], seed: int) -> dict[str, Any]:
@@ -407,7 +444,9 @@ def dagger_episode(payload: dict[str, Any], seed: int) -> dict[str, Any]:
 
     try:
         state = worker_state(json.dumps(payload, sort_keys=True), lambda: _build_worker(payload))
-        rollout, by_expert = dagger_rollout(state, seed, payload["beta"], payload["round"])
+        rollout, by_expert = dagger_rollout(
+            state, seed, payload["beta"], payload["round"], payload.get("expert_index")
+        )
         fallen = rollout.info.get("fallen")
         row = {
             "seed": seed,
@@ -482,6 +521,7 @@ def append_round(
                         "device": "cpu",
                         "beta": cfg.beta_of(round_k),
                         "round": round_k,
+                        "expert_index": _expert_index(cfg, start),
                         "shard_root": str(shard_root),
                         "run_id": f"dagger{round_k:03d}-{time.strftime('%Y%m%d%H%M%S')}-{os.getpid()}",
                     }
@@ -553,6 +593,7 @@ def finetune(cfg: DaggerConfig, start: _Start, prev: Checkpoint, run_dir: Path) 
 
     model_cfg = json.loads((prev.model_dir / "config.json").read_text())
     policy = {k: v for k, v in model_cfg.items() if k not in ("input_features", "output_features")}
+    policy.update(cfg.policy_overrides)
     policy["pretrained_path"] = str(prev.model_dir)
     policy["push_to_hub"] = False
     if cfg.device is not None:
@@ -606,6 +647,7 @@ def evaluate_checkpoint(
         videos=0,
         device=cfg.device,
         threads=cfg.threads,
+        expert_actions=cfg.expert_actions,
     )
     try:
         return evaluate(ecfg, progress=progress)

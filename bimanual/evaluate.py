@@ -112,6 +112,9 @@ class EvalConfig:
     executor: str = "local"
     #: the Ray cluster (``HOST:PORT`` or ``auto``); None with ``executor="ray"``: start Ray here
     ray_address: str | None = None
+    #: an action group of the robot (``arms``, ``legs``: ``Embodiment.action_groups``) that the task's
+    #: expert drives while the policy drives the rest (a leg policy evaluated under the expert's arms)
+    expert_actions: str | None = None
 
     def validate(self) -> None:
         if self.n_episodes < 1:
@@ -132,6 +135,8 @@ class EvalConfig:
             check_flags(self.executor, self.ray_address)
         except ExecutorError as exc:
             raise EvalError(str(exc)) from None
+        if self.expert_actions is not None and self.async_envs:
+            raise EvalError("--expert_actions runs the expert here: it cannot be used with --async_envs")
         if self.executor == "ray" and self.async_envs:
             raise EvalError("--async_envs is for --executor local: on Ray each episode is a task of its own")
         out = Path(self.output_dir)
@@ -420,6 +425,50 @@ class _ExpertActor:
         return np.stack(self.last)
 
 
+class _MixedActor:
+    """The policy on every action except ``index``, which the task's expert drives (in the same envs)."""
+
+    def __init__(self, policy: _PolicyActor, expert: _ExpertActor, index: np.ndarray) -> None:
+        self.policy, self.expert, self.index = policy, expert, index
+        self.step_times = policy.step_times
+
+    @property
+    def chunk_times(self) -> list[float] | None:
+        return self.policy.chunk_times
+
+    def reset(self, vec, seed: int) -> None:
+        self.policy.reset(vec, seed)
+        self.expert.reset(vec, seed)
+
+    def act(self, obs: dict[str, Any], vec, active: np.ndarray) -> np.ndarray:
+        action = np.array(self.policy.act(obs, vec, active), copy=True)
+        action[:, self.index] = self.expert.act(obs, vec, active)[:, self.index]
+        return action
+
+
+def expert_action_index(spec: TaskSpec, group: str) -> np.ndarray:
+    """Indices of the robot's action group ``group`` (EvalError naming the groups it has)."""
+    from sim_tasks.registry import EMBODIMENTS
+
+    groups = EMBODIMENTS.get(spec.embodiment)().action_groups()
+    if group not in groups:
+        raise EvalError(
+            f"--expert_actions: robot {spec.embodiment!r} has no action group {group!r} "
+            f"(it has: {', '.join(sorted(groups))})"
+        )
+    return groups[group]
+
+
+def _policy_actor(policy, pre, post, spec: TaskSpec, expert_actions: str | None):
+    actor = _PolicyActor(policy, pre, post)
+    if expert_actions is None:
+        return actor
+    from sim_tasks.registry import expert_for
+
+    expert = _ExpertActor(expert_for(spec.name, spec.embodiment))
+    return _MixedActor(actor, expert, expert_action_index(spec, expert_actions))
+
+
 # ----- the episode loop and the result, shared by policies and experts -----
 
 
@@ -535,7 +584,7 @@ def _build_worker(payload: dict[str, Any]) -> _EvalWorker:
         device = payload["device"] or best_device()
         coeff = payload["temporal_ensemble_coeff"]
         policy, pre, post, _ = load_policy(Path(payload["policy"]), device, coeff)
-        actor = _PolicyActor(policy, pre, post)
+        actor = _policy_actor(policy, pre, post, spec, payload.get("expert_actions"))
     return _EvalWorker(setup, actor, _vector_env(setup, 1, False), device)
 
 
@@ -705,6 +754,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         spec = TaskSpec.resolve(name, cfg.embodiment or (trained.embodiment if same_task else None), options)
     except ArtifactError as exc:
         raise EvalError(str(exc)) from None
+    if cfg.expert_actions is not None:
+        expert_action_index(spec, cfg.expert_actions)  # a bad group fails before the policy loads
     set_torch_threads(cfg.threads)
     device = cfg.device or best_device()
     policy, pre, post, pcfg = load_policy(ckpt.model_dir, device, cfg.temporal_ensemble_coeff)
@@ -719,13 +770,15 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         "path": str(ckpt.model_dir),
         "obs_mode": train_meta.obs_mode if train_meta else ("pixels" if cams.cameras else "state"),
         "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
+        "expert_actions": cfg.expert_actions,
     }
     worker = {
         "policy": str(ckpt.model_dir),
         "device": cfg.device,
         "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
+        "expert_actions": cfg.expert_actions,
     }
-    actor = _PolicyActor(policy, pre, post)
+    actor = _policy_actor(policy, pre, post, spec, cfg.expert_actions)
     return _run(cfg, setup, actor, policy_info, device, train_meta, progress, worker)
 
 
@@ -750,8 +803,14 @@ def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     except (ArtifactError, KeyError) as exc:
         raise EvalError(str(exc).strip("'\"")) from None
     setup = _probe(spec, CameraSetup(), cfg.episode_length)
-    policy_info = {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None}
-    worker = {"policy": None, "device": "cpu", "temporal_ensemble_coeff": None}
+    policy_info = {
+        "type": "expert",
+        "path": None,
+        "obs_mode": "privileged",
+        "temporal_ensemble_coeff": None,
+        "expert_actions": None,
+    }
+    worker = {"policy": None, "device": "cpu", "temporal_ensemble_coeff": None, "expert_actions": None}
     return _run(cfg, setup, _ExpertActor(expert_cls), policy_info, "cpu", None, progress, worker)
 
 

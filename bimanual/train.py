@@ -46,7 +46,7 @@ from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, TRAIN_LOG_FILE,
 from bimanual.paths import check_writable
 from bimanual.runtime import best_device, set_torch_threads
 
-POLICY_TYPES = ("act", "act_sync", "diffusion", "closed_loop")
+POLICY_TYPES = ("act", "act_sync", "diffusion", "closed_loop", "hierarchical")
 OBS_MODES = ("state", "pixels")
 
 #: settings every run gets unless a preset or flag says otherwise (offline-safe, CPU-friendly)
@@ -152,8 +152,8 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
         else:
             out.update(crop_shape=None)
         return out
-    if policy_type == "closed_loop":
-        return {}  # its defaults live in ClosedLoopConfig (bimanual/policies/closed_loop)
+    if policy_type in ("closed_loop", "hierarchical"):
+        return {}  # their defaults live in the plugins' configs (bimanual/policies/)
     raise TrainError(f"unknown policy type {policy_type!r} (known: {', '.join(POLICY_TYPES)})")
 
 
@@ -238,6 +238,30 @@ def recorded_spec(root: Path, task: str, embodiment: str | None = None) -> TaskS
         )
     except ArtifactError as exc:
         raise TrainError(str(exc)) from None
+
+
+def hierarchical_names(spec: TaskSpec, info: dict[str, Any]) -> dict[str, Any]:
+    """The name lists a ``hierarchical`` policy splits its inputs and actions by: the dataset's names, the
+    robot's ``legs`` action group and the task's locomotion block (TrainError for a task without legs)."""
+    from sim_tasks.env import BimanualEnv
+
+    env = BimanualEnv(**spec.env_kwargs(), obs_type="state", render_mode=None)
+    try:
+        groups = env.embodiment.action_groups()
+        loco = getattr(env.task, "locomotion_state_names", None)
+        if "legs" not in groups or loco is None:
+            raise TrainError(f"hierarchical needs a walking task and a robot with legs, not {spec.name!r}")
+        names = list(env.embodiment.action_names)
+    finally:
+        env.close()
+    feats = info["features"]
+    return {
+        "state_names": list(feats[OBS_STATE]["names"]),
+        "env_state_names": list(feats.get(OBS_ENV_STATE, {}).get("names") or []),
+        "action_names": list(feats[ACTION]["names"]),
+        "leg_action_names": [names[i] for i in groups["legs"]],
+        "leg_env_state_names": list(loco),
+    }
 
 
 def check_dataset_matches_task(info: dict[str, Any], spec: TaskSpec) -> None:
@@ -382,6 +406,12 @@ def build_config(argv: list[str]) -> tuple[dict[str, Any], TrainMeta]:
         pol = cfg["policy"]
         if pol.get("left_arm_indices") is None and pol.get("right_arm_indices") is None:
             pol.setdefault("embodiment", spec.embodiment)
+    if policy_type == "hierarchical":
+        if obs_mode != "state":
+            raise TrainError("hierarchical is state-only: train it with --obs_mode=state")
+        cfg["policy"] = {**hierarchical_names(spec, info), **cfg["policy"]}
+        if cfg["policy"].get("legs_from"):
+            cfg["policy"]["legs_from"] = str(Path(cfg["policy"]["legs_from"]).resolve())
     cfg["policy"]["input_features"] = input_features(info, obs_mode)
     cfg["policy"]["output_features"] = {
         ACTION: {"type": "ACTION", "shape": list(info["features"][ACTION]["shape"])}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import textwrap
 from pathlib import Path
+from typing import Any
 
 from bimanual.cli._common import (
     DefaultsHelpFormatter,
@@ -74,12 +75,36 @@ def build_parser() -> OneLineErrorParser:
     add_executor_args(
         p, local="local worker processes", shared="The dataset root, the output dir and the checkpoint"
     )
+    p.add_argument(
+        "--expert_actions",
+        default=None,
+        metavar="GROUP",
+        help="the expert always drives this action group (arms, legs) in the rollouts and evaluations",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
 
+def policy_overrides(parser: OneLineErrorParser, rest: list[str]) -> dict[str, Any]:
+    """``--policy.KEY=VALUE`` flags (YAML-typed values) for the fine-tuning; anything else is an error."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for arg in rest:
+        key, sep, raw = arg.partition("=")
+        if not key.startswith("--policy.") or not sep or key == "--policy.path" or "." in key[9:]:
+            parser.error(f"unrecognized argument: {arg} (fine-tuning settings are --policy.KEY=VALUE)")
+        try:
+            out[key[9:]] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            out[key[9:]] = raw
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    overrides = policy_overrides(parser, rest)
     setup_runtime()
     os.environ["HF_HUB_OFFLINE"] = "1"  # local checkpoint, local dataset
     from bimanual.dagger import DaggerConfig, DaggerError, run_dagger
@@ -101,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
         ray_address=args.ray_address,
         workers=args.workers,
         threads=args.threads,
+        expert_actions=args.expert_actions,
+        policy_overrides=overrides,
     )
     try:
         rows = run_dagger(cfg, progress=not args.quiet)

@@ -68,6 +68,12 @@ def build_parser() -> OneLineErrorParser:
         "--temporal_ensemble_coeff", type=float, default=None, help="ACT temporal ensembling (e.g. 0.01)"
     )
     p.add_argument("--async_envs", action="store_true", help="run the envs in worker processes")
+    p.add_argument(
+        "--expert_actions",
+        default=None,
+        metavar="GROUP",
+        help="the task's expert drives this action group of the robot (arms, legs), the policy the rest",
+    )
     p.add_argument("--device", default=None, help="cpu, cuda, mps (default: best available)")
     p.add_argument(
         "--episode_length", type=int, default=None, help="override the task's episode length (steps)"
@@ -99,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error("give either --policy.path=DIR or --expert (with --task=NAME)")
     if args.expert and args.task is None:
         p.error("--expert needs --task=NAME")
+    if args.expert and args.expert_actions is not None:
+        p.error("--expert_actions mixes a policy with the expert: give --policy.path=DIR, not --expert")
     setup_runtime()
     from bimanual.evaluate import EvalConfig, EvalError, evaluate, evaluate_expert
 
@@ -112,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         videos=args.videos,
         temporal_ensemble_coeff=args.temporal_ensemble_coeff,
         async_envs=args.async_envs,
+        expert_actions=args.expert_actions,
         device=args.device,
         episode_length=args.episode_length,
         task_options=args.task_options,

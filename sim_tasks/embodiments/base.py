@@ -250,6 +250,22 @@ class Embodiment(abc.ABC):
         """Side -> where its leg's joints sit in the action (empty for a robot without legs)."""
         return {}
 
+    def action_groups(self) -> dict[str, np.ndarray]:
+        """Named groups of action indices for policies that drive parts of the robot separately (the
+        hierarchical controller): ``arms`` (every arm's joints and gripper) and, for a robot with legs,
+        ``legs`` (everything else: legs and torso). Sorted, disjoint, together all of the action."""
+        arms: set[int] = set()
+        for effector, limb in self.arm_action_slices().items():
+            arms.update(range(len(self.action_names))[limb])
+            index = self.gripper_action_index(effector)
+            if index is not None:
+                arms.add(index)
+        groups = {"arms": np.array(sorted(arms), dtype=np.int64)}
+        if self.leg_action_slices():
+            rest = [i for i in range(len(self.action_names)) if i not in arms]
+            groups["legs"] = np.array(rest, dtype=np.int64)
+        return groups
+
     def action_noise_scale(self) -> np.ndarray:
         """Per action dimension, what one unit of action noise (``bimanual-record --action-noise``) is.
 

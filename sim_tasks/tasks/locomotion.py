@@ -329,6 +329,14 @@ class WalkTask[C: WalkConfig](Task[C]):
         names += [f"{s}_wrist_force_{a}_x0.1" for s in emb.sides for a in "xyz"]
         return names + self.extra_state_names()
 
+    @property
+    def locomotion_state_names(self) -> list[str]:
+        """The environment-state names every walking task shares (the block a leg policy reads; the
+        task's own extras, such as targets and the payload, come after it)."""
+        extra = len(self.extra_state_names())
+        names = self.environment_state_names
+        return names[: len(names) - extra]
+
     def extra_state_names(self) -> list[str]:
         if self.config.arm_task == "reach":
             return [f"{s}_hand_target_{a}" for s in self._humanoid().sides for a in "xyz"]

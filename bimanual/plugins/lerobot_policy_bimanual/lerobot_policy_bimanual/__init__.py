@@ -2,3 +2,4 @@
 
 import bimanual.policies.act_sync  # noqa: F401
 import bimanual.policies.closed_loop  # noqa: F401
+import bimanual.policies.hierarchical  # noqa: F401
