@@ -695,6 +695,13 @@ def train(argv: list[str]) -> Path:
         return _resume(own, rest)
     cfg, meta = build_config(argv)
     pipeline = pipeline_config(cfg)
+    if getattr(pipeline.policy, "legs_from", None):
+        from bimanual.policies.hierarchical.modeling_hierarchical import check_legs_from
+
+        try:
+            check_legs_from(Path(pipeline.policy.legs_from), pipeline.policy)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
     out_dir = Path(cfg["output_dir"])
     _run_timed(pipeline, meta, out_dir, resume_from=None, verbose=own["verbose"])
     return out_dir

@@ -68,6 +68,34 @@ def _indices(names: list[str], wanted: list[str]) -> list[int]:
     return [where[n] for n in wanted]
 
 
+#: what must agree between a policy and the run it takes its legs from
+LEG_KEYS = (
+    "state_names",
+    "leg_env_state_names",
+    "leg_action_names",
+    "n_obs_steps",
+    "leg_hidden_dim",
+    "leg_layers",
+)
+
+
+def check_legs_from(path: Path, config: HierarchicalConfig) -> Path:
+    """The model dir of ``path`` if its leg policy fits ``config`` (ValueError naming what differs)."""
+    from bimanual.artifacts import ArtifactError, Checkpoint
+
+    try:
+        model_dir = Checkpoint.locate(Path(path)).model_dir
+    except ArtifactError as exc:
+        raise ValueError(f"legs_from: {exc}") from None
+    other = json.loads((model_dir / "config.json").read_text())
+    if other.get("type") != "hierarchical":
+        raise ValueError(f"legs_from {path} is a {other.get('type')!r} policy, not hierarchical")
+    for key in LEG_KEYS:
+        if other.get(key) != getattr(config, key):
+            raise ValueError(f"legs_from {path}: its {key} differs from this policy's")
+    return model_dir
+
+
 class HierarchicalPolicy(PreTrainedPolicy):
     """Leg and arm policies as one; see :class:`HierarchicalConfig`.
 
@@ -136,23 +164,9 @@ class HierarchicalPolicy(PreTrainedPolicy):
         leg inputs and outputs must have the same names as this one's (ValueError otherwise)."""
         from safetensors.torch import load_file
 
-        from bimanual.artifacts import ArtifactError, Checkpoint
-
-        try:
-            model_dir = Checkpoint.locate(path).model_dir
-        except ArtifactError as exc:
-            raise ValueError(f"legs_from: {exc}") from None
-        other = json.loads((model_dir / "config.json").read_text())
-        if other.get("type") != "hierarchical":
-            raise ValueError(f"legs_from {path} is a {other.get('type')!r} policy, not hierarchical")
-        c = self.config
-        for key in ("state_names", "leg_env_state_names", "leg_action_names", "n_obs_steps",
-                    "leg_hidden_dim", "leg_layers"):
-            if other.get(key) != getattr(c, key):
-                raise ValueError(f"legs_from {path}: its {key} differs from this policy's")
+        model_dir = check_legs_from(path, self.config)
         weights = load_file(str(model_dir / "model.safetensors"))
-        legs = {k[len("legs."):]: v for k, v in weights.items() if k.startswith("legs.")}
-        self.legs.load_state_dict(legs, strict=False)
+        self.legs.load_state_dict({k[len("legs.") :]: v for k, v in weights.items() if k.startswith("legs.")})
 
     def _freeze(self) -> None:
         for name in PARTS:

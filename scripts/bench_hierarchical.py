@@ -1,0 +1,251 @@
+"""The hierarchical humanoid controller from nothing: record, train in three phases, evaluate every
+condition after every phase, and write the table and a report.
+
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_hierarchical.py --out outputs/bench_hierarchical
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_hierarchical.py --out /tmp/bh --quick   # a short check
+
+Phase 1, the legs (`walk` with the arms reaching, so the expert's arms move while the legs learn):
+DART demos (`bimanual-record --action-noise`), `configs/train/walk_hierarchical_legs.yaml` (the leg policy
+alone), then `bimanual-dagger` rounds in which the expert drives the arms (`--expert_actions arms`) and
+labels every state the learned legs reach.
+Phase 2, the arms, per condition: clean expert demos of the condition's task, the arm policy trained with
+the phase-1 legs frozen (`configs/train/hierarchical_arms.yaml`, `--policy.legs_from`), then one DAgger round
+with beta 0 in which the learned legs walk and the expert's arms act and label (demos recorded with the
+learned legs in the loop), fine-tuning the arms only.
+Phase 3, both, per condition: DAgger rounds of the whole policy (`--policy.train_parts=all`) at a low
+learning rate.
+
+Rows per condition: the expert; phase 1 (the phase-2 checkpoint with `--expert_actions arms`: its legs are
+the phase-1 legs unchanged, the expert's arms); phase 2; phase 3. Conditions (the issue's table): arms idle
+(`walk`), arms reaching (`walk`, arm_task reach), carrying 2 kg and 5 kg (`carry`), `walk_and_reach`.
+Writes DIR/eval/<condition>/<row>/eval_info.json (fall rate `overall.metrics.fallen`, tracking error
+`overall.metrics.tracking_error_mps`), DIR/hierarchical.md and .json (the table with the bars, the phase
+times and the machine's load), and DIR/report. Steps whose output exists are skipped: a rerun of the same
+command resumes.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import bench_common as bc
+
+PROG = "bench_hierarchical.py"
+#: condition -> (task, task options, product's typical tracking error m/s, typical fall rate); the bar for
+#: the learned controller is to match the typical figures (issue: closed-loop imitation)
+CONDITIONS: dict[str, tuple[str, dict[str, Any], float | None, float | None]] = {
+    "idle": ("walk", {}, 0.08, 0.02),
+    "reach": ("walk", {"arm_task": "reach"}, 0.12, 0.05),
+    "carry2": ("carry", {"payload_mass_kg": 2.0}, 0.15, 0.08),
+    "carry5": ("carry", {"payload_mass_kg": 5.0}, 0.22, 0.15),
+    "walk_and_reach": ("walk_and_reach", {}, None, None),
+}
+#: the walk_and_reach success bar
+REACH_SUCCESS_BAR = 0.80
+PHASE1 = "reach"
+ROWS = ("expert", "phase1", "phase2", "phase3")
+
+
+def sizes(args) -> dict[str, int]:
+    if args.quick:
+        return dict(
+            demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, episodes2=1,
+            dsteps2=20, rounds3=1, episodes3=1, dsteps3=20, eval=2, round_eval=1,
+        )
+    return dict(
+        demos1=args.demos,
+        demos2=args.demos2,
+        steps1=2000,
+        steps2=1500,
+        rounds1=args.phase1_rounds,
+        episodes1=15,
+        dsteps1=1500,
+        episodes2=10,
+        dsteps2=1000,
+        rounds3=args.phase3_rounds,
+        episodes3=10,
+        dsteps3=1000,
+        eval=args.eval_episodes,
+        round_eval=10,
+    )
+
+
+def option_flags(options: dict[str, Any]) -> list[str]:
+    out = []
+    for key, value in options.items():
+        out += ["--task-option", f"{key}={json.dumps(value)}"]
+    return out
+
+
+def dagger(policy: Path, data: Path, task: str, out: Path, log: Path, flags: list[str]) -> Path:
+    """A bimanual-dagger run (it resumes itself); the last round's training run."""
+    cmd = [str(bc.BIN / "bimanual-dagger"), f"--policy.path={policy}", f"--dataset.repo_id=bench/{task}"]
+    cmd += [f"--dataset.root={data}", f"--output_dir={out}", "--quiet", *flags]
+    bc.run_logged(cmd, log)
+    rows = json.loads((out / "dagger_rounds.json").read_text())
+    return out / f"round_{rows[-1]['round']}" / "train"
+
+
+def copy_dataset(src: Path, dst: Path) -> None:
+    """A copy of a dataset (phase 1's DAgger grows its dataset in place; phase 2 starts from its own)."""
+    if not (dst / "meta" / "info.json").is_file():
+        if dst.exists():
+            shutil.rmtree(dst)
+        shutil.copytree(src, dst)
+
+
+def metric(info: dict[str, Any], name: str) -> float | None:
+    value = info["overall"].get("metrics", {}).get(name)
+    return None if value is None else float(value)
+
+
+def main() -> None:
+    p = bc.bench_parser(PROG, __doc__, "where datasets, runs, evaluations and the table go")
+    p.add_argument("--conditions", default=",".join(CONDITIONS), help="which of: " + ", ".join(CONDITIONS))
+    p.add_argument("--demos", type=int, default=50, help="phase-1 demos (DART)")
+    p.add_argument("--demos2", type=int, default=30, help="phase-2 demos per condition")
+    p.add_argument("--action-noise", type=float, default=0.03, help="phase-1 DART sigma (rad)")
+    p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
+    p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
+    p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
+    p.add_argument("--eval-episodes", type=int, default=50, help="evaluation episodes per row")
+    p.add_argument("--workers", type=int, default=2, help="recording and rollout workers")
+    p.add_argument("--threads", type=int, default=None, help="bimanual-train/-eval/-dagger --threads")
+    p.add_argument("--quick", action="store_true", help="tiny sizes: a check that every step runs")
+    args = p.parse_args()
+    out = args.out or Path("outputs/bench_hierarchical")
+    try:
+        conditions = bc.parse_list(args.conditions, tuple(CONDITIONS), "conditions")
+        bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "eval_episodes",
+                          "workers", "threads")
+        if not (args.action_noise >= 0 and args.phase3_lr > 0):
+            raise bc.BenchError("--action-noise must be >= 0 and --phase3-lr > 0")
+        n = sizes(args)
+        bc.check_run_sizes(out, {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr})
+    except bc.BenchError as exc:
+        bc.fail(PROG, str(exc))
+    try:
+        table = run(args, conditions, n, out)
+    except bc.BenchError as exc:
+        bc.fail(PROG, str(exc), code=1)
+    print(table)
+
+
+def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
+    logs, data, runs, evals = out / "logs", out / "data", out / "runs", out / "eval"
+    threads = bc.thread_flags(args.threads)
+    workers = [f"--workers={args.workers}"]
+    times: dict[str, float] = {}
+    loads: dict[str, list[float]] = {"start": bc.load_now()}
+
+    # ----- phase 1: the legs -----
+    t0 = time.monotonic()
+    task1, opts1 = CONDITIONS[PHASE1][:2]
+    d1 = data / "phase1"
+    bc.record(task1, option_flags(opts1), n["demos1"], d1, logs / "record_phase1.log",
+              workers=args.workers, extra=["--action-noise", str(args.action_noise)])
+    d1_clean = data / "phase1_demos"  # the demos as recorded, before DAgger grows d1
+    copy_dataset(d1, d1_clean)
+    preset1 = bc.ROOT / "configs" / "train" / "walk_hierarchical_legs.yaml"
+    bc.train(preset1, d1, task1, runs / "phase1_bc", logs / "train_phase1.log",
+             [f"--steps={n['steps1']}", f"--save_freq={n['steps1']}", *threads])
+    legs = dagger(
+        runs / "phase1_bc", d1, task1, runs / "phase1_dagger", logs / "dagger_phase1.log",
+        [f"--rounds={n['rounds1']}", f"--episodes={n['episodes1']}", f"--steps={n['dsteps1']}",
+         f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
+    )
+    times["phase1_min"] = (time.monotonic() - t0) / 60
+    loads["after_phase1"] = bc.load_now()
+
+    # ----- phases 2 and 3, per condition -----
+    preset2 = bc.ROOT / "configs" / "train" / "hierarchical_arms.yaml"
+    results: dict[str, dict[str, dict[str, Any]]] = {}
+    for cond in conditions:
+        task, opts = CONDITIONS[cond][:2]
+        t2 = time.monotonic()
+        d2 = data / cond
+        if cond == PHASE1:
+            copy_dataset(d1_clean, d2)
+        else:
+            bc.record(task, option_flags(opts), n["demos2"], d2, logs / f"record_{cond}.log",
+                      workers=args.workers)
+        bc.train(preset2, d2, task, runs / f"{cond}_phase2_bc", logs / f"train_{cond}_phase2.log",
+                 [f"--task={task}", f"--policy.legs_from={legs}", f"--steps={n['steps2']}",
+                  f"--save_freq={n['steps2']}", *threads])
+        arms = dagger(
+            runs / f"{cond}_phase2_bc", d2, task, runs / f"{cond}_phase2_dagger",
+            logs / f"dagger_{cond}_phase2.log",
+            ["--rounds=1", "--beta=0", f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
+             f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
+        )
+        times[f"{cond}_phase2_min"] = (time.monotonic() - t2) / 60
+        t3 = time.monotonic()
+        both = dagger(
+            arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
+            [f"--rounds={n['rounds3']}", "--beta=0.25", f"--episodes={n['episodes3']}",
+             f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}", "--policy.train_parts=all",
+             f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
+        )
+        times[f"{cond}_phase3_min"] = (time.monotonic() - t3) / 60
+        ev = evals / cond
+        ep = n["eval"]
+        results[cond] = {
+            "expert": bc.evaluate_expert(task, opts, ev / "expert", logs / f"eval_{cond}_expert.log",
+                                         episodes=ep),
+            "phase1": bc.evaluate(arms, ev / "phase1", logs / f"eval_{cond}_phase1.log", episodes=ep,
+                                  extra=["--expert_actions=arms", *threads]),
+            "phase2": bc.evaluate(arms, ev / "phase2", logs / f"eval_{cond}_phase2.log", episodes=ep,
+                                  extra=threads),
+            "phase3": bc.evaluate(both, ev / "phase3", logs / f"eval_{cond}_phase3.log", episodes=ep,
+                                  extra=threads),
+        }
+        write_table(out, results, times, loads, n)  # each finished condition is in the table at once
+    loads["end"] = bc.load_now()
+    times["all_min"] = (time.monotonic() - t0) / 60
+    bc.report([evals], out / "report", "Hierarchical humanoid controller", logs / "report.log")
+    return write_table(out, results, times, loads, n)
+
+
+def write_table(out: Path, results, times, loads, n) -> str:
+    labels = {
+        "expert": "scripted expert",
+        "phase1": "phase 1: learned legs, expert arms",
+        "phase2": "phase 2: learned legs (frozen) + learned arms",
+        "phase3": "phase 3: both fine-tuned (DAgger)",
+    }
+    rows, data = [], []
+    for cond, by_row in results.items():
+        task, opts, typ_err, typ_fall = CONDITIONS[cond]
+        for row in ROWS:
+            info = by_row[row]
+            falls, err = metric(info, "fallen"), metric(info, "tracking_error_mps")
+            succ = float(info["overall"]["success_rate"])
+            if cond == "walk_and_reach":
+                bar = f"success >= {REACH_SUCCESS_BAR:.0%}"
+                ok = succ >= REACH_SUCCESS_BAR if row != "expert" else None
+            else:
+                bar = f"<= {typ_err:.2f} m/s, <= {typ_fall:.0%} falls"
+                ok = (err is not None and falls is not None and err <= typ_err and falls <= typ_fall
+                      if row != "expert" else None)
+            rows.append([cond, labels[row], bc.pct(falls), "-" if err is None else f"{err:.3f}",
+                         bc.success_cell(info), bar, bc.verdict(ok)])
+            data.append({"condition": cond, "task": task, "options": opts, "row": row, "falls": falls,
+                         "tracking_error_mps": err, "success": succ, "bar_met": ok,
+                         "n_episodes": info["overall"]["n_episodes"]})
+    header = ["condition", "policy", "falls", "tracking error (m/s)", "success (95% CI)", "bar", "verdict"]
+    table = bc.markdown_table(header, rows)
+    timing = ", ".join(f"{k} {v:.1f}" for k, v in times.items())
+    text = f"{table}\n\ntimes (min): {timing}\nload (1/5/15 min): {json.dumps(loads)}\n"
+    text += f"sizes: {json.dumps(n)}\n"
+    (out / "hierarchical.md").write_text(text)
+    (out / "hierarchical.json").write_text(json.dumps({"rows": data, "times_min": times, "load": loads,
+                                                       "sizes": n}, indent=1))
+    return text
+
+
+if __name__ == "__main__":
+    main()
