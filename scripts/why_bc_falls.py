@@ -1,7 +1,8 @@
 """Where a cloned walking policy's first deviations come from: roll a checkpoint out with the task's expert
 in shadow (it labels every state the policy reaches, as in DAgger, but never acts) and report, per joint
-group, how far the policy's action is from the expert's label early in the episode and in the two seconds
-before the fall, and which group leaves its early range first.
+group, how far the policy's action is from the expert's label: on the expert's own states (the expert
+acts, the policy only predicts: the error it was trained to), early in its own rollout and in the two
+seconds before the fall, and which group first leaves 3x its error on the expert's states, and when.
 
     MUJOCO_GL=egl .venv/bin/python scripts/why_bc_falls.py --policy.path RUN --episodes 10 --out DIR
 
@@ -23,7 +24,8 @@ PROG = "why_bc_falls.py"
 SEED_START = 3_000_000
 #: joint groups by name fragment (first match wins), in the table's order
 GROUPS = (("hip", "hip"), ("knee", "knee"), ("ankle", "ankle"), ("torso", "torso"), ("arm", ""))
-#: a group "leaves its early range" when its error exceeds this multiple of its first-second median
+#: a group "leaves its range" when its (0.1 s averaged) error exceeds this multiple of its median error on
+#: the expert's own states (where the policy was trained)
 LEAVE_FACTOR = 3.0
 
 
@@ -31,8 +33,38 @@ def group_of(name: str) -> str:
     return next(g for g, frag in GROUPS if frag in name)
 
 
+def smooth(x: np.ndarray, n: int = 5) -> np.ndarray:
+    """Moving average over ``n`` steps (0.1 s at 50 Hz): one-step spikes are not deviations."""
+    if x.size < n:
+        return x
+    return np.convolve(x, np.ones(n) / n, mode="same")
+
+
+def shadow_rollout(state, seed: int, expert_acts: bool) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One episode with both the policy and the expert asked at every state; the expert's action is
+    executed when ``expert_acts``, else the policy's. Returns (policy actions, expert actions, last info)."""
+    from bimanual.dagger import _policy_action
+    from bimanual.record_worker import step_episode
+
+    env = state.env
+    obs, info = env.reset(seed=seed)
+    expert = state.expert_cls(env)
+    expert.reset(env.np_random)
+    state.policy.reset()
+    learned, labels = [], []
+    for _ in range(env.episode_steps):
+        label = np.asarray(expert.act(obs), dtype=np.float32)
+        action = _policy_action(state, obs, env.task_description)
+        learned.append(action)
+        labels.append(label)
+        obs, info, unstable, ended = step_episode(env, label if expert_acts else action)
+        if ended:
+            break
+    return np.stack(learned), np.stack(labels), info
+
+
 def analyse(policy_path: Path, episodes: int) -> dict:
-    from bimanual.dagger import _build_worker, dagger_rollout
+    from bimanual.dagger import _build_worker
 
     ckpt = Checkpoint.locate(policy_path)
     meta = ckpt.train_meta()
@@ -56,17 +88,20 @@ def analyse(policy_path: Path, episodes: int) -> dict:
     rows = []
     for i in range(episodes):
         seed = SEED_START + i
-        rollout, _ = dagger_rollout(state, seed, 0.0, 0)
-        err = np.abs(np.stack(rollout.actions) - np.stack(rollout.labels))  # (T, A) rad
+        # the policy's error where it was trained: the expert acts, the policy only predicts (beta 1)
+        learned, labels, _ = shadow_rollout(state, seed, expert_acts=True)
+        ref_err = np.abs(learned - labels)
+        learned, labels, info = shadow_rollout(state, seed, expert_acts=False)
+        err = np.abs(learned - labels)  # (T, A) rad
         steps = err.shape[0]
-        fell = bool(rollout.info.get("fallen"))
-        per_group = {g: err[:, [j for j, gg in enumerate(groups) if gg == g]].mean(axis=1) for g, _ in GROUPS}
-        early = max(1, int(round(1.0 / dt)))
+        fell = bool(info.get("fallen"))
+        cols = {g: [j for j, gg in enumerate(groups) if gg == g] for g, _ in GROUPS}
+        per_group = {g: smooth(err[:, c].mean(axis=1)) for g, c in cols.items()}
+        ref = {g: float(np.median(ref_err[:, c].mean(axis=1))) for g, c in cols.items()}
         first_leave = {}
         for g, series in per_group.items():
-            ref = float(np.median(series[:early]))
-            over = np.nonzero(series[early:] > LEAVE_FACTOR * max(ref, 1e-4))[0]
-            first_leave[g] = None if over.size == 0 else float((over[0] + early) * dt)
+            over = np.nonzero(series > LEAVE_FACTOR * max(ref[g], 1e-4))[0]
+            first_leave[g] = None if over.size == 0 else float(over[0] * dt)
         leaving = {g: t for g, t in first_leave.items() if t is not None}
         first = min(leaving, key=leaving.get) if leaving else None
 
@@ -82,6 +117,7 @@ def analyse(policy_path: Path, episodes: int) -> dict:
             "end_s": end,
             "first_group_to_leave": first,
             "leave_s": first_leave,
+            "err_on_expert_states": ref,
             "err_first_s": window(0, 1.0),
             "err_2s_before_end": window(end - 2.0, end - 1.0),
             "err_last_s": window(end - 1.0, end),
@@ -92,14 +128,16 @@ def analyse(policy_path: Path, episodes: int) -> dict:
 def to_markdown(res: dict) -> str:
     rows = res["episodes"]
     falls = [r for r in rows if r["fell"]]
-    header = ["joint group", "error, first 1 s (rad)", "2-1 s before the end", "last 1 s",
-              "leaves its early range first (episodes)", "mean time it leaves (s)"]
+    header = ["joint group", "error on the expert's states (rad)", "own rollout: first 1 s",
+              "2-1 s before the end", "last 1 s", "first to leave its range (episodes)",
+              "leaves at (s, mean)"]
     table = []
     for g, _ in GROUPS:
         first = sum(r["first_group_to_leave"] == g for r in rows)
         times = [r["leave_s"][g] for r in rows if r["leave_s"][g] is not None]
         table.append([
             g,
+            f"{np.mean([r['err_on_expert_states'][g] for r in rows]):.4f}",
             f"{np.mean([r['err_first_s'][g] for r in rows]):.4f}",
             f"{np.mean([r['err_2s_before_end'][g] for r in rows]):.4f}",
             f"{np.mean([r['err_last_s'][g] for r in rows]):.4f}",
