@@ -13,7 +13,7 @@ import torch
 from safetensors.torch import load_file
 
 from bimanual.artifacts import Checkpoint, TaskSpec
-from bimanual.recorder import RecordConfig, record
+from bimanual.recorder import record
 from bimanual.train import TrainError, hierarchical_names, train
 
 REPO = "me/reach"
@@ -22,24 +22,13 @@ TINY = ["--policy.leg_hidden_dim=32", "--policy.arm_hidden_dim=16", "--policy.le
 
 
 @pytest.fixture(scope="module")
-def start(tmp_path_factory):
+def start(tmp_path_factory, demo_config):
     """Two 30-step demos of walking with the arms reaching, and a leg policy trained on them (phase 1)."""
     base = tmp_path_factory.mktemp("hier")
     root = base / "ds"
-    record(
-        RecordConfig(
-            task="walk",
-            repo_id=REPO,
-            episodes=2,
-            root=root,
-            workers=1,
-            cameras=(),
-            keep_failed=True,
-            task_options={"episode_steps": STEPS, "arm_task": "reach"},
-        ),
-        progress=False,
-        log=lambda *_: None,
-    )
+    options = {"episode_steps": STEPS, "arm_task": "reach"}
+    cfg = demo_config(root, task="walk", repo_id=REPO, episodes=2, task_options=options)
+    record(cfg, progress=False, log=lambda *_: None)
     run = base / "legs"
     train(_train_args(root, run, "--policy.train_parts=legs", "--steps=5"))
     return {"base": base, "root": root, "legs": run}

@@ -17,9 +17,34 @@ BACKBONES = ("mlp", "gru")
 LOSSES = ("l1", "mse")
 
 
+class HistoryPolicyPresets:
+    """What the closed-loop configs share (``closed_loop``, ``hierarchical``): AdamW from the config's
+    ``optimizer_*`` fields, a cosine decay with ``scheduler_warmup_steps`` of warm-up, and an observation
+    history of ``n_obs_steps`` frames ending at the current one."""
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
+        # cosine decay over the whole run: lerobot passes the run's step count at build time
+        return DiffuserSchedulerConfig(name="cosine", num_warmup_steps=self.scheduler_warmup_steps)
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        return list(range(1 - self.n_obs_steps, 1))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+
 @PreTrainedConfig.register_subclass("closed_loop")
 @dataclass
-class ClosedLoopConfig(PreTrainedConfig):
+class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
     """A closed-loop policy over the last ``n_obs_steps`` frames of state, environment state and cameras.
 
     Inputs per frame: ``observation.state``, ``observation.environment_state`` (when present) and, for each
@@ -93,25 +118,6 @@ class ClosedLoopConfig(PreTrainedConfig):
             if len(ft.shape) != 3:
                 raise ValueError(f"{key}: expected a (channels, height, width) image, got shape {ft.shape}")
 
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(
-            lr=self.optimizer_lr,
-            weight_decay=self.optimizer_weight_decay,
-            grad_clip_norm=self.optimizer_grad_clip_norm,
-        )
-
-    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
-        # cosine decay over the whole run: lerobot passes the run's step count at build time
-        return DiffuserSchedulerConfig(name="cosine", num_warmup_steps=self.scheduler_warmup_steps)
-
-    @property
-    def observation_delta_indices(self) -> list[int]:
-        return list(range(1 - self.n_obs_steps, 1))
-
     @property
     def action_delta_indices(self) -> list[int]:
         return list(range(self.chunk_size))
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None

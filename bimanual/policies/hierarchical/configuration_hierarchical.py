@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
-from lerobot.optim.optimizers import AdamWConfig
-from lerobot.optim.schedulers import DiffuserSchedulerConfig
+
+from bimanual.policies.closed_loop.configuration_closed_loop import HistoryPolicyPresets
 
 PARTS = ("legs", "arms")
 TRAIN_PARTS = ("legs", "arms", "all")
@@ -33,7 +33,7 @@ TRAIN_PARTS = ("legs", "arms", "all")
 
 @PreTrainedConfig.register_subclass("hierarchical")
 @dataclass
-class HierarchicalConfig(PreTrainedConfig):
+class HierarchicalConfig(HistoryPolicyPresets, PreTrainedConfig):
     """Leg and arm closed-loop MLPs; see the module docstring."""
 
     n_obs_steps: int = 4
@@ -113,24 +113,6 @@ class HierarchicalConfig(PreTrainedConfig):
         if not self.leg_action_names or len(self.leg_action_names) == len(self.action_names):
             raise ValueError("leg_action_names must name some, not all, of the actions")
 
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(
-            lr=self.optimizer_lr,
-            weight_decay=self.optimizer_weight_decay,
-            grad_clip_norm=self.optimizer_grad_clip_norm,
-        )
-
-    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
-        return DiffuserSchedulerConfig(name="cosine", num_warmup_steps=self.scheduler_warmup_steps)
-
-    @property
-    def observation_delta_indices(self) -> list[int]:
-        return list(range(1 - self.n_obs_steps, 1))
-
     @property
     def action_delta_indices(self) -> list[int]:
         return [0]
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None

@@ -1,22 +1,9 @@
-"""Processors of ``hierarchical``: lerobot's default pipelines with every feature ``IDENTITY`` (batching and
-device placement; the policy's parts normalize themselves, see the config)."""
+"""Processors of ``hierarchical``: lerobot's default pipelines, as ``closed_loop``'s; with every feature
+``IDENTITY`` in the config they batch and place on the device only (the policy's parts normalize
+themselves). lerobot finds the function by its name in this module."""
 
-from __future__ import annotations
+from bimanual.policies.closed_loop.processor_closed_loop import (
+    make_closed_loop_pre_post_processors as make_hierarchical_pre_post_processors,
+)
 
-from typing import Any
-
-import torch
-from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
-
-from bimanual.policies.hierarchical.configuration_hierarchical import HierarchicalConfig
-
-
-def make_hierarchical_pre_post_processors(
-    config: HierarchicalConfig,
-    dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
-) -> tuple[
-    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
-    PolicyProcessorPipeline[PolicyAction, PolicyAction],
-]:
-    """(pre, post) processor pipelines."""
-    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
+__all__ = ["make_hierarchical_pre_post_processors"]
