@@ -18,7 +18,7 @@ from pathlib import Path
 import bench_common as bc
 import numpy as np
 
-from bimanual.artifacts import Checkpoint
+from bimanual.artifacts import ArtifactError, Checkpoint
 
 PROG = "why_bc_falls.py"
 SEED_START = 3_000_000
@@ -160,7 +160,7 @@ def main() -> None:
     try:
         bc.positive(args.episodes, "--episodes")
         res = analyse(args.policy_path, args.episodes)
-    except (bc.BenchError, ValueError) as exc:
+    except (bc.BenchError, ArtifactError, ValueError) as exc:
         bc.fail(PROG, str(exc))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "why_bc_falls.json").write_text(json.dumps(res, indent=1))

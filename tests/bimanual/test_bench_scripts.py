@@ -1,5 +1,5 @@
 """The policy benchmark scripts (scripts/bench_matrix.py, bench_seeds.py, bench_demos.py, bench_pixels.py,
-bench_policies.py): help, one-line errors, the matrix's cells and tables from constructed results, and
+bench_policies.py, bench_hierarchical.py, why_bc_falls.py): help, one-line errors, the matrix's cells and tables from constructed results, and
 (slow) end-to-end smoke runs of the matrix and the pixel benchmark."""
 
 from __future__ import annotations
@@ -13,7 +13,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPTS = ROOT / "scripts"
-BENCHES = ("bench_matrix.py", "bench_seeds.py", "bench_demos.py", "bench_pixels.py", "bench_policies.py")
+BENCHES = (
+    "bench_matrix.py",
+    "bench_seeds.py",
+    "bench_demos.py",
+    "bench_pixels.py",
+    "bench_policies.py",
+    "bench_hierarchical.py",
+    "why_bc_falls.py",
+)
 
 
 def run_script(name: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -59,6 +67,9 @@ def test_help(name):
         ("bench_demos.py", ["--task", "towel_fold"], "one task variant"),
         ("bench_pixels.py", ["--image-size", "16x16"], "at least 32x32"),
         ("bench_pixels.py", ["--task", "pour"], "no pixel preset"),
+        ("bench_hierarchical.py", ["--conditions", "idle,dance"], "unknown conditions dance"),
+        ("bench_hierarchical.py", ["--phase1-rounds", "0"], "--phase1-rounds must be at least 1"),
+        ("why_bc_falls.py", ["--policy.path", "/nonexistent/run"], "no checkpoint"),
     ],
 )
 def test_bad_input_is_one_line_exit_2(name, args, message, tmp_path):
