@@ -1,6 +1,6 @@
 """The policy benchmark scripts (scripts/bench_matrix.py, bench_seeds.py, bench_demos.py, bench_pixels.py,
-bench_policies.py, bench_hierarchical.py, why_bc_falls.py): help, one-line errors, the matrix's cells and tables from constructed results, and
-(slow) end-to-end smoke runs of the matrix and the pixel benchmark."""
+bench_policies.py, bench_hierarchical.py, why_bc_falls.py): help, one-line errors, the matrix's cells and
+tables from constructed results, and (slow) end-to-end smoke runs of the matrix and the pixel benchmark."""
 
 from __future__ import annotations
 
