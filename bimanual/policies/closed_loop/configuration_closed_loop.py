@@ -17,10 +17,16 @@ BACKBONES = ("mlp", "gru")
 LOSSES = ("l1", "mse")
 
 
+@dataclass
 class HistoryPolicyPresets:
-    """What the closed-loop configs share (``closed_loop``, ``hierarchical``): AdamW from the config's
+    """What the closed-loop configs share (``closed_loop``, ``hierarchical``): AdamW from the
     ``optimizer_*`` fields, a cosine decay with ``scheduler_warmup_steps`` of warm-up, and an observation
-    history of ``n_obs_steps`` frames ending at the current one."""
+    history of ``n_obs_steps`` frames (a field of each config) ending at the current one."""
+
+    optimizer_lr: float = 1e-3
+    optimizer_weight_decay: float = 1e-4
+    optimizer_grad_clip_norm: float = 10.0
+    scheduler_warmup_steps: int = 200
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(
@@ -80,11 +86,6 @@ class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
     image_feature_dim: int = 64
     loss: str = "l1"
     obs_noise_std: float = 0.0
-
-    optimizer_lr: float = 1e-3
-    optimizer_weight_decay: float = 1e-4
-    optimizer_grad_clip_norm: float = 10.0
-    scheduler_warmup_steps: int = 200
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -71,11 +71,6 @@ class HierarchicalConfig(HistoryPolicyPresets, PreTrainedConfig):
     legs_from: str | None = None
     legs_init_from: str | None = None
 
-    optimizer_lr: float = 1e-3
-    optimizer_weight_decay: float = 1e-4
-    optimizer_grad_clip_norm: float = 10.0
-    scheduler_warmup_steps: int = 200
-
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.n_obs_steps < 1:
