@@ -46,7 +46,7 @@ from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, TRAIN_LOG_FILE,
 from bimanual.paths import check_writable
 from bimanual.runtime import best_device, set_torch_threads
 
-POLICY_TYPES = ("act", "act_sync", "diffusion", "closed_loop")
+POLICY_TYPES = ("act", "act_sync", "diffusion", "closed_loop", "moe")
 OBS_MODES = ("state", "pixels")
 
 #: settings every run gets unless a preset or flag says otherwise (offline-safe, CPU-friendly)
@@ -154,6 +154,8 @@ def policy_defaults(policy_type: str, obs_mode: str) -> dict[str, Any]:
         return out
     if policy_type == "closed_loop":
         return {}  # its defaults live in ClosedLoopConfig (bimanual/policies/closed_loop)
+    if policy_type == "moe":
+        return {}  # its defaults live in MoEConfig (bimanual/policies/moe)
     raise TrainError(f"unknown policy type {policy_type!r} (known: {', '.join(POLICY_TYPES)})")
 
 

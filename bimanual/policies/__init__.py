@@ -6,3 +6,4 @@ Importing any of them registers all of them, so code that imports one plugin to 
 
 import bimanual.policies.act_sync  # noqa: F401
 import bimanual.policies.closed_loop  # noqa: F401
+import bimanual.policies.moe  # noqa: F401

@@ -1,4 +1,5 @@
-"""Imported by lerobot's plugin discovery; registers ``--policy.type=act_sync`` and ``closed_loop``."""
+"""Imported by lerobot's plugin discovery; registers ``--policy.type=act_sync``, ``closed_loop`` and ``moe``."""
 
 import bimanual.policies.act_sync  # noqa: F401
 import bimanual.policies.closed_loop  # noqa: F401
+import bimanual.policies.moe  # noqa: F401
