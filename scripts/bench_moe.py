@@ -3,7 +3,8 @@
     MUJOCO_GL=egl .venv/bin/python scripts/bench_moe.py --out runs/moe            # the table
     MUJOCO_GL=egl .venv/bin/python scripts/bench_moe.py --out runs/moe --quick    # a short check (~3 min)
 
-Steps (each skipped when its output is already under OUT, so a stopped run continues where it was):
+Steps (each skipped when its output is already under OUT, so a stopped run continues where it was; an
+evaluation with another episode count is run again):
 
 1. **record**: ``--episodes`` teacher demos per terrain type (``--terrains``, default flat, gaps, boxes,
    stairs) on the shortest courses the task's options give (one obstacle segment, 0.6 m start pad, 0.8 m end
@@ -217,10 +218,15 @@ def train(args, out: Path, root: Path, name: str, extra: list[str]) -> float | N
 def evaluate(args, out: Path, name: str, terrain: str) -> dict[str, Any]:
     cell = out / "eval" / name / terrain
     path = cell / "eval_info.json"
+    options = task_options(terrain, args.difficulty)
+    if path.is_file():
+        have = json.loads(path.read_text())
+        if have["overall"]["n_episodes"] != args.eval_episodes or have["task_options"] != options:
+            shutil.rmtree(cell)  # another size of run: measured again
     if not path.is_file():
         cmd = [
             "-m", "bimanual.cli.eval", f"--policy.path={out / 'train' / name}",
-            f"--task_options={json.dumps(task_options(terrain, args.difficulty))}",
+            f"--task_options={json.dumps(options)}",
             f"--n_episodes={args.eval_episodes}", f"--batch_size={min(args.eval_episodes, 10)}",
             f"--episode_length={args.episode_length}", "--videos=0", "--threads=1", f"--output_dir={cell}",
         ]
