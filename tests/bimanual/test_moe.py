@@ -302,6 +302,9 @@ def test_gate_use_per_terrain_matches_lerobots_own_histories(numeric_dataset):
     assert torch.allclose(got, ref.mean(0), atol=1e-5)
     top1 = torch.bincount(ref.argmax(1), minlength=4) / len(ref)
     assert torch.allclose(torch.tensor([use["terrains"]["stairs"]["top1"][n] for n in names]), top1.float())
+    first = ref.argmax(1)
+    runs = sum(1 + int((first[a:b].diff() != 0).sum()) for a, b in ((0, 13), (13, 22)))
+    assert use["terrains"]["stairs"]["top1_run_frames"] == pytest.approx(22 / runs)
 
     # a merged dataset says each episode's terrain in its record meta
     meta = RecordMeta.read(root)

@@ -70,7 +70,9 @@ def gate_use_by_terrain(policy, preprocessor, root: Path, batch_size: int = 2048
 
     ``policy`` is a ``MoEPolicy`` (in eval mode) and ``preprocessor`` its pre-processor pipeline (the
     normalization it was trained with). Returns ``{"experts": [names], "terrains": {terrain: {"episodes":
-    n, "frames": n, "gate": {name: mean weight}, "top1": {name: share of frames it ranks first}}}}``.
+    n, "frames": n, "gate": {name: mean weight}, "top1": {name: share of frames it ranks first},
+    "top1_run_frames": mean length of a run of frames with the same top-ranked expert}}}``: the gate's
+    weights say which heads a terrain uses, the run length how often it switches between them.
     """
     import torch
 
@@ -99,21 +101,28 @@ def gate_use_by_terrain(policy, preprocessor, root: Path, batch_size: int = 2048
         if not sel.any():
             continue
         g = gate[sel]
-        top = np.bincount(g.argmax(1), minlength=cfg.n_experts) / len(g)
+        first = g.argmax(1)
+        top = np.bincount(first, minlength=cfg.n_experts) / len(g)
+        # a run: consecutive frames of one episode whose top-ranked expert is the same
+        runs = 1 + int(np.count_nonzero((np.diff(first) != 0) | (np.diff(ep[sel]) != 0)))
         out["terrains"][terrain] = {
             "episodes": int(len(np.unique(ep[sel]))),
             "frames": int(sel.sum()),
             "gate": {n: float(v) for n, v in zip(cfg.expert_names, g.mean(0), strict=True)},
             "top1": {n: float(v) for n, v in zip(cfg.expert_names, top, strict=True)},
+            "top1_run_frames": float(len(g) / runs),
         }
     return out
 
 
 def gate_table(use: dict[str, Any]) -> str:
-    """Markdown: the mean gate weight of each expert (columns) per terrain type (rows)."""
+    """Markdown: the mean gate weight of each expert (columns) per terrain type (rows), and the mean run
+    length of the top-ranked expert."""
     names = use["experts"]
-    lines = ["| terrain | frames | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    head = "| terrain | frames | " + " | ".join(names) + " | frames per top-1 run |"
+    lines = [head, "|---|---|" + "---|" * len(names) + "---|"]
     for terrain, row in use["terrains"].items():
         vals = " | ".join(f"{row['gate'][n]:.2f}" for n in names)
-        lines.append(f"| {terrain} | {row['frames']} | {vals} |")
+        run = row.get("top1_run_frames", float("nan"))
+        lines.append(f"| {terrain} | {row['frames']} | {vals} | {run:.1f} |")
     return "\n".join(lines)

@@ -47,10 +47,7 @@ def route(probs: Tensor, logits: Tensor, top_k: int | None) -> Tensor:
     if top_k is None or top_k == probs.shape[-1]:
         return probs
     idx = logits.topk(top_k, dim=-1).indices
-    if top_k == 1:
-        chosen = probs.gather(-1, idx)
-    else:
-        chosen = torch.softmax(logits.gather(-1, idx), dim=-1)
+    chosen = probs.gather(-1, idx) if top_k == 1 else torch.softmax(logits.gather(-1, idx), dim=-1)
     return torch.zeros_like(probs).scatter(-1, idx, chosen)
 
 
