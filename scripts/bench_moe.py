@@ -17,14 +17,17 @@ evaluation with another episode count is run again):
    heads) on the dataset's features and the width of the 3-layer ``closed_loop`` MLP with the closest count
    (``configs/train/parkour_mlp_equal.yaml`` holds it for parkour's features; another width is passed on).
 4. **train** ``configs/train/parkour_moe.yaml`` and ``parkour_mlp_equal.yaml`` with ``bimanual-train`` on the
-   merged dataset, the same ``--steps`` and batch, one torch thread (``OUT/train/<moe|mlp>``).
-5. **eval** both with ``bimanual-eval`` on the same evaluation seeds per terrain type (``--eval-episodes``,
-   ``--episode-length`` control steps at most), ``OUT/eval/<moe|mlp>/<terrain>/eval_info.json``.
-6. **gate use**: the MoE's mean gate weight per expert on every frame of each terrain type's demos
-   (``OUT/gate_use.json``).
+   merged dataset, the same ``--steps`` and batch, one torch thread, once per ``--train-seeds`` seed
+   (``OUT/train/<moe|mlp>_s<seed>``).
+5. **eval** every run with ``bimanual-eval`` on the same evaluation seeds per terrain type
+   (``--eval-episodes``, ``--episode-length`` control steps at most),
+   ``OUT/eval/<moe|mlp>_s<seed>/<terrain>/eval_info.json``.
+6. **gate use**: each MoE run's mean gate weight per expert on every frame of each terrain type's demos,
+   and how many frames in a row the top-ranked expert stays the same (``OUT/gate_use_moe_s<seed>.json``).
 
-The tables (success per terrain type for both policies, with the mean course progress; the gate weights per
-terrain type; sizes and times) go to stdout and ``OUT/report.md``; the figures to ``OUT/moe_bench.json``.
+The tables (success per terrain type for every run and per policy over its seeds, with the mean course
+progress; the gate weights per terrain type; sizes and times) go to stdout and ``OUT/report.md``; the
+figures to ``OUT/moe_bench.json``.
 """
 
 from __future__ import annotations
@@ -199,24 +202,30 @@ def sizes(root: Path) -> dict[str, Any]:
 # ----- 4-5: train and evaluate -----
 
 
-def train(args, out: Path, root: Path, name: str, extra: list[str]) -> float | None:
-    run_dir = out / "train" / name
+def run_id(name: str, seed: int) -> str:
+    """A training run's name: the policy and its training seed, e.g. ``moe_s1000``."""
+    return f"{name}_s{seed}"
+
+
+def train(args, out: Path, root: Path, name: str, seed: int, extra: list[str]) -> float | None:
+    rid = run_id(name, seed)
+    run_dir = out / "train" / rid
     if (run_dir / "checkpoints" / "last" / "pretrained_model").is_dir():
-        print(f"train {name}: already in {run_dir}", flush=True)
+        print(f"train {rid}: already in {run_dir}", flush=True)
         return None
     cmd = [
         "-m", "bimanual.cli.train", f"--config={PRESETS[name]}", f"--dataset.repo_id=local/moe_{MIXED}",
         f"--dataset.root={root}", f"--output_dir={run_dir}", f"--steps={args.steps}",
         f"--batch_size={args.batch_size}", f"--save_freq={args.steps}", f"--log_freq={args.log_freq}",
-        "--threads=1", *extra,
+        f"--seed={seed}", "--threads=1", *extra,
     ]
-    wall = run(cmd, out / "logs" / f"train_{name}.log")
-    print(f"train {name}: {args.steps} steps in {wall:.0f} s ({load()})", flush=True)
+    wall = run(cmd, out / "logs" / f"train_{rid}.log")
+    print(f"train {rid}: {args.steps} steps in {wall:.0f} s ({load()})", flush=True)
     return wall
 
 
-def evaluate(args, out: Path, name: str, terrain: str) -> dict[str, Any]:
-    cell = out / "eval" / name / terrain
+def evaluate(args, out: Path, rid: str, terrain: str) -> dict[str, Any]:
+    cell = out / "eval" / rid / terrain
     path = cell / "eval_info.json"
     options = task_options(terrain, args.difficulty)
     if path.is_file():
@@ -225,27 +234,27 @@ def evaluate(args, out: Path, name: str, terrain: str) -> dict[str, Any]:
             shutil.rmtree(cell)  # another size of run: measured again
     if not path.is_file():
         cmd = [
-            "-m", "bimanual.cli.eval", f"--policy.path={out / 'train' / name}",
+            "-m", "bimanual.cli.eval", f"--policy.path={out / 'train' / rid}",
             f"--task_options={json.dumps(options)}",
             f"--n_episodes={args.eval_episodes}", f"--batch_size={min(args.eval_episodes, 10)}",
             f"--episode_length={args.episode_length}", "--videos=0", "--threads=1", f"--output_dir={cell}",
         ]
-        wall = run(cmd, out / "logs" / f"eval_{name}_{terrain}.log")
-        print(f"eval {name} on {terrain}: {wall:.0f} s", flush=True)
+        wall = run(cmd, out / "logs" / f"eval_{rid}_{terrain}.log")
+        print(f"eval {rid} on {terrain}: {wall:.0f} s", flush=True)
     return json.loads(path.read_text())
 
 
 # ----- 6: gate use -----
 
 
-def gate_use(out: Path, root: Path) -> dict[str, Any]:
-    path = out / "gate_use.json"
+def gate_use(out: Path, root: Path, rid: str) -> dict[str, Any]:
+    path = out / f"gate_use_{rid}.json"
     if path.is_file():
         return json.loads(path.read_text())
     from bimanual.evaluate import load_policy
     from bimanual.policies.moe.gate_use import gate_use_by_terrain
 
-    ckpt = out / "train" / "moe" / "checkpoints" / "last" / "pretrained_model"
+    ckpt = out / "train" / rid / "checkpoints" / "last" / "pretrained_model"
     policy, pre, _, _ = load_policy(ckpt, "cpu", None)
     use = gate_use_by_terrain(policy, pre, root)
     path.write_text(json.dumps(use, indent=1))
@@ -255,15 +264,22 @@ def gate_use(out: Path, root: Path) -> dict[str, Any]:
 # ----- report -----
 
 
-def success_table(evals: dict[str, dict[str, dict[str, Any]]], terrains: list[str]) -> str:
-    lines = ["| terrain | " + " | ".join(f"{n}: success | {n}: progress" for n in evals) + " |",
-             "|---|" + "---|---|" * len(evals)]
-    for terrain in terrains:
+def success_table(
+    evals: dict[str, dict[str, dict[str, Any]]], terrains: list[str], seeds: list[int]
+) -> str:
+    """Markdown: per terrain type, each run's successes and mean progress, and each policy's over seeds."""
+    cols = [(f"{name} s{seed}", [run_id(name, seed)]) for name in PRESETS for seed in seeds]
+    if len(seeds) > 1:
+        cols += [(f"{name} (all seeds)", [run_id(name, s) for s in seeds]) for name in PRESETS]
+    lines = ["| terrain | " + " | ".join(c for c, _ in cols) + " |", "|---|" + "---|" * len(cols)]
+    for terrain in [*terrains, "all"]:
         cells = []
-        for per_terrain in evals.values():
-            o = per_terrain[terrain]["overall"]
-            cells += [f"{o['success_rate']:.0%} ({o['n_success']}/{o['n_episodes']})",
-                      f"{o['metrics'].get('progress', 0.0):.2f}"]
+        for _, rids in cols:
+            which = terrains if terrain == "all" else [terrain]
+            rows = [evals[r][t]["overall"] for r in rids for t in which]
+            n_ok, n = sum(o["n_success"] for o in rows), sum(o["n_episodes"] for o in rows)
+            progress = sum(o["metrics"].get("progress", 0.0) * o["n_episodes"] for o in rows) / n
+            cells.append(f"{n_ok / n:.0%} ({n_ok}/{n}), {progress:.2f}")
         lines.append(f"| {terrain} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -273,22 +289,24 @@ def report(args, out: Path, doc: dict[str, Any]) -> str:
 
     c = doc["sizes"]["moe"]
     s = doc["sizes"]
-    text = (
+    parts = [
         "# MoE against an MLP of equal active parameters (parkour)\n\n"
         f"Demos: {args.episodes} per terrain type ({', '.join(args.terrains)}), difficulty "
         f"{args.difficulty:g}, courses {json.dumps(COURSE)}, DART action noise {args.action_noise:g} rad. "
-        f"Training: {args.steps} steps, batch {args.batch_size}. Evaluation: {args.eval_episodes} episodes "
-        f"per terrain type on the same seeds, at most {args.episode_length} control steps. {load()} at "
-        "the end.\n\n"
+        f"Training: {args.steps} steps, batch {args.batch_size}, seeds {args.train_seeds}. Evaluation: "
+        f"{args.eval_episodes} episodes per terrain type on the same seeds, at most {args.episode_length} "
+        f"control steps. {load()} at the end.\n\n"
         f"Parameters: MoE {c['total']:,} ({c['active']:,} active: backbone {c['backbone']:,}, gate "
         f"{c['gate']:,}, heads {c['expert_head']:,} each); MLP {s['n_layers']} x {s['hidden_dim']}: "
-        f"{s['mlp_parameters']:,}.\n\n"
-        f"## Success per terrain type (progress: share of the course's length reached)\n\n"
-        f"{success_table(doc['eval'], args.terrains)}\n\n"
-        f"## MoE gate use per terrain type (mean gate weight over the demos' frames)\n\n"
-        f"{gate_table(doc['gate_use'])}\n\n"
-        f"Times (s): {json.dumps(doc['times'])}\n"
-    )
+        f"{s['mlp_parameters']:,}.\n\n",
+        "## Success per terrain type: success (n/N), mean progress (share of the course reached)\n\n"
+        f"{success_table(doc['eval'], args.terrains, args.train_seeds)}\n\n",
+    ]
+    for rid, use in doc["gate_use"].items():
+        title = f"## Gate use of {rid} per terrain type (mean over the demos' frames)"
+        parts.append(f"{title}\n\n{gate_table(use)}\n\n")
+    parts.append(f"Times (s): {json.dumps(doc['times'])}\n")
+    text = "".join(parts)
     (out / "report.md").write_text(text)
     return text
 
@@ -302,6 +320,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--action-noise", type=float, default=0.03, help="DART sigma (rad) while recording")
     p.add_argument("--workers", type=int, default=2, help="recording processes")
     p.add_argument("--steps", type=int, default=3000, help="training steps (both policies)")
+    p.add_argument("--train-seeds", default="1000", help="comma-separated training seeds (each policy)")
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--log-freq", type=int, default=100)
     p.add_argument("--eval-episodes", type=int, default=10, help="evaluation episodes per terrain type")
@@ -314,6 +333,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     from sim_tasks.terrain import TERRAIN_TYPES
 
     args.terrains = [t for t in args.terrains.split(",") if t]
+    try:
+        args.train_seeds = [int(s) for s in args.train_seeds.split(",") if s.strip()]
+    except ValueError:
+        raise BenchError(f"--train-seeds must be integers, got {args.train_seeds!r}") from None
+    if not args.train_seeds or len(set(args.train_seeds)) != len(args.train_seeds):
+        raise BenchError(f"--train-seeds must name distinct seeds, got {args.train_seeds}")
     unknown = [t for t in args.terrains if t not in TERRAIN_TYPES or t == MIXED]
     if unknown or not args.terrains:
         known = ", ".join(t for t in TERRAIN_TYPES if t != MIXED)
@@ -341,12 +366,13 @@ def main(argv: list[str] | None = None) -> int:
         extra = {"moe": [], "mlp": []}
         if match["hidden_dim"] != match["preset_hidden_dim"]:
             extra["mlp"] = [f"--policy.hidden_dim={match['hidden_dim']}"]
-        times["train"] = {name: train(args, out, root, name, extra[name]) for name in PRESETS}
+        rids = [(name, seed, run_id(name, seed)) for seed in args.train_seeds for name in PRESETS]
+        times["train"] = {rid: train(args, out, root, name, seed, extra[name]) for name, seed, rid in rids}
         t_eval = time.perf_counter()
-        evals = {name: {terrain: evaluate(args, out, name, terrain) for terrain in args.terrains}
-                 for name in PRESETS}
+        evals = {rid: {terrain: evaluate(args, out, rid, terrain) for terrain in args.terrains}
+                 for _, _, rid in rids}
         times["eval"] = time.perf_counter() - t_eval
-        use = gate_use(out, root)
+        use = {rid: gate_use(out, root, rid) for name, _, rid in rids if name == "moe"}
         times["total"] = time.perf_counter() - t
         doc = {"sizes": match, "eval": evals, "gate_use": use, "times": times}
         slim = {**doc, "eval": {n: {t: e["overall"] for t, e in per.items()} for n, per in evals.items()}}
