@@ -21,7 +21,8 @@ evaluation with another episode count is run again):
    (``OUT/train/<moe|mlp>_s<seed>``).
 5. **eval** every run with ``bimanual-eval`` on the same evaluation seeds per terrain type
    (``--eval-episodes``, ``--episode-length`` control steps at most),
-   ``OUT/eval/<moe|mlp>_s<seed>/<terrain>/eval_info.json``.
+   ``OUT/eval/<moe|mlp>_s<seed>/<terrain>/eval_info.json``, and the teacher (``--expert``) the same way
+   (``OUT/eval/teacher/<terrain>``).
 6. **gate use**: each MoE run's mean gate weight per expert on every frame of each terrain type's demos,
    and how many frames in a row the top-ranked expert stays the same (``OUT/gate_use_moe_s<seed>.json``).
 
@@ -63,6 +64,8 @@ PRESETS = {
     "mlp": ROOT / "configs" / "train" / "parkour_mlp_equal.yaml",
 }
 MIXED = "mixed"
+#: the teacher's row of the tables (bimanual-eval --expert on the same seeds and courses)
+TEACHER = "teacher"
 
 
 class BenchError(Exception):
@@ -225,6 +228,7 @@ def train(args, out: Path, root: Path, name: str, seed: int, extra: list[str]) -
 
 
 def evaluate(args, out: Path, rid: str, terrain: str) -> dict[str, Any]:
+    """``bimanual-eval`` of run ``rid`` (or of the teacher, ``rid="teacher"``) on one terrain type."""
     cell = out / "eval" / rid / terrain
     path = cell / "eval_info.json"
     options = task_options(terrain, args.difficulty)
@@ -233,9 +237,9 @@ def evaluate(args, out: Path, rid: str, terrain: str) -> dict[str, Any]:
         if have["overall"]["n_episodes"] != args.eval_episodes or have["task_options"] != options:
             shutil.rmtree(cell)  # another size of run: measured again
     if not path.is_file():
+        actor = ["--expert", "--task=parkour"] if rid == TEACHER else [f"--policy.path={out / 'train' / rid}"]
         cmd = [
-            "-m", "bimanual.cli.eval", f"--policy.path={out / 'train' / rid}",
-            f"--task_options={json.dumps(options)}",
+            "-m", "bimanual.cli.eval", *actor, f"--task_options={json.dumps(options)}",
             f"--n_episodes={args.eval_episodes}", f"--batch_size={min(args.eval_episodes, 10)}",
             f"--episode_length={args.episode_length}", "--videos=0", "--threads=1", f"--output_dir={cell}",
         ]
@@ -268,7 +272,8 @@ def success_table(
     evals: dict[str, dict[str, dict[str, Any]]], terrains: list[str], seeds: list[int]
 ) -> str:
     """Markdown: per terrain type, each run's successes and mean progress, and each policy's over seeds."""
-    cols = [(f"{name} s{seed}", [run_id(name, seed)]) for name in PRESETS for seed in seeds]
+    cols = [(TEACHER, [TEACHER])] if TEACHER in evals else []
+    cols += [(f"{name} s{seed}", [run_id(name, seed)]) for name in PRESETS for seed in seeds]
     if len(seeds) > 1:
         cols += [(f"{name} (all seeds)", [run_id(name, s) for s in seeds]) for name in PRESETS]
     lines = ["| terrain | " + " | ".join(c for c, _ in cols) + " |", "|---|" + "---|" * len(cols)]
@@ -370,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
         times["train"] = {rid: train(args, out, root, name, seed, extra[name]) for name, seed, rid in rids}
         t_eval = time.perf_counter()
         evals = {rid: {terrain: evaluate(args, out, rid, terrain) for terrain in args.terrains}
-                 for _, _, rid in rids}
+                 for rid in [TEACHER, *(rid for _, _, rid in rids)]}
         times["eval"] = time.perf_counter() - t_eval
         use = {rid: gate_use(out, root, rid) for name, _, rid in rids if name == "moe"}
         times["total"] = time.perf_counter() - t
