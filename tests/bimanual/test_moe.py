@@ -374,3 +374,40 @@ def test_stock_lerobot_train_then_bimanual_eval(parkour_demos, tmp_path, cli):
     )
     assert info["policy"]["type"] == "moe" and info["overall"]["n_episodes"] == 2
     assert info["latency_ms"]["per_chunk"]["n"] == 10
+
+
+def test_bench_script_tables_and_bad_input(monkeypatch, tmp_path):
+    import subprocess
+    import sys
+
+    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
+    import bench_moe
+
+    def cell(ok: int, n: int, progress: float) -> dict:
+        return {"overall": {"n_success": ok, "n_episodes": n, "success_rate": ok / n,
+                            "metrics": {"progress": progress}}}
+
+    evals = {
+        "teacher": {"gaps": cell(4, 4, 1.0), "stairs": cell(4, 4, 1.0)},
+        "moe_s1": {"gaps": cell(2, 4, 0.5), "stairs": cell(1, 4, 0.25)},
+        "moe_s2": {"gaps": cell(4, 4, 1.0), "stairs": cell(3, 4, 0.75)},
+        "mlp_s1": {"gaps": cell(0, 4, 0.0), "stairs": cell(1, 4, 0.5)},
+        "mlp_s2": {"gaps": cell(1, 4, 0.5), "stairs": cell(0, 4, 0.0)},
+    }
+    lines = bench_moe.success_table(evals, ["gaps", "stairs"], [1, 2]).splitlines()
+    assert lines[0].split(" | ")[1:3] == ["teacher", "moe s1"] and "moe (all seeds)" in lines[0]
+    gaps, stairs, both = lines[2], lines[3], lines[4]
+    assert gaps.startswith("| gaps | 100% (4/4), 1.00 | 50% (2/4), 0.50 |")
+    assert "75% (6/8), 0.75 | 12% (1/8), 0.25 |" in gaps  # each policy over its two seeds
+    assert stairs.endswith("50% (4/8), 0.50 | 12% (1/8), 0.25 |")
+    assert both.startswith("| all |") and both.endswith("62% (10/16), 0.62 | 12% (2/16), 0.25 |")
+
+    for args, message in (
+        (["--terrains", "flat,mixed"], "unknown terrain types mixed"),
+        (["--difficulty", "2"], "--difficulty must be in [0, 1]"),
+        (["--train-seeds", "1,1"], "distinct seeds"),
+        (["--steps", "0"], "--steps must be at least 1"),
+    ):
+        res = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_moe.py"), "--out", str(tmp_path),
+                              *args], capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert res.returncode == 2 and message in res.stderr and not any(tmp_path.iterdir())
