@@ -43,7 +43,7 @@ import os
 import shutil
 import time
 import traceback
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -90,6 +90,7 @@ RESUME_KEYS = (
     "eval_episodes",
     "expert_actions",
     "policy_overrides",
+    "round_offset",
 )
 
 
@@ -128,14 +129,21 @@ class DaggerConfig:
     expert_actions: str | None = None
     #: policy settings changed for the fine-tuning (``{"train_parts": "all", "optimizer_lr": 1e-4}``)
     policy_overrides: dict[str, Any] = field(default_factory=dict)
+    #: round K of this run is ``dagger_round`` offset + K in the dataset, with that round's seeds: a
+    #: second DAgger run on a dataset an earlier run grew by N rounds continues with offset N
+    round_offset: int = 0
 
     def beta_of(self, round_k: int) -> float:
         """Probability that the expert's action is executed at a step of round ``round_k`` (1-based)."""
         return float(self.beta * self.beta_decay ** (round_k - 1))
 
+    def data_round(self, round_k: int) -> int:
+        """The ``dagger_round`` that round ``round_k`` of this run writes (``round_offset`` + K)."""
+        return self.round_offset + round_k
+
     def seeds_of(self, round_k: int) -> list[int]:
-        """Rollout seeds of round ``round_k``."""
-        start = ROLLOUT_SEED_START + round_k * ROLLOUT_SEED_STRIDE
+        """Rollout seeds of round ``round_k`` (by its data round: two runs on one dataset never share)."""
+        start = ROLLOUT_SEED_START + self.data_round(round_k) * ROLLOUT_SEED_STRIDE
         return list(range(start, start + self.episodes))
 
     def validate(self) -> None:
@@ -146,13 +154,16 @@ class DaggerConfig:
             ("--steps", self.steps, 1),
             ("--eval_episodes", self.eval_episodes, 1),
             ("--workers", self.workers, 1),
+            ("--round_offset", self.round_offset, 0),
         ):
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise DaggerError(f"{name} must be an integer >= {low}, got {value!r}")
         if self.episodes > ROLLOUT_SEED_STRIDE:
             raise DaggerError(f"--episodes must be at most {ROLLOUT_SEED_STRIDE} a round")
-        if self.rounds * ROLLOUT_SEED_STRIDE > ROLLOUT_SEED_START:
-            raise DaggerError(f"--rounds must be at most {ROLLOUT_SEED_START // ROLLOUT_SEED_STRIDE}")
+        if (self.rounds + self.round_offset) * ROLLOUT_SEED_STRIDE > ROLLOUT_SEED_START:
+            raise DaggerError(
+                f"--rounds + --round_offset must be at most {ROLLOUT_SEED_START // ROLLOUT_SEED_STRIDE}"
+            )
         for name, value in (("--beta", self.beta), ("--beta_decay", self.beta_decay)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value <= 1):
                 raise DaggerError(f"{name} must be a number in [0, 1], got {value!r}")
@@ -320,7 +331,10 @@ def _check_output_dir(cfg: DaggerConfig) -> None:
         except (OSError, ValueError) as exc:
             raise DaggerError(f"--output_dir {out}: cannot read {RUN_FILE}: {exc}") from None
         want = cfg.settings()
-        clash = [k for k in RESUME_KEYS if have.get(k) != want[k]]
+        # a setting added after the run was written reads as its default (runs of older versions resume)
+        defaults = {f.name: f.default for f in fields(DaggerConfig) if f.default is not MISSING}
+        defaults["policy_overrides"] = {}
+        clash = [k for k in RESUME_KEYS if have.get(k, defaults.get(k)) != want[k]]
         if clash:
             raise DaggerError(
                 f"--output_dir {out} holds a DAgger run with other settings ({', '.join(clash)} differ); "
@@ -520,7 +534,7 @@ def append_round(
                         "model_dir": str(model_dir),
                         "device": "cpu",
                         "beta": cfg.beta_of(round_k),
-                        "round": round_k,
+                        "round": cfg.data_round(round_k),
                         "expert_index": _expert_index(cfg, start),
                         "shard_root": str(shard_root),
                         "run_id": f"dagger{round_k:03d}-{time.strftime('%Y%m%d%H%M%S')}-{os.getpid()}",
@@ -774,7 +788,7 @@ def run_dagger(cfg: DaggerConfig, progress: bool = True, log=print) -> list[dict
                 stats = append_round(cfg, start, prev.model_dir, k, executor, log)
             except ExecutorError as exc:
                 raise DaggerError(f"round {k}: {exc}", exit_code=1) from None
-            added, total, episodes = round_frames(cfg.root, k)
+            added, total, episodes = round_frames(cfg.root, cfg.data_round(k))
             log(
                 f"round {k}: dataset has {episodes} round-{k} episode(s), {added} frames; "
                 f"fine-tuning {cfg.steps} steps"

@@ -186,7 +186,8 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         t3 = time.monotonic()
         both = dagger(
             arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
-            [f"--rounds={n['rounds3']}", "--beta=0.25", f"--episodes={n['episodes3']}",
+            # the phase-2 round is round 1 of this dataset: phase 3's rounds continue from 2 (new seeds)
+            [f"--rounds={n['rounds3']}", "--round_offset=1", "--beta=0.25", f"--episodes={n['episodes3']}",
              f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}", "--policy.train_parts=all",
              f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
         )

@@ -81,6 +81,12 @@ def build_parser() -> OneLineErrorParser:
         metavar="GROUP",
         help="the expert always drives this action group (arms, legs) in the rollouts and evaluations",
     )
+    p.add_argument(
+        "--round_offset",
+        type=int,
+        default=0,
+        help="round K is dagger_round OFFSET+K in the dataset (a second DAgger run on a grown dataset)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
@@ -128,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         threads=args.threads,
         expert_actions=args.expert_actions,
         policy_overrides=overrides,
+        round_offset=args.round_offset,
     )
     try:
         rows = run_dagger(cfg, progress=not args.quiet)

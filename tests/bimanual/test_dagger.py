@@ -208,3 +208,12 @@ def test_rollouts_run_as_ray_tasks(start):
     first = ROLLOUT_SEED_START + ROLLOUT_SEED_STRIDE
     assert read_record_meta(root)["episode_seeds"] == [0, 1, first, first + 1]
     assert rows[1]["episodes_added"] == 2 and set(_column(root, DAGGER_ROUND)) == {0, 1}
+
+
+def test_round_offset_gives_a_second_run_new_rounds_and_seeds(tmp_path):
+    cfg = DaggerConfig(policy_path=tmp_path, repo_id=REPO, root=tmp_path, output_dir=tmp_path, round_offset=1)
+    assert cfg.data_round(1) == 2
+    assert cfg.seeds_of(1)[0] == ROLLOUT_SEED_START + 2 * ROLLOUT_SEED_STRIDE
+    with pytest.raises(DaggerError, match="--round_offset must be an integer >= 0"):
+        DaggerConfig(policy_path=tmp_path, repo_id=REPO, root=tmp_path, output_dir=tmp_path,
+                     round_offset=-1).validate()
