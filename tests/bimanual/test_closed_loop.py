@@ -263,3 +263,99 @@ def test_bimanual_train_with_the_walk_preset(walk_demos, tmp_path, cli):
     assert type(policy).__name__ == "ClosedLoopPolicy"
     assert policy.config.n_obs_steps == 3 and policy.config.chunk_size == 1
     assert json.loads((out / "bimanual_train.json").read_text())["policy_type"] == "closed_loop"
+
+
+# ----- privileged values and the auxiliary estimator -----
+
+#: environment_state value names of a tiny dataset: 2 proprio values, a 2-point noisy scan, its truth, depth
+ENV_NAMES = ["vel_x", "vel_y", "scan_0", "scan_1", "scan_truth_0", "scan_truth_1", "depth_0_0"]
+
+
+def make_aux(**kwargs):
+    """A policy for the tiny dataset of ENV_NAMES, resolved the way lerobot's make_policy does it."""
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    from bimanual.policies.closed_loop.modeling_closed_loop import ClosedLoopPolicy
+
+    torch.manual_seed(0)
+    feats = features(env=len(ENV_NAMES))
+    cfg = ClosedLoopConfig(device="cpu", hidden_dim=32, n_layers=2, n_obs_steps=2, **feats, **kwargs)
+    cfg.set_dataset_feature_metadata({"observation.environment_state": {"names": ENV_NAMES}})
+    assert isinstance(cfg.env_state_feature, PolicyFeature) and cfg.env_state_feature.type is FeatureType.ENV
+    return ClosedLoopPolicy(cfg)
+
+
+def test_aux_estimator_loss_and_privileged_values_are_not_inputs():
+    policy = make_aux(aux_target="scan_truth_", aux_loss_weight=2.0, env_state_exclude=["depth_", "absent_"])
+    cfg = policy.config
+    assert cfg.env_state_input_indices == [0, 1, 2, 3] and cfg.aux_target_indices == [4, 5]
+    assert policy.model.net[0].in_features == 2 * (5 + 4)  # history 2 x (state 5 + 4 env values)
+    gen = torch.Generator().manual_seed(3)
+    batch = {
+        "observation.state": torch.randn(8, 2, 5, generator=gen),
+        "observation.environment_state": torch.randn(8, 2, len(ENV_NAMES), generator=gen),
+        "action": torch.randn(8, 1, 4, generator=gen),
+    }
+    policy.train()
+    loss, info = policy.forward(batch)
+    # the total is the action loss plus the weighted MSE of the estimate to the current frame's truth
+    assert set(info) == {"l1_loss", "aux_mse"}
+    _, est = policy.model.forward_aux(policy._history(batch))
+    want = torch.nn.functional.mse_loss(est, batch["observation.environment_state"][:, -1, 4:6]).item()
+    assert info["aux_mse"] == pytest.approx(want, rel=1e-5)
+    assert loss.item() == pytest.approx(info["l1_loss"] + 2.0 * want, rel=1e-5)
+    loss.backward()
+    assert policy.model.aux_head.weight.grad.abs().sum() > 0
+    # the privileged truth and the depth value change neither the action nor the estimate
+    policy.eval()
+    changed = {k: v.clone() for k, v in batch.items()}
+    changed["observation.environment_state"][..., 4:] += 10.0
+    a0, e0 = policy.model.forward_aux(policy._history(batch))
+    a1, e1 = policy.model.forward_aux(policy._history(changed))
+    assert torch.equal(a0, a1) and torch.equal(e0, e1)
+    changed["observation.environment_state"][..., 2] += 1.0  # the noisy scan is an input
+    assert not torch.equal(a0, policy.model.forward_aux(policy._history(changed))[0])
+    # select_action keeps the latest estimate for an evaluation of the estimator
+    policy.reset()
+    policy.select_action({k: v[:, -1] for k, v in batch.items() if k != "action"})
+    assert policy.last_aux_estimate is not None and policy.last_aux_estimate.shape == (8, 2)
+
+
+def test_aux_estimator_is_saved_and_old_configs_load_unchanged(tmp_path):
+    from bimanual.policies.closed_loop.modeling_closed_loop import ClosedLoopPolicy
+
+    policy = make_aux(aux_target="scan_truth_").eval()
+    policy.save_pretrained(tmp_path / "aux")
+    loaded = ClosedLoopPolicy.from_pretrained(tmp_path / "aux").eval()  # no dataset: indices from config
+    assert loaded.config.aux_target_indices == [4, 5]
+    obs = {
+        "observation.state": torch.randn(3, 5),
+        "observation.environment_state": torch.randn(3, len(ENV_NAMES)),
+    }
+    assert torch.equal(policy.select_action(obs), loaded.select_action(obs))
+    # a checkpoint written before these options existed (its config.json lacks them) loads as the plain
+    # network, with the same parameter names
+    plain = make().eval()
+    plain.save_pretrained(tmp_path / "old")
+    cfg_path = tmp_path / "old" / "config.json"
+    old = json.loads(cfg_path.read_text())
+    for key in ("env_state_exclude", "aux_target", "aux_loss_weight", "env_state_input_indices",
+                "aux_target_indices"):
+        old.pop(key)
+    cfg_path.write_text(json.dumps(old))
+    reloaded = ClosedLoopPolicy.from_pretrained(tmp_path / "old").eval()
+    assert reloaded.model.aux_head is None and reloaded.model.env_index is None
+    assert set(reloaded.state_dict()) == set(plain.state_dict())
+    o = frames(1)[0]
+    assert torch.equal(plain.select_action(o), reloaded.select_action(o))
+
+
+def test_aux_options_fail_clearly():
+    with pytest.raises(ValueError, match="no observation.environment_state value name starts with 'nope_'"):
+        make_aux(aux_target="nope_")
+    with pytest.raises(ValueError, match="leave no observation.environment_state value"):
+        make_aux(env_state_exclude=["vel_", "scan_", "depth_"])
+    with pytest.raises(ValueError, match="unresolved"):
+        make(aux_target="scan_truth_")  # no dataset names were given
+    with pytest.raises(ValueError, match="aux_loss_weight"):
+        ClosedLoopConfig(aux_loss_weight=-1.0)

@@ -7,11 +7,13 @@ from the latest ``n_obs_steps`` observations instead of running long action chun
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import DiffuserSchedulerConfig
+from lerobot.utils.constants import OBS_ENV_STATE
 
 BACKBONES = ("mlp", "gru")
 LOSSES = ("l1", "mse")
@@ -32,6 +34,15 @@ class ClosedLoopConfig(PreTrainedConfig):
 
     ``obs_noise_std`` adds Gaussian noise (in normalized units, training only) to the state inputs: a
     cheap way to show the network states a little off the demonstrations.
+
+    Privileged values and the auxiliary estimator (for a student distilled from a privileged teacher):
+    ``env_state_exclude`` names (prefixes of the dataset's ``observation.environment_state`` value names)
+    the values the network never sees; ``aux_target`` names (one prefix) the values an auxiliary head
+    estimates from the network's last hidden layer, trained by ``aux_loss_weight`` x their MSE (normalized
+    units) to the current frame's values; they are never inputs either. Both are resolved from the
+    dataset's names to ``env_state_input_indices`` / ``aux_target_indices`` when lerobot makes the policy
+    for a dataset (``set_dataset_feature_metadata``), and those indices are saved with the checkpoint, so
+    evaluation needs no dataset. The defaults (nothing excluded, no estimator) give the plain network.
     """
 
     n_obs_steps: int = 4
@@ -55,6 +66,15 @@ class ClosedLoopConfig(PreTrainedConfig):
     image_feature_dim: int = 64
     loss: str = "l1"
     obs_noise_std: float = 0.0
+
+    #: name prefixes of environment_state values that are never inputs (privileged values in the dataset)
+    env_state_exclude: list[str] = field(default_factory=list)
+    #: name prefix of the environment_state values the auxiliary head estimates (None: no estimator)
+    aux_target: str | None = None
+    aux_loss_weight: float = 1.0
+    #: resolved from the dataset's value names (None: every environment_state value is an input)
+    env_state_input_indices: list[int] | None = None
+    aux_target_indices: list[int] | None = None
 
     optimizer_lr: float = 1e-3
     optimizer_weight_decay: float = 1e-4
@@ -83,6 +103,32 @@ class ClosedLoopConfig(PreTrainedConfig):
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
         if self.obs_noise_std < 0:
             raise ValueError(f"obs_noise_std must be >= 0, got {self.obs_noise_std}")
+        if not self.aux_loss_weight >= 0:
+            raise ValueError(f"aux_loss_weight must be >= 0, got {self.aux_loss_weight}")
+        if self.aux_target is not None and not self.aux_target:
+            raise ValueError("aux_target must be a non-empty name prefix (or null for no estimator)")
+        if any(not p for p in self.env_state_exclude):
+            raise ValueError("env_state_exclude holds an empty name prefix (it would exclude every value)")
+
+    @property
+    def uses_env_state_names(self) -> bool:
+        """True when some environment_state values are excluded or estimated (names must be resolved)."""
+        return bool(self.env_state_exclude) or self.aux_target is not None
+
+    def set_dataset_feature_metadata(self, features: dict[str, Any]) -> None:
+        """Resolve ``env_state_exclude`` and ``aux_target`` against the dataset's environment_state names
+        (lerobot's ``make_policy`` calls this with the dataset's features). ValueError, one line, for an
+        ``aux_target`` that names no value or a dataset without named environment_state values."""
+        if not self.uses_env_state_names:
+            return
+        names = (features.get(OBS_ENV_STATE) or {}).get("names")
+        if not isinstance(names, list) or not names:
+            raise ValueError(
+                f"env_state_exclude / aux_target need the dataset's {OBS_ENV_STATE} value names; it has none"
+            )
+        self.env_state_input_indices, self.aux_target_indices = resolve_env_state(
+            [str(n) for n in names], self.env_state_exclude, self.aux_target
+        )
 
     def validate_features(self) -> None:
         if self.robot_state_feature is None and self.env_state_feature is None and not self.image_features:
@@ -92,6 +138,20 @@ class ClosedLoopConfig(PreTrainedConfig):
         for key, ft in self.image_features.items():
             if len(ft.shape) != 3:
                 raise ValueError(f"{key}: expected a (channels, height, width) image, got shape {ft.shape}")
+        if self.uses_env_state_names:
+            if self.env_state_feature is None:
+                raise ValueError(f"env_state_exclude / aux_target need {OBS_ENV_STATE} among the inputs")
+            if self.env_state_input_indices is None or (
+                self.aux_target is not None and self.aux_target_indices is None
+            ):
+                raise ValueError(
+                    "env_state_exclude / aux_target are unresolved: make the policy for a dataset (its "
+                    f"{OBS_ENV_STATE} value names), or load a checkpoint that was"
+                )
+            dim = self.env_state_feature.shape[0]
+            used = [*self.env_state_input_indices, *(self.aux_target_indices or [])]
+            if any(not 0 <= i < dim for i in used):
+                raise ValueError(f"environment_state indices out of range for its {dim} values")
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(
@@ -115,3 +175,23 @@ class ClosedLoopConfig(PreTrainedConfig):
     @property
     def reward_delta_indices(self) -> None:
         return None
+
+
+def resolve_env_state(
+    names: list[str], exclude: list[str], aux_target: str | None
+) -> tuple[list[int], list[int] | None]:
+    """(indices of the environment_state values that are inputs, indices of the aux target or None).
+
+    A value is not an input when its name starts with a prefix of ``exclude`` or with ``aux_target`` (a
+    privileged target never leaks into the inputs). A prefix of ``exclude`` that matches nothing excludes
+    nothing (one preset serves datasets recorded with and without, say, a depth image); ValueError for an
+    ``aux_target`` that matches no name or when no input would be left.
+    """
+    if aux_target is not None and not any(n.startswith(aux_target) for n in names):
+        raise ValueError(f"aux_target: no {OBS_ENV_STATE} value name starts with {aux_target!r}")
+    hidden = tuple(exclude) + ((aux_target,) if aux_target is not None else ())
+    inputs = [i for i, n in enumerate(names) if not n.startswith(hidden)]
+    if not inputs:
+        raise ValueError(f"env_state_exclude / aux_target leave no {OBS_ENV_STATE} value as an input")
+    target = None if aux_target is None else [i for i, n in enumerate(names) if n.startswith(aux_target)]
+    return inputs, target

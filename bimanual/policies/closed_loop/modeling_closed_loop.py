@@ -56,14 +56,26 @@ class KeypointEncoder(nn.Module):
 
 
 class ClosedLoopModel(nn.Module):
-    """Normalized observation history ``{key: (B, T, ...)}`` -> normalized action chunk ``(B, chunk, A)``."""
+    """Normalized observation history ``{key: (B, T, ...)}`` -> normalized action chunk ``(B, chunk, A)``.
+
+    With ``env_state_input_indices`` only those environment_state values enter the network; with
+    ``aux_target_indices`` a linear head on the last hidden layer estimates those values (``forward_aux``).
+    Neither adds a parameter or changes a name of the plain network, so older checkpoints load unchanged.
+    """
 
     def __init__(self, config: ClosedLoopConfig) -> None:
         super().__init__()
         self.config = config
         self.vector_keys = [k for k in (OBS_STATE, OBS_ENV_STATE) if k in config.input_features]
         self.image_keys = list(config.image_features)
-        frame_dim = sum(config.input_features[k].shape[0] for k in self.vector_keys)
+        env_idx = config.env_state_input_indices if OBS_ENV_STATE in self.vector_keys else None
+        # a buffer (not saved: the indices live in the config) so that it follows the module's device
+        index = None if env_idx is None else torch.tensor(env_idx, dtype=torch.long)
+        self.register_buffer("env_index", index, persistent=False)
+        frame_dim = sum(
+            len(env_idx) if k == OBS_ENV_STATE and env_idx is not None else config.input_features[k].shape[0]
+            for k in self.vector_keys
+        )
         self.encoders = nn.ModuleDict(
             {
                 key.replace(".", "_"): KeypointEncoder(ft.shape[0], config.image_feature_dim)
@@ -80,20 +92,35 @@ class ClosedLoopModel(nn.Module):
             self.frame_in = nn.Sequential(nn.Linear(frame_dim, h), nn.ReLU())
             self.gru = nn.GRU(h, h, batch_first=True)
             self.head = mlp(h, h, config.n_layers - 1, out_dim, config.dropout)
+        aux = config.aux_target_indices if config.aux_target is not None else None
+        self.aux_head = nn.Linear(h, len(aux)) if aux else None
 
-    def forward(self, frames: dict[str, Tensor]) -> Tensor:
-        parts = [frames[k] for k in self.vector_keys]
+    def select_env_state(self, env_state: Tensor) -> Tensor:
+        """The environment_state values that are inputs (all of them without ``env_state_input_indices``)."""
+        return env_state if self.env_index is None else env_state.index_select(-1, self.env_index)
+
+    def forward_aux(self, frames: dict[str, Tensor]) -> tuple[Tensor, Tensor | None]:
+        """(normalized action chunk ``(B, chunk, A)``, the auxiliary estimate ``(B, n_aux)`` or None)."""
+        parts = [
+            self.select_env_state(frames[k]) if k == OBS_ENV_STATE else frames[k] for k in self.vector_keys
+        ]
         for key in self.image_keys:
             img = frames[key]  # (B, T, C, H, W)
             b, t = img.shape[:2]
             parts.append(self.encoders[key.replace(".", "_")](img.flatten(0, 1)).view(b, t, -1))
         x = torch.cat(parts, dim=-1)  # (B, T, frame_dim), oldest frame first
         if self.config.backbone == "mlp":
-            out = self.net(x.flatten(1))
+            net, feat = self.net, x.flatten(1)
         else:
             seq, _ = self.gru(self.frame_in(x))
-            out = self.head(seq[:, -1])
-        return out.view(x.shape[0], self.config.chunk_size, self.action_dim)
+            net, feat = self.head, seq[:, -1]
+        for layer in net[:-1]:  # the hidden layers; the last hidden features also feed the aux head
+            feat = layer(feat)
+        out = net[-1](feat).view(x.shape[0], self.config.chunk_size, self.action_dim)
+        return out, None if self.aux_head is None else self.aux_head(feat)
+
+    def forward(self, frames: dict[str, Tensor]) -> Tensor:
+        return self.forward_aux(frames)[0]
 
 
 class ClosedLoopPolicy(PreTrainedPolicy):
@@ -130,6 +157,8 @@ class ClosedLoopPolicy(PreTrainedPolicy):
             if self.config.temporal_ensemble_coeff is not None
             else None
         )
+        #: the auxiliary head's estimate (normalized, ``(B, n_aux)``) at the last network run, or None
+        self.last_aux_estimate: Tensor | None = None
 
     def _history(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """Each input as ``(B, n_obs_steps, ...)``; a single frame without a time axis is repeated."""
@@ -160,8 +189,10 @@ class ClosedLoopPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """Normalized actions ``(B, chunk_size, A)`` for a batch of histories (or of single frames)."""
-        return self.model(self._history(batch))
+        """Normalized actions ``(B, chunk_size, A)`` for a batch of histories (or of single frames); the
+        auxiliary estimate of the same run is kept in ``last_aux_estimate``."""
+        chunk, self.last_aux_estimate = self.model.forward_aux(self._history(batch))
+        return chunk
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
@@ -177,12 +208,18 @@ class ClosedLoopPolicy(PreTrainedPolicy):
         return self._action_queue.popleft()
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        """Masked L1 / MSE between the predicted and the demonstrated (normalized) action chunk."""
+        """Masked L1 / MSE between the predicted and the demonstrated (normalized) action chunk, plus
+        ``aux_loss_weight`` x the auxiliary estimator's MSE to the current frame's target values."""
         frames = self._history(batch)
+        target_aux = None
+        if self.model.aux_head is not None:
+            # the current frame's privileged values, taken before any input noise
+            idx = torch.as_tensor(self.config.aux_target_indices, device=frames[OBS_ENV_STATE].device)
+            target_aux = frames[OBS_ENV_STATE][:, -1].index_select(-1, idx)
         if self.training and self.config.obs_noise_std > 0:
             for key in self.model.vector_keys:
                 frames[key] = frames[key] + self.config.obs_noise_std * torch.randn_like(frames[key])
-        pred = self.model(frames)
+        pred, aux = self.model.forward_aux(frames)
         target = batch[ACTION]
         if target.ndim == 2:
             target = target.unsqueeze(1)
@@ -191,4 +228,9 @@ class ClosedLoopPolicy(PreTrainedPolicy):
         valid = torch.ones(err.shape[:2], dtype=torch.bool, device=err.device) if pad is None else ~pad
         mask = valid.unsqueeze(-1).to(err.dtype)
         loss = (err * mask).sum() / (mask.sum() * err.shape[-1]).clamp_min(1)
-        return loss, {f"{self.config.loss}_loss": loss.item()}
+        info = {f"{self.config.loss}_loss": loss.item()}
+        if aux is not None:
+            aux_mse = F.mse_loss(aux, target_aux)
+            info["aux_mse"] = aux_mse.item()
+            loss = loss + self.config.aux_loss_weight * aux_mse
+        return loss, info
