@@ -6,6 +6,8 @@
         --difficulties 0,0.1,0.2 --episodes 20
     MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour --curriculum --episodes 60
     MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --speed-only
+    MUJOCO_GL=egl .venv/bin/python scripts/bench_parkour.py --out runs/parkour --terrains stairs \
+        --difficulties 0.2 --episodes 20 --student outputs/dagger/parkour/round_3/train --no-speed
 
 Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
 
@@ -23,6 +25,14 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
   of 2 ms, the task's bookkeeping, reward and observation; bar >= 500), the teacher's own time per step,
   and one height scan of the task's default 17 x 11 grid (bar <= 0.1 ms), with the machine's load average,
   as timings on a shared machine are only as good as its load.
+
+* **student** (``--student RUN``, with ``--student-name NAME``, default ``student``): the same cells for a
+  trained ``closed_loop`` student (README "Parkour student"), on the same evaluation seeds, with the task
+  options it was trained with (its noisy, delayed scan) and the cell's terrain and difficulty, written to
+  ``OUT/<terrain>/d<difficulty>/<NAME>/eval_info.json``; where the student has the auxiliary terrain
+  estimator, ``overall.metrics`` also holds ``estimator_mse_m2`` (its estimate of the true scan against the
+  truth, m^2 per scan point, over every step) beside ``scan_input_mse_m2`` (the noisy, delayed scan it is
+  given against the same truth). The report then has a row per terrain and policy.
 
 ``--workers N`` runs cells' episodes in N processes (one env each).
 """
@@ -93,11 +103,89 @@ def _worker_episode(job: tuple[dict[str, Any], int]) -> dict[str, Any]:
     return run_episode(_WORKER["env"], _WORKER["expert"], seed)
 
 
+def student_episode(env, student: dict[str, Any], seed: int) -> dict[str, Any]:
+    """One episode of a ``closed_loop`` student (``student``: policy, pre, post, aux indices and the
+    normalization of ``observation.environment_state``): the eval-style record plus, with an estimator,
+    its squared error against the true scan and that of the scan it is given (m^2, summed over steps)."""
+    import torch
+    from lerobot.envs.utils import preprocess_observation
+
+    from bimanual.evaluate import episode_record
+
+    policy, pre, post = student["policy"], student["pre"], student["post"]
+    aux, scan = student["aux_idx"], student["scan_idx"]
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    success, steps, err_est, err_in, n_err = False, 0, 0.0, 0.0, 0
+    t = time.perf_counter()
+    for _ in range(env.episode_steps):
+        batch = preprocess_observation({k: np.asarray(v)[None] for k, v in obs.items()})
+        batch["task"] = [env.task_description]
+        with torch.inference_mode():
+            action = post(policy.select_action(pre(batch))).to("cpu").numpy()[0]
+        if aux is not None and policy.last_aux_estimate is not None:
+            est = policy.last_aux_estimate[0].numpy() * student["aux_std"] + student["aux_mean"]
+            truth = obs["environment_state"][aux]
+            err_est += float(np.sum((est - truth) ** 2))
+            err_in += float(np.sum((obs["environment_state"][scan] - truth) ** 2))
+            n_err += len(aux)
+        obs, _, terminated, truncated, info = env.step(action.astype(np.float32))
+        steps += 1
+        success |= bool(info["is_success"])
+        if terminated or truncated:
+            break
+    rec = episode_record(info, seed, success, steps)
+    rec["wall_s"] = time.perf_counter() - t
+    if n_err:
+        rec["metrics"]["estimator_mse_m2"] = err_est / n_err
+        rec["metrics"]["scan_input_mse_m2"] = err_in / n_err
+    return rec
+
+
+def load_student(path: str) -> dict[str, Any]:
+    """A trained closed_loop run (or checkpoint): policy, processors, task options and, with an auxiliary
+    terrain estimator, the indices and normalization that turn its estimate into metres."""
+    from bimanual.artifacts import Checkpoint
+    from bimanual.evaluate import load_policy
+
+    ckpt = Checkpoint.locate(Path(path))
+    meta = ckpt.train_meta()
+    policy, pre, post, cfg = load_policy(ckpt.model_dir, "cpu", None)
+    out = {"policy": policy, "pre": pre, "post": post, "path": str(ckpt.model_dir), "type": cfg.type,
+           "options": dict(meta.task.options) if meta is not None else {}, "aux_idx": None, "scan_idx": None}
+    aux = getattr(cfg, "aux_target_indices", None) if getattr(cfg, "aux_target", None) else None
+    if aux:
+        norm = next(st.stats for st in pre.steps if getattr(st, "stats", None))
+        stats = norm["observation.environment_state"]
+        aux = np.array(aux)
+        mean, std = np.asarray(stats["mean"])[aux], np.asarray(stats["std"])[aux] + 1e-8
+        out.update(aux_idx=aux, aux_mean=mean, aux_std=std)
+    return out
+
+
 def run_cell(options: dict[str, Any], seeds: list[int], pool) -> list[dict[str, Any]]:
     jobs = [(options, s) for s in seeds]
     if pool is None:
         return [_worker_episode(j) for j in jobs]
     return list(pool.imap(_worker_episode, jobs))
+
+
+def run_student_cell(student: dict[str, Any], options: dict[str, Any], seeds: list[int]):
+    """The student's episodes of one cell, in this process (the policy runs on one torch thread)."""
+    from sim_tasks.env import BimanualEnv
+
+    env = BimanualEnv("parkour", render_mode=None, task_options=options)
+    if student["aux_idx"] is not None:
+        # the scan the student is given, point for point the same as the true scan it estimates
+        names = env.task.environment_state_names
+        if not all(names[i].startswith("scan_truth_") for i in student["aux_idx"]):
+            raise SystemExit("the student's estimator target is not this task's true scan (scan_truth_*)")
+        given = [i for i, n in enumerate(names) if n.startswith("scan_") and "truth" not in n]
+        student["scan_idx"] = np.array(given)
+    try:
+        return [student_episode(env, student, s) for s in seeds]
+    finally:
+        env.close()
 
 
 def write_cell(
@@ -107,15 +195,18 @@ def write_cell(
     options: dict[str, Any],
     episodes: list[dict[str, Any]],
     seeds: list[int],
+    name: str = "teacher",
+    policy: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """``OUT/<terrain>/d<d>/teacher/eval_info.json``, shaped like ``bimanual-eval``'s."""
+    """``OUT/<terrain>/d<d>/<name>/eval_info.json``, shaped like ``bimanual-eval``'s."""
     from bimanual.evaluate import summarize
 
     walls = [e.pop("wall_s") for e in episodes]
     result = {
         "task": "parkour",
         "task_options": options,
-        "policy": {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None},
+        "policy": policy
+        or {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None},
         "overall": summarize(episodes),
         "latency_ms": {},
         "seeds": [seeds[0], seeds[-1]],
@@ -124,7 +215,7 @@ def write_cell(
         "episodes": episodes,
         "wall_s_per_episode": float(np.mean(walls)) if walls else 0.0,
     }
-    cell = out / terrain / f"d{d:.2f}" / "teacher"
+    cell = out / terrain / f"d{d:.2f}" / name
     cell.mkdir(parents=True, exist_ok=True)
     (cell / EVAL_FILE).write_text(json.dumps(result, indent=1))
     return result
@@ -153,14 +244,25 @@ def bench_table(args, pool) -> str:
     out = Path(args.out)
     difficulties = [float(d) for d in args.difficulties.split(",")]
     seeds = list(range(EVAL_SEED_START, EVAL_SEED_START + args.episodes))
+    student = load_student(args.student) if args.student else None
     for terrain in args.terrains.split(","):
         for d in difficulties:
             options = {"terrain": terrain, "difficulty": d}
             t = time.perf_counter()
-            episodes = run_cell(options, seeds, pool)
-            result = write_cell(out, terrain, d, options, episodes, seeds)
+            if student is None:
+                episodes = run_cell(options, seeds, pool)
+                result = write_cell(out, terrain, d, options, episodes, seeds)
+            else:
+                options = {**student["options"], **options}
+                episodes = run_student_cell(student, options, seeds)
+                info = {"type": student["type"], "path": student["path"], "obs_mode": "state",
+                        "temporal_ensemble_coeff": None}
+                result = write_cell(out, terrain, d, options, episodes, seeds, args.student_name, info)
             o = result["overall"]
             m = o["metrics"]
+            if "estimator_mse_m2" in m:
+                print(f"{terrain} d={d:g}: estimator MSE {m['estimator_mse_m2']:.5f} m^2 per point "
+                      f"(the scan it is given: {m['scan_input_mse_m2']:.5f})", flush=True)
             print(
                 f"{terrain} d={d:g}: success {o['success_rate']:.0%} ({o['n_success']}/{o['n_episodes']}), "
                 f"progress {m.get('progress', 0):.2f}, clearance {m.get('clearance_m', 0):.3f} m, impact "
@@ -183,11 +285,15 @@ def bench_table(args, pool) -> str:
 def collect(out: Path) -> tuple[dict[str, dict[float, dict[str, Any]]], list[float]]:
     """Every cell measured under ``out`` (this run's and earlier ones'), by terrain and difficulty."""
     rows: dict[str, dict[float, dict[str, Any]]] = {}
-    for path in sorted(out.glob(f"*/d*/teacher/{EVAL_FILE}")):
+    found = sorted(out.glob(f"*/d*/*/{EVAL_FILE}"), key=lambda p: (p.parent.name != "teacher", str(p)))
+    for path in found:
         result = json.loads(path.read_text())
         opts = result["task_options"]
-        rows.setdefault(opts["terrain"], {})[float(opts["difficulty"])] = result
-    order = [t for t in (*TERRAINS, "mixed", "flat") if t in rows]
+        name = path.parent.name
+        key = opts["terrain"] if name == "teacher" else f"{opts['terrain']} ({name})"
+        rows.setdefault(key, {})[float(opts["difficulty"])] = result
+    rank = {t: i for i, t in enumerate((*TERRAINS, "mixed", "flat"))}
+    order = sorted(rows, key=lambda k: (rank.get(k.split(" ")[0], len(rank)), k != k.split(" ")[0], k))
     difficulties = sorted({d for cells in rows.values() for d in cells})
     return {t: rows[t] for t in order}, difficulties
 
@@ -197,7 +303,8 @@ def write_report(out: Path) -> str:
     rows, difficulties = collect(out)
     text = table(rows, difficulties)
     seeds = sorted({tuple(c["seeds"]) for cells in rows.values() for c in cells.values()})
-    report = (f"# Parkour teacher: success against difficulty\n\nEvaluation seeds from {seeds[0][0]} "
+    report = (f"# Parkour: success against difficulty (teacher; students in brackets)\n\nEvaluation seeds "
+              f"from {seeds[0][0]} "
               f"(episodes a cell in brackets; '-' not measured); {load()}\n\n{text}\n")
     (out / "report.md").write_text(report)
     return text
@@ -314,6 +421,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--curriculum", action="store_true", help="run the curriculum instead of the table")
     p.add_argument("--curriculum-start", type=float, default=0.0)
     p.add_argument("--curriculum-window", type=int, default=10)
+    p.add_argument("--student", default=None, help="a trained closed_loop student run: its rows instead")
+    p.add_argument("--student-name", default="student", help="the student's row name and cell folder")
     p.add_argument("--speed-only", action="store_true")
     p.add_argument("--report-only", action="store_true", help="rebuild OUT/report.md from the cells in OUT")
     p.add_argument("--speed-steps", type=int, default=1000)

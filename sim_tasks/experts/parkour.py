@@ -32,6 +32,15 @@ and swing paths.
    world follows the measured stance foot at every step start (``drift_gain``), and a pelvis yaw feedback
    through the stance hips (``yaw_kp``, ``yaw_kd``) keeps the body from turning on its stance foot.
 
+**Labels off its own plan** (``labels_any_state``, for DAgger): the label of a state is the plan's joint
+targets at that tick plus feedback from the state itself (the measured CoM about the measured stance foot
+moves the ZMP, the pelvis tilt, yaw and gyro go back through the stance hips, and the plan frame follows the
+measured stance foot at every step start), so states near the plan that a learner reaches get corrective
+labels. Measured on stairs (d = 0.2, one staircase): executed joint targets with 0.05 rad of noise for 1 s,
+then frozen for 0.2 s, mid-flight of the stairs: the teacher recovers and crosses (the test); 0.1 rad of
+noise, a 0.5 s freeze or a 0.15 m/s sideways push there make it fall about 2 s later (the feet follow the
+planned pelvis, and nothing re-plans the remaining footholds sideways).
+
 No flight phase: a gap is crossed by a long step, so a gap wider than ``max_step_m`` minus the sole and its
 margins (0.58 m, d = 0.4) has no plan; the expert then stands (``plan_error`` says why).
 
@@ -585,6 +594,10 @@ class ParkourExpert(Expert):
 
     name = "parkour"
     embodiments = ("h1_2",)
+    #: every tick feeds back the measured CoM about the measured stance foot, the pelvis tilt, yaw and gyro,
+    #: and every step start moves the plan frame towards the measured stance foot, so its label fits a state
+    #: near its plan that a learner reaches (tests/sim_tasks/test_parkour.py perturbs a crossing mid-course)
+    labels_any_state = True
 
     def __init__(
         self, env: BimanualEnv, noise_m: float = 0.0, params: ParkourPlanParams | None = None

@@ -291,6 +291,42 @@ def test_teacher_crosses_flat_ground_and_easy_stairs(options):
         assert info["obstacle_crossings"] > 0 and info["clearance_m"] > 0.0
 
 
+def test_teacher_labels_states_off_its_own_plan():
+    """DAgger needs labels in the states a learner reaches: mid-course (on the stairs) the executed actions
+    are perturbed for a second (noise on every joint target) and then frozen for 0.2 s while the teacher
+    labels in shadow; its labels then differ from its clean run's actions at the same ticks (it answers the
+    state it is in, not its clock alone) and, executed again, still cross the course."""
+    options = {"terrain": "stairs", "difficulty": 0.2, "segments": 1}
+
+    def crossing(perturb: bool, steps: int | None = None) -> tuple[dict, list[np.ndarray]]:
+        env = BimanualEnv("parkour", render_mode=None, task_options=options)
+        obs, _ = env.reset(seed=0)
+        expert = ParkourExpert(env)
+        expert.reset(env.np_random)
+        rng = np.random.default_rng(0)
+        labels, held = [], None
+        for k in range(steps or env.episode_steps):
+            label = expert.act(obs)
+            labels.append(label)
+            action = label
+            if perturb and 600 <= k < 650:  # the robot is on the first treads (x ~ 4 m)
+                action = label + rng.normal(0.0, 0.05, label.shape).astype(np.float32)
+            if perturb and 650 <= k < 660:
+                held = action if held is None else held
+                action = held
+            obs, _, term, trunc, info = env.step(action)
+            if term or trunc:
+                break
+        return info, labels
+
+    clean_info, clean = crossing(False, steps=700)
+    info, labels = crossing(True)
+    assert clean_info["obstacle_crossings"] > 0 and not clean_info["fallen"]  # on the stairs by tick 700
+    assert info["success"] and not info["fallen"], "the teacher did not recover from the perturbation"
+    after = np.abs(np.array(labels[660:700]) - np.array(clean[660:700])).max()
+    assert after > 0.02  # rad: the labels after the perturbation answer the perturbed state
+
+
 def test_teacher_takes_no_noise():
     env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": "flat"})
     with pytest.raises(ValueError, match="no waypoint noise"):
