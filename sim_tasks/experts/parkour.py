@@ -36,10 +36,11 @@ and swing paths.
 targets at that tick plus feedback from the state itself (the measured CoM about the measured stance foot
 moves the ZMP, the pelvis tilt, yaw and gyro go back through the stance hips, and the plan frame follows the
 measured stance foot at every step start), so states near the plan that a learner reaches get corrective
-labels. Measured on stairs (d = 0.2, one staircase): executed joint targets with 0.05 rad of noise for 1 s,
-then frozen for 0.2 s, mid-flight of the stairs: the teacher recovers and crosses (the test); 0.1 rad of
-noise, a 0.5 s freeze or a 0.15 m/s sideways push there make it fall about 2 s later (the feet follow the
-planned pelvis, and nothing re-plans the remaining footholds sideways).
+labels. Measured on stairs (d = 0.2, one staircase), on the first treads: executed joint targets with
+0.05 rad of noise for 1 s, then frozen for 0.2 s: the teacher recovers and crosses (the test; seeds 0-2 with
+the noise alone). 0.1 rad of noise or a 0.5 s freeze there (seed 0), or a 0.15 m/s sideways push (seeds 1
+and 2 of 0-2), make it fall about 2 s later: the feet follow the planned pelvis, and nothing re-plans the
+remaining footholds sideways.
 
 No flight phase: a gap is crossed by a long step, so a gap wider than ``max_step_m`` minus the sole and its
 margins (0.58 m, d = 0.4) has no plan; the expert then stands (``plan_error`` says why).
