@@ -52,12 +52,17 @@ def _normalizer_stats(pipeline) -> dict[str, dict[str, torch.Tensor]]:
     for step in getattr(pipeline, "steps", []):
         stats = getattr(step, "_tensor_stats", None)
         if stats:
-            return {k: {s: t.detach().to("cpu", torch.float32) for s, t in v.items()} for k, v in stats.items()}
+            return {
+                k: {s: t.detach().to("cpu", torch.float32) for s, t in v.items()} for k, v in stats.items()
+            }
     raise PolicyLoadError("the checkpoint's processors hold no normalization stats")
 
 
-def affine(mode: str, stats: dict[str, torch.Tensor] | None, dim: int, inverse: bool) -> tuple[torch.Tensor, ...]:
-    """(offset, scale) with lerobot's normalization ``(x - offset) / scale`` (``inverse``: ``offset + scale * n``).
+def affine(
+    mode: str, stats: dict[str, torch.Tensor] | None, dim: int, inverse: bool
+) -> tuple[torch.Tensor, ...]:
+    """(offset, scale) of lerobot's normalization ``(x - offset) / scale``
+    (``inverse``: the unnormalization ``offset + scale * n``).
 
     Exactly lerobot 0.6's arithmetic: MEAN_STD divides by ``std + eps`` and multiplies back by ``std``;
     MIN_MAX maps [min, max] to [-1, 1] (a zero range is replaced by eps); IDENTITY or no stats: (0, 1).
@@ -92,7 +97,9 @@ def load_closed_loop(path: str | Path) -> tuple[Any, dict[str, dict[str, torch.T
     except EvalError as exc:
         raise PolicyLoadError(str(exc)) from None
     if cfg.type != "closed_loop":
-        raise PolicyLoadError(f"PPO fine-tuning starts from a closed_loop checkpoint, got a {cfg.type!r} policy")
+        raise PolicyLoadError(
+            f"PPO fine-tuning starts from a closed_loop checkpoint, got a {cfg.type!r} policy"
+        )
     if cfg.image_features:
         raise PolicyLoadError("the checkpoint reads cameras; PPO here runs on state observations only")
     if cfg.n_action_steps != 1 or cfg.temporal_ensemble_coeff is not None:
@@ -160,7 +167,8 @@ class ClosedLoopActor(MLPModel):
             )
         if cfg.output_features[ACTION].shape[0] != output_dim:
             raise PolicyLoadError(
-                f"the policy outputs {cfg.output_features[ACTION].shape[0]} actions, the env takes {output_dim}"
+                f"the policy outputs {cfg.output_features[ACTION].shape[0]} actions, "
+                f"the env takes {output_dim}"
             )
         kinds = {OBS_STATE: "STATE", OBS_ENV_STATE: "ENV"}
         offs, scales = zip(
@@ -176,7 +184,9 @@ class ClosedLoopActor(MLPModel):
         #: env action = action_offset + action_scale * (this actor's output): the policy's unnormalizer
         self.register_buffer("action_offset", act_off)
         self.register_buffer("action_scale", act_scale)
-        self.distribution = GaussianDistribution(output_dim, init_std=init_std, std_type=std_type, learn_std=learn_std)
+        self.distribution = GaussianDistribution(
+            output_dim, init_std=init_std, std_type=std_type, learn_std=learn_std
+        )
 
     def mean_action(self, obs: TensorDict) -> torch.Tensor:
         """The policy's normalized action for each observation history (no sampling)."""
@@ -207,10 +217,14 @@ class ClosedLoopActor(MLPModel):
         return FrozenMean(self)
 
     def as_jit(self) -> nn.Module:
-        raise NotImplementedError("export the lerobot checkpoint instead (bimanual.rl.run.export_closed_loop)")
+        raise NotImplementedError(
+            "export the lerobot checkpoint instead (bimanual.rl.run.export_closed_loop)"
+        )
 
     def as_onnx(self, verbose: bool) -> nn.Module:
-        raise NotImplementedError("export the lerobot checkpoint instead (bimanual.rl.run.export_closed_loop)")
+        raise NotImplementedError(
+            "export the lerobot checkpoint instead (bimanual.rl.run.export_closed_loop)"
+        )
 
     def policy_state_dict(self) -> dict[str, torch.Tensor]:
         """The ``closed_loop`` policy's state dict (its ``model.`` prefix) for a lerobot checkpoint."""
@@ -243,8 +257,16 @@ class AnchoredPPO(PPO):
     """rsl-rl ``PPO`` plus ``bc_coef`` (the BC anchor; 0: none) and ``critic_warmup_iterations`` (see the
     module docstring). Every other argument is ``PPO``'s."""
 
-    def __init__(self, actor: MLPModel, critic: MLPModel, storage, *, bc_coef: float = 0.0,
-                 critic_warmup_iterations: int = 0, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        actor: MLPModel,
+        critic: MLPModel,
+        storage,
+        *,
+        bc_coef: float = 0.0,
+        critic_warmup_iterations: int = 0,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(actor, critic, storage, **kwargs)
         if bc_coef < 0 or critic_warmup_iterations < 0:
             raise ValueError("bc_coef and critic_warmup_iterations must be >= 0")
@@ -253,9 +275,13 @@ class AnchoredPPO(PPO):
         self.updates_done = 0
         if self.bc_coef > 0:
             if not hasattr(actor, "reference"):
-                raise ValueError("bc_coef > 0 needs an actor started from a policy (a closed_loop checkpoint)")
+                raise ValueError(
+                    "bc_coef > 0 needs an actor started from a policy (a closed_loop checkpoint)"
+                )
             if self.symmetry is not None:
-                raise ValueError("the BC anchor uses the symmetry extension's loss hook: use one or the other")
+                raise ValueError(
+                    "the BC anchor uses the symmetry extension's loss hook: use one or the other"
+                )
             self.symmetry = BCAnchor(actor.reference().to(self.device), self.bc_coef)  # type: ignore[assignment]
 
     def update(self) -> dict[str, float]:

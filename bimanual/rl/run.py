@@ -272,11 +272,20 @@ def check_start(cfg: PPORunConfig) -> _Start:
     """Everything a run needs that can be checked before any env is built or file written."""
     cfg.validate()
     preset = load_preset(cfg.config)
+    from sim_tasks import TASKS
+
+    for name in (cfg.task, preset["task"]):
+        if name is not None and name not in TASKS:
+            raise PPOError(f"unknown task {name!r} (known: {', '.join(TASKS.names())})")
     from_policy = preset["actor"]["type"] == "closed_loop"
     if from_policy and cfg.policy_path is None:
-        raise PPOError("give --policy.path=RUN (a closed_loop checkpoint), or a preset with actor.type mlp|rnn")
+        raise PPOError(
+            "give --policy.path=RUN (a closed_loop checkpoint), or a preset with actor.type mlp|rnn"
+        )
     if not from_policy and cfg.policy_path is not None:
-        raise PPOError(f"the preset trains actor.type={preset['actor']['type']} from scratch; drop --policy.path")
+        raise PPOError(
+            f"the preset trains actor.type={preset['actor']['type']} from scratch; drop --policy.path"
+        )
     ckpt = meta = None
     history, offset, scale = int(preset["actor"]["history"]), None, None
     trained: TaskSpec | None = None
@@ -296,7 +305,8 @@ def check_start(cfg: PPORunConfig) -> _Start:
         trained = meta.task
         if cfg.task is not None and cfg.task != trained.name:
             raise PPOError(
-                f"the checkpoint was trained on task {trained.name!r}, not {cfg.task!r}; fine-tune it on its task"
+                f"the checkpoint was trained on task {trained.name!r}, not {cfg.task!r}; "
+                "fine-tune it on its task"
             )
         from bimanual.rl.models import PolicyLoadError, affine, load_closed_loop
 
@@ -396,8 +406,17 @@ def _last_saved(work: Path) -> tuple[int, Path] | None:
 # ---------------------------------------------------------------------------------------------
 
 
-def _row(it: int, episodes, reward_sum: float, steps: int, total_steps: int, wall: float, update_s: float,
-         losses: dict[str, float], std: float) -> dict[str, Any]:
+def _row(
+    it: int,
+    episodes,
+    reward_sum: float,
+    steps: int,
+    total_steps: int,
+    wall: float,
+    update_s: float,
+    losses: dict[str, float],
+    std: float,
+) -> dict[str, Any]:
     n = len(episodes)
 
     def mean(values) -> float | None:
@@ -422,7 +441,7 @@ def _row(it: int, episodes, reward_sum: float, steps: int, total_steps: int, wal
 
 
 def _timed_update(alg) -> dict[str, float]:
-    """Wraps ``alg.update`` so each call records its own wall time (the rest of an iteration is collection)."""
+    """Wraps ``alg.update`` so each call records its wall time (the rest of an iteration collects)."""
     inner = alg.update
     record: dict[str, float] = {"s": 0.0}
 
@@ -457,7 +476,7 @@ def summarize_log(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _prepare_work(work: Path, run_settings: dict[str, Any]) -> tuple[int, list[dict[str, Any]], Path | None]:
-    """Create ``OUT.tmp`` or find the interrupted run in it: (first iteration, log rows kept, state to load)."""
+    """Create ``OUT.tmp`` or find the interrupted run in it: (first iteration, log rows, state to load)."""
     if not work.exists():
         work.mkdir(parents=True)
         (work / RUN_FILE).write_text(json.dumps({"settings": run_settings}, indent=1) + "\n")
@@ -465,7 +484,9 @@ def _prepare_work(work: Path, run_settings: dict[str, Any]) -> tuple[int, list[d
     try:
         old = json.loads((work / RUN_FILE).read_text())["settings"]
     except (OSError, ValueError, KeyError, TypeError):
-        raise PPOError(f"{work} holds something else than an interrupted bimanual-ppo run; remove it") from None
+        raise PPOError(
+            f"{work} holds something else than an interrupted bimanual-ppo run; remove it"
+        ) from None
     diff = [k for k in RESUME_KEYS if old.get(k) != run_settings.get(k)]
     if diff:
         raise PPOError(f"{work} holds an interrupted run with other settings ({', '.join(diff)}); remove it")
@@ -579,8 +600,11 @@ def run_ppo(cfg: PPORunConfig, log=print) -> dict[str, Any]:
         meta.task = start.spec
         meta.extra = {
             **meta.extra,
-            "ppo": {"source": run_settings["policy_path"], "iterations": summary["iterations"],
-                    "env_steps": summary["env_steps"]},
+            "ppo": {
+                "source": run_settings["policy_path"],
+                "iterations": summary["iterations"],
+                "env_steps": summary["env_steps"],
+            },
         }
         meta.write(work)
     (work / RUN_FILE).write_text(json.dumps(result, indent=1) + "\n")

@@ -113,7 +113,9 @@ class SimVecEnv(VecEnv):
         factory = _make(spec, episode_steps)
         mode = gym.vector.AutoresetMode.SAME_STEP
         if async_envs and num_envs > 1:
-            self.vec = gym.vector.AsyncVectorEnv([factory] * num_envs, context="forkserver", autoreset_mode=mode)
+            self.vec = gym.vector.AsyncVectorEnv(
+                [factory] * num_envs, context="forkserver", autoreset_mode=mode
+            )
         else:
             self.vec = gym.vector.SyncVectorEnv([factory] * num_envs, autoreset_mode=mode)
         self.spec = spec
@@ -125,15 +127,24 @@ class SimVecEnv(VecEnv):
         act_space = self.vec.single_action_space
         self.num_actions = int(act_space.shape[0])
         self.frame_dim = int(sum(self.vec.single_observation_space[k].shape[0] for k in self.obs_keys))
-        self.action_offset = np.zeros(self.num_actions) if action_offset is None else np.asarray(action_offset)
+        self.action_offset = (
+            np.zeros(self.num_actions) if action_offset is None else np.asarray(action_offset)
+        )
         scale = 1.0 if action_scale is None else action_scale
         self.action_scale = np.broadcast_to(np.asarray(scale, dtype=np.float64), (self.num_actions,)).copy()
         if self.action_offset.shape != (self.num_actions,):
-            raise ValueError(f"action_offset must have shape ({self.num_actions},), got {self.action_offset.shape}")
+            raise ValueError(
+                f"action_offset must have shape ({self.num_actions},), got {self.action_offset.shape}"
+            )
         steps = self.vec.get_attr("episode_steps")[0] if episode_steps is None else episode_steps
         self.max_episode_length = int(steps)
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=device)
-        self.cfg = {"task": spec.to_dict(), "num_envs": num_envs, "history": history, "obs_keys": self.obs_keys}
+        self.cfg = {
+            "task": spec.to_dict(),
+            "num_envs": num_envs,
+            "history": history,
+            "obs_keys": self.obs_keys,
+        }
         self._return = np.zeros(num_envs)
         self._finished: list[Episode] = []
         self._reward_sum, self._steps = 0.0, 0
@@ -211,8 +222,14 @@ class SimVecEnv(VecEnv):
         fallen, success, unstable = flag("fallen"), flag("is_success"), flag("physics_unstable")
         for j, i in enumerate(ids):
             self._finished.append(
-                Episode(int(i), float(self._return[i]), int(lengths[j]), bool(fallen[j]), bool(success[j]),
-                        bool(unstable[j]))
+                Episode(
+                    int(i),
+                    float(self._return[i]),
+                    int(lengths[j]),
+                    bool(fallen[j]),
+                    bool(success[j]),
+                    bool(unstable[j]),
+                )
             )
         as_t = functools.partial(torch.as_tensor, device=self.device)
         return {
