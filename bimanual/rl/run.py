@@ -574,6 +574,7 @@ def run_ppo(cfg: PPORunConfig, log=print) -> dict[str, Any]:
                 total_steps += steps
                 std = float(runner.alg.get_policy().output_std.detach().mean())
                 row = _row(it, episodes, reward_sum, steps, total_steps, wall, upd["s"], upd["losses"], std)
+                row["learning_rate"] = float(runner.alg.learning_rate)  # moves with schedule: adaptive
                 rows.append(row)
                 log_file.write(json.dumps(row) + "\n")
                 log_file.flush()

@@ -273,7 +273,8 @@ def test_tiny_run_writes_an_evaluable_checkpoint_and_resumes(walk_run, tiny_pres
     assert not (tmp_path / "ppo.tmp").exists()
     rows = [json.loads(line) for line in (out / "ppo_log.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [0, 1] and rows[-1]["env_steps"] == 2 * 2 * 8
-    assert {"mean_step_reward", "falls", "mean_return", "steps_per_s", "losses"} <= set(rows[0])
+    keys = {"mean_step_reward", "falls", "mean_return", "steps_per_s", "losses", "learning_rate"}
+    assert keys <= set(rows[0])
     assert "bc_anchor" in rows[0]["losses"] and rows[0]["losses"]["bc_anchor"] >= 0
     summary = json.loads((out / "ppo.json").read_text())["summary"]
     assert summary["iterations"] == 2 and summary["env_steps"] == 32
