@@ -35,7 +35,12 @@ algorithm:
   max_grad_norm: 1.0
   gamma: 0.99
   lam: 0.95
-  schedule: fixed
+  # lr 1e-4 is the start: rsl-rl's KL-adaptive schedule divides it by 1.5 while the mini-batch KL is above
+  # 2 x desired_kl (floor 1e-5) and multiplies it by 1.5 below half. Measured from the DAgger round-5 walker
+  # (8 envs, 20-25 min, 20 evaluation episodes; README, bimanual-ppo): a fixed 1e-4 moved the policy out of
+  # balance within a few iterations (falls 0 -> 10 of 20), adaptive kept it close (0 -> 3 of 20)
+  schedule: adaptive
+  desired_kl: 0.01
   # behaviour-cloning anchor: + bc_coef * E[ sum_j (mu_j - mu_ref_j)^2 ] (normalized action units) to the
   # starting policy's mean on the same observations; with 1.0 a drift of 0.1 (demo std) in each of the 27
   # joints costs 0.27, several times PPO's typical surrogate loss (~0.05)
