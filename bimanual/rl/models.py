@@ -79,7 +79,8 @@ def affine(
     raise PolicyLoadError(f"normalization mode {mode} is not supported for PPO (MEAN_STD, MIN_MAX, IDENTITY)")
 
 
-def _mode(cfg, feature_type: str) -> str:
+def norm_mode(cfg, feature_type: str) -> str:
+    """The lerobot normalization mode (its name) a policy config gives a feature type."""
     mode = cfg.normalization_mapping.get(feature_type)
     return str(getattr(mode, "value", mode) or "IDENTITY")
 
@@ -173,14 +174,14 @@ class ClosedLoopActor(MLPModel):
         kinds = {OBS_STATE: "STATE", OBS_ENV_STATE: "ENV"}
         offs, scales = zip(
             *(
-                affine(_mode(cfg, kinds[k]), stats.get(k), n, inverse=False)
+                affine(norm_mode(cfg, kinds[k]), stats.get(k), n, inverse=False)
                 for k, n in zip(self.vector_keys, self.sizes, strict=True)
             ),
             strict=True,
         )
         self.register_buffer("obs_offset", torch.cat(offs))
         self.register_buffer("obs_scale", torch.cat(scales))
-        act_off, act_scale = affine(_mode(cfg, "ACTION"), stats.get(ACTION), output_dim, inverse=True)
+        act_off, act_scale = affine(norm_mode(cfg, "ACTION"), stats.get(ACTION), output_dim, inverse=True)
         #: env action = action_offset + action_scale * (this actor's output): the policy's unnormalizer
         self.register_buffer("action_offset", act_off)
         self.register_buffer("action_scale", act_scale)

@@ -308,17 +308,16 @@ def check_start(cfg: PPORunConfig) -> _Start:
                 f"the checkpoint was trained on task {trained.name!r}, not {cfg.task!r}; "
                 "fine-tune it on its task"
             )
-        from bimanual.rl.models import PolicyLoadError, affine, load_closed_loop
+        from bimanual.rl.models import PolicyLoadError, affine, load_closed_loop, norm_mode
 
         try:
             policy, stats = load_closed_loop(ckpt.model_dir)
         except PolicyLoadError as exc:
             raise PPOError(str(exc)) from None
         from bimanual.constants import ACTION
-        from bimanual.rl.models import _mode
 
         n_act = policy.config.output_features[ACTION].shape[0]
-        off, sc = affine(_mode(policy.config, "ACTION"), stats.get(ACTION), n_act, inverse=True)
+        off, sc = affine(norm_mode(policy.config, "ACTION"), stats.get(ACTION), n_act, inverse=True)
         history, offset, scale = policy.config.n_obs_steps, off.double().numpy(), sc.double().numpy()
     elif preset["algorithm"]["bc_coef"] > 0:
         raise PPOError("algorithm.bc_coef > 0 needs a starting policy (actor.type closed_loop)")

@@ -318,6 +318,11 @@ def test_tiny_run_writes_an_evaluable_checkpoint_and_resumes(walk_run, tiny_pres
         (["--iterations", "0"], "--iterations must be an integer >= 1"),
         (["--num_envs", "0"], "--num_envs must be an integer >= 1"),
         (["--device", "tpu"], "--device must be cpu"),
+        pytest.param(
+            ["--device", "cuda"],
+            "no CUDA device is available",
+            marks=pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA device is there"),
+        ),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(
