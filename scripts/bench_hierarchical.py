@@ -98,6 +98,21 @@ def copy_dataset(src: Path, dst: Path) -> None:
         shutil.copytree(src, dst)
 
 
+class Times:
+    """Minutes per phase, kept in ``path`` across resumed runs: a phase a rerun skipped keeps the time it
+    took when it ran (a phase counts as run when it took over 0.2 min)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.minutes: dict[str, float] = json.loads(path.read_text()) if path.is_file() else {}
+
+    def took(self, name: str, since: float) -> None:
+        minutes = (time.monotonic() - since) / 60
+        if minutes > 0.2 or name not in self.minutes:
+            self.minutes[name] = minutes
+            self.path.write_text(json.dumps(self.minutes, indent=1))
+
+
 def metric(info: dict[str, Any], name: str) -> float | None:
     value = info["overall"].get("metrics", {}).get(name)
     return None if value is None else float(value)
@@ -139,7 +154,7 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
     logs, data, runs, evals = out / "logs", out / "data", out / "runs", out / "eval"
     threads = bc.thread_flags(args.threads)
     workers = [f"--workers={args.workers}"]
-    times: dict[str, float] = {}
+    times = Times(out / "bench_times.json")
     loads: dict[str, list[float]] = {"start": bc.load_now()}
 
     # ----- phase 1: the legs -----
@@ -158,7 +173,7 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         [f"--rounds={n['rounds1']}", f"--episodes={n['episodes1']}", f"--steps={n['dsteps1']}",
          f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
     )
-    times["phase1_min"] = (time.monotonic() - t0) / 60
+    times.took("phase1_min", t0)
     loads["after_phase1"] = bc.load_now()
 
     # ----- phases 2 and 3, per condition -----
@@ -182,7 +197,7 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
             ["--rounds=1", "--beta=0", f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
              f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
         )
-        times[f"{cond}_phase2_min"] = (time.monotonic() - t2) / 60
+        times.took(f"{cond}_phase2_min", t2)
         t3 = time.monotonic()
         both = dagger(
             arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
@@ -191,7 +206,7 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
              f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}", "--policy.train_parts=all",
              f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
         )
-        times[f"{cond}_phase3_min"] = (time.monotonic() - t3) / 60
+        times.took(f"{cond}_phase3_min", t3)
         ev = evals / cond
         ep = n["eval"]
         results[cond] = {
@@ -206,7 +221,7 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         }
         write_table(out, results, times, loads, n)  # each finished condition is in the table at once
     loads["end"] = bc.load_now()
-    times["all_min"] = (time.monotonic() - t0) / 60
+    times.took("this_run_min", t0)
     bc.report([evals], out / "report", "Hierarchical humanoid controller", logs / "report.log")
     return write_table(out, results, times, loads, n)
 
@@ -239,12 +254,12 @@ def write_table(out: Path, results, times, loads, n) -> str:
                          "n_episodes": info["overall"]["n_episodes"]})
     header = ["condition", "policy", "falls", "tracking error (m/s)", "success (95% CI)", "bar", "verdict"]
     table = bc.markdown_table(header, rows)
-    timing = ", ".join(f"{k} {v:.1f}" for k, v in times.items())
+    timing = ", ".join(f"{k} {v:.1f}" for k, v in times.minutes.items())
     text = f"{table}\n\ntimes (min): {timing}\nload (1/5/15 min): {json.dumps(loads)}\n"
     text += f"sizes: {json.dumps(n)}\n"
     (out / "hierarchical.md").write_text(text)
-    (out / "hierarchical.json").write_text(json.dumps({"rows": data, "times_min": times, "load": loads,
-                                                       "sizes": n}, indent=1))
+    summary = {"rows": data, "times_min": times.minutes, "load": loads, "sizes": n}
+    (out / "hierarchical.json").write_text(json.dumps(summary, indent=1))
     return text
 
 
