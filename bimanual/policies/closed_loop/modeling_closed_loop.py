@@ -123,42 +123,35 @@ class ClosedLoopModel(nn.Module):
         return self.forward_aux(frames)[0]
 
 
-class ClosedLoopPolicy(PreTrainedPolicy):
-    """Closed-loop imitation policy; see :class:`ClosedLoopConfig`.
+def chunk_loss(pred: Tensor, batch: dict[str, Tensor], kind: str) -> Tensor:
+    """Mean L1 (``kind="l1"``) or squared error between a predicted ``(B, chunk, A)`` and the batch's
+    demonstrated (normalized) action chunk, over the steps lerobot did not pad past an episode's end."""
+    target = batch[ACTION]
+    if target.ndim == 2:
+        target = target.unsqueeze(1)
+    err = F.l1_loss(pred, target, reduction="none") if kind == "l1" else (pred - target) ** 2
+    pad = batch.get(f"{ACTION}_is_pad")
+    valid = torch.ones(err.shape[:2], dtype=torch.bool, device=err.device) if pad is None else ~pad
+    mask = valid.unsqueeze(-1).to(err.dtype)
+    return (err * mask).sum() / (mask.sum() * err.shape[-1]).clamp_min(1)
 
-    ``select_action`` keeps the last ``n_obs_steps`` observations per input in a queue (at the first step
-    after ``reset()`` the observation fills the whole queue, as lerobot's datasets pad the history at an
-    episode's start with its first frame) and runs the network every ``n_action_steps`` steps, or every
-    step with temporal ensembling. Call ``reset()`` whenever the environments reset.
-    """
 
-    config_class = ClosedLoopConfig
-    name = "closed_loop"
-
-    def __init__(self, config: ClosedLoopConfig, **kwargs) -> None:
-        super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.model = ClosedLoopModel(config)
-        self.input_keys = [*self.model.vector_keys, *self.model.image_keys]
-        self.reset()
+class HistoryActing:
+    """How the closed-loop policies (``closed_loop``, ``moe``) act: a queue per input (``input_keys``) of
+    the last ``n_obs_steps`` frames (the first frame after a reset fills it, as lerobot's datasets pad an
+    episode's start), the network run through ``predict_action_chunk`` every ``n_action_steps`` steps, or
+    every step with ``temporal_ensemble_coeff`` (ACT's ensembling)."""
 
     def get_optim_params(self) -> dict:
         return self.parameters()
 
-    def reset(self) -> None:
-        """Forget the observation history and any queued or ensembled actions."""
+    def reset_history(self) -> None:
         self._obs_queues: dict[str, deque[Tensor]] = {
             k: deque(maxlen=self.config.n_obs_steps) for k in self.input_keys
         }
         self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
-        self._ensembler = (
-            ACTTemporalEnsembler(self.config.temporal_ensemble_coeff, self.config.chunk_size)
-            if self.config.temporal_ensemble_coeff is not None
-            else None
-        )
-        #: the auxiliary head's estimate (normalized, ``(B, n_aux)``) at the last network run, or None
-        self.last_aux_estimate: Tensor | None = None
+        coeff = getattr(self.config, "temporal_ensemble_coeff", None)
+        self._ensembler = None if coeff is None else ACTTemporalEnsembler(coeff, self.config.chunk_size)
 
     def _history(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """Each input as ``(B, n_obs_steps, ...)``; a single frame without a time axis is repeated."""
@@ -188,13 +181,6 @@ class ClosedLoopPolicy(PreTrainedPolicy):
             queue.append(frame)
 
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """Normalized actions ``(B, chunk_size, A)`` for a batch of histories (or of single frames); the
-        auxiliary estimate of the same run is kept in ``last_aux_estimate``."""
-        chunk, self.last_aux_estimate = self.model.forward_aux(self._history(batch))
-        return chunk
-
-    @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The next normalized action ``(B, A)`` for the current observation ``{key: (B, ...)}``."""
         self._push(batch)
@@ -206,6 +192,40 @@ class ClosedLoopPolicy(PreTrainedPolicy):
             return self._ensembler.update(chunk)
         self._action_queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))
         return self._action_queue.popleft()
+
+
+class ClosedLoopPolicy(HistoryActing, PreTrainedPolicy):
+    """Closed-loop imitation policy; see :class:`ClosedLoopConfig`.
+
+    ``select_action`` keeps the last ``n_obs_steps`` observations per input in a queue (at the first step
+    after ``reset()`` the observation fills the whole queue, as lerobot's datasets pad the history at an
+    episode's start with its first frame) and runs the network every ``n_action_steps`` steps, or every
+    step with temporal ensembling. Call ``reset()`` whenever the environments reset.
+    """
+
+    config_class = ClosedLoopConfig
+    name = "closed_loop"
+
+    def __init__(self, config: ClosedLoopConfig, **kwargs) -> None:
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = ClosedLoopModel(config)
+        self.input_keys = [*self.model.vector_keys, *self.model.image_keys]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the observation history and any queued or ensembled actions."""
+        self.reset_history()
+        #: the auxiliary head's estimate (normalized, ``(B, n_aux)``) at the last network run, or None
+        self.last_aux_estimate: Tensor | None = None
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Normalized actions ``(B, chunk_size, A)`` for a batch of histories (or of single frames); the
+        auxiliary estimate of the same run is kept in ``last_aux_estimate``."""
+        chunk, self.last_aux_estimate = self.model.forward_aux(self._history(batch))
+        return chunk
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Masked L1 / MSE between the predicted and the demonstrated (normalized) action chunk, plus
@@ -220,14 +240,7 @@ class ClosedLoopPolicy(PreTrainedPolicy):
             for key in self.model.vector_keys:
                 frames[key] = frames[key] + self.config.obs_noise_std * torch.randn_like(frames[key])
         pred, aux = self.model.forward_aux(frames)
-        target = batch[ACTION]
-        if target.ndim == 2:
-            target = target.unsqueeze(1)
-        err = F.l1_loss(pred, target, reduction="none") if self.config.loss == "l1" else (pred - target) ** 2
-        pad = batch.get(f"{ACTION}_is_pad")
-        valid = torch.ones(err.shape[:2], dtype=torch.bool, device=err.device) if pad is None else ~pad
-        mask = valid.unsqueeze(-1).to(err.dtype)
-        loss = (err * mask).sum() / (mask.sum() * err.shape[-1]).clamp_min(1)
+        loss = chunk_loss(pred, batch, self.config.loss)
         info = {f"{self.config.loss}_loss": loss.item()}
         if aux is not None:
             aux_mse = F.mse_loss(aux, target_aux)

@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import torch
-import torch.nn.functional as F  # noqa: N812
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from torch import Tensor, nn
 
-from bimanual.policies.closed_loop.modeling_closed_loop import KeypointEncoder, mlp
+from bimanual.policies.closed_loop.modeling_closed_loop import HistoryActing, KeypointEncoder, chunk_loss, mlp
 from bimanual.policies.moe.configuration_moe import MoEConfig
 
 
@@ -153,7 +151,7 @@ class MoEModel(nn.Module):
         }
 
 
-class MoEPolicy(PreTrainedPolicy):
+class MoEPolicy(HistoryActing, PreTrainedPolicy):
     """Mixture-of-experts imitation policy; see :class:`MoEConfig`.
 
     Acts like ``closed_loop``: ``select_action`` keeps the last ``n_obs_steps`` observations per input
@@ -174,42 +172,9 @@ class MoEPolicy(PreTrainedPolicy):
         self.last_gate: Tensor | None = None
         self.reset()
 
-    def get_optim_params(self) -> dict:
-        return self.parameters()
-
     def reset(self) -> None:
         """Forget the observation history and any queued actions."""
-        self._obs_queues: dict[str, deque[Tensor]] = {
-            k: deque(maxlen=self.config.n_obs_steps) for k in self.input_keys
-        }
-        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
-
-    def _history(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        """Each input as ``(B, n_obs_steps, ...)``; a single frame without a time axis is repeated."""
-        n = self.config.n_obs_steps
-        out = {}
-        for key in self.input_keys:
-            x = batch[key]
-            frame_ndim = len(self.config.input_features[key].shape)
-            if x.ndim == frame_ndim + 1:
-                x = x.unsqueeze(1).expand(-1, n, *x.shape[1:])
-            if x.ndim != frame_ndim + 2 or x.shape[1] != n:
-                raise ValueError(f"{key}: expected (batch, {n}, ...) or (batch, ...), got {tuple(x.shape)}")
-            out[key] = x
-        return out
-
-    def _push(self, batch: dict[str, Tensor]) -> None:
-        for key in self.input_keys:
-            frame = batch[key]
-            queue = self._obs_queues[key]
-            if queue and queue[-1].shape != frame.shape:
-                raise ValueError(
-                    f"{key}: shape {tuple(frame.shape)} differs from the history's {tuple(queue[-1].shape)}; "
-                    "call reset() when the batch of environments changes"
-                )
-            while len(queue) < queue.maxlen - 1:
-                queue.append(frame)
-            queue.append(frame)
+        self.reset_history()
 
     @torch.no_grad()
     def gate_probs(self, batch: dict[str, Tensor]) -> Tensor:
@@ -223,17 +188,6 @@ class MoEPolicy(PreTrainedPolicy):
         self.last_gate = probs
         return actions
 
-    @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The next normalized action ``(B, A)`` for the current observation ``{key: (B, ...)}``."""
-        self._push(batch)
-        if self._action_queue:
-            return self._action_queue.popleft()
-        history = {k: torch.stack(list(q), dim=1) for k, q in self._obs_queues.items()}
-        chunk = self.predict_action_chunk(history)
-        self._action_queue.extend(chunk[:, : self.config.n_action_steps].transpose(0, 1))
-        return self._action_queue.popleft()
-
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Masked L1 / MSE on the action chunk + ``balance_weight`` x the balancing term (+ the sharpness
         term); the dict logs each part, the gate entropies and every expert's mean gate weight."""
@@ -243,14 +197,7 @@ class MoEPolicy(PreTrainedPolicy):
             for key in self.model.vector_keys:
                 frames[key] = frames[key] + cfg.obs_noise_std * torch.randn_like(frames[key])
         pred, probs, _ = self.model(frames)
-        target = batch[ACTION]
-        if target.ndim == 2:
-            target = target.unsqueeze(1)
-        err = F.l1_loss(pred, target, reduction="none") if cfg.loss == "l1" else (pred - target) ** 2
-        pad = batch.get(f"{ACTION}_is_pad")
-        valid = torch.ones(err.shape[:2], dtype=torch.bool, device=err.device) if pad is None else ~pad
-        mask = valid.unsqueeze(-1).to(err.dtype)
-        action_loss = (err * mask).sum() / (mask.sum() * err.shape[-1]).clamp_min(1)
+        action_loss = chunk_loss(pred, batch, cfg.loss)
         balance = balance_loss(probs, cfg.balance_loss)
         sample_entropy = entropy(probs).mean()
         loss = action_loss + cfg.balance_weight * balance + cfg.sharpness_weight * sample_entropy
