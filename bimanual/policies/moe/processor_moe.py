@@ -1,22 +1,9 @@
-"""Processors of ``moe``: lerobot's default pipelines (mean/std normalization of every input and the action
-from the dataset stats, batching, device placement; the inverse on the way out), as ``closed_loop``'s."""
+"""Processors of ``moe``: lerobot's default pipelines, as ``closed_loop``'s (mean/std normalization of every
+input and the action from the dataset stats, batching, device placement; the inverse on the way out).
+lerobot finds the function by its name in this module."""
 
-from __future__ import annotations
+from bimanual.policies.closed_loop.processor_closed_loop import (
+    make_closed_loop_pre_post_processors as make_moe_pre_post_processors,
+)
 
-from typing import Any
-
-import torch
-from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
-
-from bimanual.policies.moe.configuration_moe import MoEConfig
-
-
-def make_moe_pre_post_processors(
-    config: MoEConfig,
-    dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
-) -> tuple[
-    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
-    PolicyProcessorPipeline[PolicyAction, PolicyAction],
-]:
-    """(pre, post) processor pipelines; the normalization modes come from ``config.normalization_mapping``."""
-    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
+__all__ = ["make_moe_pre_post_processors"]
