@@ -127,6 +127,7 @@ def main() -> None:
     p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
     p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
+    p.add_argument("--phase3-beta", type=float, default=0.25, help="phase-3 DAgger beta of its first round")
     p.add_argument("--eval-episodes", type=int, default=50, help="evaluation episodes per row")
     p.add_argument("--workers", type=int, default=2, help="recording and rollout workers")
     p.add_argument("--threads", type=int, default=None, help="bimanual-train/-eval/-dagger --threads")
@@ -137,10 +138,13 @@ def main() -> None:
         conditions = bc.parse_list(args.conditions, tuple(CONDITIONS), "conditions")
         bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "eval_episodes",
                           "workers", "threads")
-        if not (args.action_noise >= 0 and args.phase3_lr > 0):
-            raise bc.BenchError("--action-noise must be >= 0 and --phase3-lr > 0")
+        if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
+            raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
         n = sizes(args)
-        bc.check_run_sizes(out, {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr})
+        want = {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr}
+        if args.phase3_beta != 0.25:  # recorded when not the default (runs made before the option resume)
+            want["phase3_beta"] = args.phase3_beta
+        bc.check_run_sizes(out, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
     try:
@@ -202,9 +206,9 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         both = dagger(
             arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
             # the phase-2 round is round 1 of this dataset: phase 3's rounds continue from 2 (new seeds)
-            [f"--rounds={n['rounds3']}", "--round_offset=1", "--beta=0.25", f"--episodes={n['episodes3']}",
-             f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}", "--policy.train_parts=all",
-             f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
+            [f"--rounds={n['rounds3']}", "--round_offset=1", f"--beta={args.phase3_beta}",
+             f"--episodes={n['episodes3']}", f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}",
+             "--policy.train_parts=all", f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
         )
         times.took(f"{cond}_phase3_min", t3)
         ev = evals / cond
