@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -96,20 +97,21 @@ def tiny_dataset(tmp_path_factory):
     """
     cache: dict[str, dict] = {}
 
-    def make(task: str) -> dict:
-        if task not in cache:
+    def make(task: str, **options) -> dict:
+        """``options``: task options beyond the 20-step episode (a preset that needs a variant)."""
+        key = json.dumps([task, options], sort_keys=True)
+        if key not in cache:
             from sim_tasks.env import BimanualEnv
 
             probe = BimanualEnv(task, obs_type="state", render_mode=None)
             cams = probe.available_cameras
             camera = "top" if "top" in cams else cams[0]
             root = tmp_path_factory.mktemp(f"tiny_{task}") / "local" / task
-            cfg = _demo_config(
-                root, task=task, cameras=(camera,), image_size=TINY, task_options={"episode_steps": 20}
-            )
+            opts = {"episode_steps": 20, **options}
+            cfg = _demo_config(root, task=task, cameras=(camera,), image_size=TINY, task_options=opts)
             _record_quietly(cfg)
-            cache[task] = {"root": root, "repo_id": f"local/{task}", "camera": camera}
-        return cache[task]
+            cache[key] = {"root": root, "repo_id": f"local/{task}", "camera": camera}
+        return cache[key]
 
     return make
 

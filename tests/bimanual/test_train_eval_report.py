@@ -18,6 +18,10 @@ from bimanual.train import TrainError, build_config
 ROOT = Path(__file__).resolve().parents[2]
 FIXTURES = ROOT / "tests" / "fixtures"
 TRAIN_PRESETS = sorted((ROOT / "configs" / "train").glob("*.yaml"))
+#: presets meant for a task variant: the tiny dataset is recorded with these options
+PRESET_TASK_OPTIONS = {"parkour_student": {"privileged_scan": True}}
+#: policies that refuse a pixel observation mode
+STATE_ONLY_POLICIES = ("hierarchical",)
 
 
 @pytest.mark.parametrize(
@@ -39,17 +43,22 @@ def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tm
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.factory import get_policy_class
 
-    task = yaml.safe_load(preset.read_text())["task"]
-    cfg, meta = build_config(
-        [
-            f"--config={preset}",
-            f"--obs_mode={obs_mode}",
-            *cli.dataset_args(tiny_dataset(task)),
-            f"--output_dir={tmp_path / 'out'}",
-        ]
-    )
+    data = yaml.safe_load(preset.read_text())
+    task, ptype = data["task"], data["policy"]["type"]
+    options = PRESET_TASK_OPTIONS.get(preset.stem, {})
+    args = [
+        f"--config={preset}",
+        f"--obs_mode={obs_mode}",
+        *cli.dataset_args(tiny_dataset(task, **options)),
+        f"--output_dir={tmp_path / 'out'}",
+    ]
+    if obs_mode == "pixels" and ptype in STATE_ONLY_POLICIES:
+        with pytest.raises(TrainError, match="state-only"):
+            build_config(args)
+        return
+    cfg, meta = build_config(args)
     assert meta.task.name == task and meta.demos == 1
-    assert meta.task.options == {"episode_steps": 20}
+    assert meta.task.options == {"episode_steps": 20, **options}
     # the embodiment is the dataset's (its record meta names none: the task's first)
     from sim_tasks import TASKS
 
@@ -71,6 +80,15 @@ def test_every_train_preset_builds_its_policy(preset, obs_mode, tiny_dataset, tm
         assert "observation.images." + tiny_dataset(task)["camera"] in feats
         assert "observation.environment_state" not in feats
     pcfg = PreTrainedConfig.get_choice_class(ptype)(**pol, input_features=feats, output_features=outs)
+    if pcfg.__class__.__name__ == "ClosedLoopConfig" and pcfg.uses_env_state_names:
+        # as lerobot's make_policy does: privileged values resolved against the dataset's names
+        info = json.loads((tiny_dataset(task, **options)["root"] / "meta" / "info.json").read_text())
+        if obs_mode == "pixels":
+            with pytest.raises(ValueError, match="environment_state"):
+                pcfg.set_dataset_feature_metadata(info["features"])
+                get_policy_class(ptype)(pcfg)
+            return
+        pcfg.set_dataset_feature_metadata(info["features"])
     policy = get_policy_class(ptype)(pcfg)
     assert sum(p.numel() for p in policy.parameters()) > 0
 
