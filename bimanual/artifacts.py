@@ -511,7 +511,6 @@ class RecordMeta(_JsonArtifact):
     episode_action_noise: list[float] = field(default_factory=list)
     episode_dagger_round: list[int] = field(default_factory=list)
 
-
     @property
     def dagger_round(self) -> int:
         """The last DAgger round whose episodes the dataset holds (0: expert demos only)."""
@@ -621,7 +620,6 @@ class TrainMeta(_JsonArtifact):
     extra: dict[str, Any] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
 
-
     @staticmethod
     def path(run_dir: Path) -> Path:
         return Path(run_dir) / TRAIN_META_FILE
@@ -666,7 +664,6 @@ class TrainMeta(_JsonArtifact):
         )
 
 
-
 @dataclass(frozen=True)
 class Checkpoint:
     """A lerobot policy checkpoint: its ``pretrained_model`` dir and, in lerobot's run layout
@@ -697,6 +694,16 @@ class Checkpoint:
         if model.name == PRETRAINED_MODEL_DIR and model.parent.parent.name == CHECKPOINTS_DIR:
             run = model.parent.parent.parent
         return cls(model_dir=model, run_dir=run)
+
+    @classmethod
+    def open(cls, path: Path, error: type[Exception] = ArtifactError) -> tuple[Checkpoint, TrainMeta | None]:
+        """``locate(path)`` and its run's ``train_meta()``; a missing or unreadable file raises ``error``
+        (the calling stage's one-line error) with the artifact's message."""
+        try:
+            ckpt = cls.locate(Path(path))
+            return ckpt, ckpt.train_meta()
+        except ArtifactError as exc:
+            raise error(str(exc)) from None
 
     @staticmethod
     def last_train_config(run_dir: Path) -> Path:

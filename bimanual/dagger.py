@@ -68,6 +68,7 @@ from bimanual.constants import (
     LAST_CHECKPOINT,
     PRETRAINED_MODEL_DIR,
 )
+from bimanual.errors import StageError
 
 #: first rollout seed; round K uses ROLLOUT_SEED_START + K * ROLLOUT_SEED_STRIDE + i
 ROLLOUT_SEED_START = 2_000_000
@@ -94,12 +95,8 @@ RESUME_KEYS = (
 )
 
 
-class DaggerError(Exception):
+class DaggerError(StageError):
     """A bad DAgger request (a one-line error, exit code 2); ``exit_code`` 1 for a run that failed midway."""
-
-    def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
 
 
 @dataclass
@@ -229,11 +226,7 @@ def check_start(cfg: DaggerConfig) -> _Start:
     from sim_tasks.registry import expert_for
 
     cfg.validate()
-    try:
-        ckpt = Checkpoint.locate(Path(cfg.policy_path))
-        train_meta = ckpt.train_meta()
-    except ArtifactError as exc:
-        raise DaggerError(str(exc)) from None
+    ckpt, train_meta = Checkpoint.open(cfg.policy_path, DaggerError)
     if train_meta is None:
         raise DaggerError(f"{cfg.policy_path} has no bimanual_train.json (train it with bimanual-train)")
     root = Path(cfg.root)

@@ -32,6 +32,7 @@ from typing import Any
 
 from bimanual.artifacts import ArtifactError, RecordMeta
 from bimanual.constants import EVAL_SEED_START, RECORD_META_FILE
+from bimanual.errors import StageError
 from bimanual.features import comparable
 from bimanual.paths import nearest_existing, write_error
 
@@ -39,7 +40,7 @@ from bimanual.paths import nearest_existing, write_error
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
 
 
-class StoreError(Exception):
+class StoreError(StageError):
     """A dataset root that cannot be used as asked: foreign, damaged, incompatible, locked, not writable."""
 
 

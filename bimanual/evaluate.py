@@ -44,6 +44,7 @@ from bimanual.artifacts import (
     TrainMeta,
 )
 from bimanual.constants import ACTION, EVAL_SEED_START, OBS_ENV_STATE, OBS_STATE
+from bimanual.errors import StageError
 from bimanual.runtime import best_device, set_torch_threads
 
 __all__ = [
@@ -60,7 +61,7 @@ __all__ = [
 ]
 
 
-class EvalError(Exception):
+class EvalError(StageError):
     """A bad evaluation request (reported as a one-line error)."""
 
 
@@ -737,11 +738,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     cfg.validate()
     if cfg.policy_path is None:
         raise EvalError("give --policy.path=DIR (or evaluate the scripted expert with --expert)")
-    try:
-        ckpt = Checkpoint.locate(Path(cfg.policy_path))
-        train_meta = ckpt.train_meta()
-    except ArtifactError as exc:
-        raise EvalError(str(exc)) from None
+    ckpt, train_meta = Checkpoint.open(cfg.policy_path, EvalError)
     trained = train_meta.task if train_meta is not None else None
     name = cfg.task or (trained.name if trained else None)
     if name is None:

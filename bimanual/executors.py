@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from bimanual.dataset_store import shard_frames, shard_name
+from bimanual.errors import StageError
 from bimanual.record_pool import WorkerPool, plan_workers
 
 EXECUTORS = ("local", "ray")
@@ -68,7 +69,7 @@ RAY_SCRATCH = "ray"
 Row = dict[str, Any]
 
 
-class ExecutorError(Exception):
+class ExecutorError(StageError):
     """An executor that cannot run: Ray missing, a cluster out of reach, storage the workers cannot see."""
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from bimanual.constants import (
     ACTION,
     DAGGER_ROUND,
@@ -44,6 +46,33 @@ def dataset_features(env: BimanualEnv, dagger_round: bool = True) -> dict[str, d
     if dagger_round:
         features[DAGGER_ROUND] = {"dtype": "int64", "shape": (1,), "names": None}
     return features
+
+
+def dataset_frame(
+    env: BimanualEnv,
+    obs: dict[str, Any],
+    action: np.ndarray,
+    reward: float,
+    success: bool,
+    seed: int,
+    dagger_round: int | None,
+) -> dict[str, Any]:
+    """One ``add_frame`` row of the features above: the observation ``obs`` that the recorded ``action``
+    answers, the step's reward and success, the episode seed and (not None) its DAgger round."""
+    frame = {
+        OBS_STATE: obs["agent_pos"],
+        OBS_ENV_STATE: obs["environment_state"],
+        ACTION: np.asarray(action, dtype=np.float32),
+        REWARD: np.array([reward], dtype=np.float32),
+        SUCCESS: np.array([success]),
+        EPISODE_SEED: np.array([seed], dtype=np.int64),
+        "task": env.task_description,
+    }
+    if dagger_round is not None:
+        frame[DAGGER_ROUND] = np.array([dagger_round], dtype=np.int64)
+    for cam in env.cameras:
+        frame[image_key(cam)] = obs["pixels"][cam]
+    return frame
 
 
 def comparable(features: dict[str, dict[str, Any]]) -> dict[str, tuple]:

@@ -9,10 +9,11 @@ from pathlib import Path
 
 from bimanual.constants import VIDEO_BACKEND
 from bimanual.dataset_store import fix_permissions, offline_hub, read_record_meta
+from bimanual.errors import StageError
 from bimanual.paths import contained_path, repo_id_error
 
 
-class HubError(Exception):
+class HubError(StageError):
     """A dataset that cannot be published, or a hub target that cannot take it."""
 
 

@@ -33,18 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from bimanual.constants import (
-    ACTION,
-    DAGGER_ROUND,
-    EPISODE_SEED,
-    OBS_ENV_STATE,
-    OBS_STATE,
-    REWARD,
-    SUCCESS,
-    image_key,
-)
 from bimanual.dataset_store import is_disk_full, shard_name, shard_writer
-from bimanual.features import dataset_features
+from bimanual.features import dataset_features, dataset_frame
 
 #: ``on_step(phase, step, steps)``, called after every env step of a rollout or a replay
 StepCallback = Callable[[str, int, int], None]
@@ -197,19 +187,8 @@ def write_episode_shard(
         for step, action in enumerate(rollout.actions):
             next_obs, reward, _, _, info = env.step(action)
             success = bool(info["is_success"])
-            frame = {
-                OBS_STATE: obs["agent_pos"],
-                OBS_ENV_STATE: obs["environment_state"],
-                ACTION: np.asarray(labels[step], dtype=np.float32),
-                REWARD: np.array([reward], dtype=np.float32),
-                SUCCESS: np.array([success]),
-                EPISODE_SEED: np.array([rollout.seed], dtype=np.int64),
-                "task": env.task_description,
-            }
-            if dagger_feature:
-                frame[DAGGER_ROUND] = np.array([rollout.dagger_round], dtype=np.int64)
-            for cam in env.cameras:
-                frame[image_key(cam)] = obs["pixels"][cam]
+            round_k = rollout.dagger_round if dagger_feature else None
+            frame = dataset_frame(env, obs, labels[step], reward, success, rollout.seed, round_k)
             ds.add_frame(frame)
             obs = next_obs
             if on_step is not None:

@@ -49,6 +49,7 @@ from bimanual.dataset_store import (
     total_episodes,
     work_dir,
 )
+from bimanual.errors import StageError
 from bimanual.executors import EXECUTORS, EpisodePool, Executor, ExecutorError, NodeTally, make_executor
 from bimanual.features import dataset_features
 from bimanual.paths import repo_id_error
@@ -72,15 +73,11 @@ _HOST = socket.gethostname()
 MAX_IMAGE_SIDE = 4096
 
 
-class RecordError(Exception):
+class RecordError(StageError):
     """A bad recording request or an unusable output location (reported as a one-line error).
 
     ``exit_code`` is what the CLI exits with: 2 for a bad request, 1 for a run that failed midway.
     """
-
-    def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
 
 
 @dataclass(frozen=True)

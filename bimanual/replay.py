@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from bimanual.constants import ACTION, EPISODE_SEED, OBS_ENV_STATE, OBS_STATE, RECORD_META_FILE, SUCCESS
+from bimanual.errors import StageError
 from bimanual.paths import check_writable
 
 #: absolute deviation (in the state's units: rad, m) above which a replayed frame counts as drifted;
@@ -35,7 +36,7 @@ DRIFT_TOLERANCE = 1e-5
 DEFAULT_SIZE = (240, 320)
 
 
-class ReplayError(Exception):
+class ReplayError(StageError):
     """A dataset, episode, camera or output that cannot be replayed (reported as one line)."""
 
 
@@ -419,7 +420,7 @@ def render_episode(
         check_output(sheet, ".png", "--sheet")
     picks = set(sheet_indices(ep.n_frames, sheet_frames)) if sheet is not None else set()
     tiles: dict[int, np.ndarray] = {}
-    with Replay(ep, camera, size) as rp, (_atomic(out) if out is not None else nullcontext()) as tmp:
+    with Replay(ep, camera, size) as rp, _atomic(out) if out is not None else nullcontext() as tmp:
         writer = Mp4Writer(tmp, ep.fps, *rp.size) if tmp is not None else None
 
         def on_frame(i: int, rgb: np.ndarray) -> None:

@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Any
 
 from bimanual.artifacts import EVAL_INFO_FILE, ArtifactError, EvalInfo
+from bimanual.errors import StageError
 
 
-class ReportError(Exception):
+class ReportError(StageError):
     """No usable eval results, or a result file that is not what bimanual-eval writes."""
 
 

@@ -43,6 +43,7 @@ from bimanual.artifacts import (
     verify_dataset,
 )
 from bimanual.constants import ACTION, OBS_ENV_STATE, OBS_STATE, TRAIN_LOG_FILE, VIDEO_BACKEND
+from bimanual.errors import StageError
 from bimanual.paths import check_writable
 from bimanual.runtime import best_device, set_torch_threads
 
@@ -64,7 +65,7 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
-class TrainError(Exception):
+class TrainError(StageError):
     """A bad training request (reported as a one-line error)."""
 
 

@@ -63,22 +63,30 @@ def load() -> str:
     return f"load average {one:.2f} (1 min), {five:.2f} (5 min) on {os.cpu_count()} CPUs"
 
 
-def run_episode(env, expert, seed: int) -> dict[str, Any]:
-    """One teacher episode on ``env`` (reset with ``seed``): the eval-style episode record plus timing."""
+def rollout(env, seed: int, act, start=None) -> dict[str, Any]:
+    """One episode on ``env`` from ``reset(seed)``: ``start()`` after the reset, then ``act(obs)`` each
+    step until the episode ends; the eval-style episode record plus its wall time."""
     from bimanual.evaluate import episode_record
 
     obs, info = env.reset(seed=seed)
-    expert.reset(env.np_random)
+    if start is not None:
+        start()
     success, steps = False, 0
     t = time.perf_counter()
     for _ in range(env.episode_steps):
-        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        obs, _, terminated, truncated, info = env.step(act(obs))
         steps += 1
         success |= bool(info["is_success"])
         if terminated or truncated:
             break
     rec = episode_record(info, seed, success, steps)
     rec["wall_s"] = time.perf_counter() - t
+    return rec
+
+
+def run_episode(env, expert, seed: int) -> dict[str, Any]:
+    """One teacher episode on ``env`` (reset with ``seed``): the eval-style episode record plus timing."""
+    rec = rollout(env, seed, expert.act, start=lambda: expert.reset(env.np_random))
     if getattr(expert, "plan_error", None):
         rec["plan_error"] = expert.plan_error
         rec["failure_tags"] = sorted({*rec["failure_tags"], "no_plan"})
@@ -110,15 +118,11 @@ def student_episode(env, student: dict[str, Any], seed: int) -> dict[str, Any]:
     import torch
     from lerobot.envs.utils import preprocess_observation
 
-    from bimanual.evaluate import episode_record
-
     policy, pre, post = student["policy"], student["pre"], student["post"]
     aux, scan = student["aux_idx"], student["scan_idx"]
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    success, steps, err_est, err_in, n_err = False, 0, 0.0, 0.0, 0
-    t = time.perf_counter()
-    for _ in range(env.episode_steps):
+    err = {"est": 0.0, "in": 0.0, "n": 0}
+
+    def act(obs: dict[str, Any]) -> np.ndarray:
         batch = preprocess_observation({k: np.asarray(v)[None] for k, v in obs.items()})
         batch["task"] = [env.task_description]
         with torch.inference_mode():
@@ -126,19 +130,15 @@ def student_episode(env, student: dict[str, Any], seed: int) -> dict[str, Any]:
         if aux is not None and policy.last_aux_estimate is not None:
             est = policy.last_aux_estimate[0].numpy() * student["aux_std"] + student["aux_mean"]
             truth = obs["environment_state"][aux]
-            err_est += float(np.sum((est - truth) ** 2))
-            err_in += float(np.sum((obs["environment_state"][scan] - truth) ** 2))
-            n_err += len(aux)
-        obs, _, terminated, truncated, info = env.step(action.astype(np.float32))
-        steps += 1
-        success |= bool(info["is_success"])
-        if terminated or truncated:
-            break
-    rec = episode_record(info, seed, success, steps)
-    rec["wall_s"] = time.perf_counter() - t
-    if n_err:
-        rec["metrics"]["estimator_mse_m2"] = err_est / n_err
-        rec["metrics"]["scan_input_mse_m2"] = err_in / n_err
+            err["est"] += float(np.sum((est - truth) ** 2))
+            err["in"] += float(np.sum((obs["environment_state"][scan] - truth) ** 2))
+            err["n"] += len(aux)
+        return action.astype(np.float32)
+
+    rec = rollout(env, seed, act, start=policy.reset)
+    if err["n"]:
+        rec["metrics"]["estimator_mse_m2"] = err["est"] / err["n"]
+        rec["metrics"]["scan_input_mse_m2"] = err["in"] / err["n"]
     return rec
 
 

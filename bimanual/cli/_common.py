@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import sys
+import textwrap
 import warnings
+from pathlib import Path
+from typing import Any
 
 from bimanual.runtime import quiet_ffmpeg
 
@@ -28,6 +32,35 @@ class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
             return text
         return super()._get_help_string(action)
+
+
+def command_parser(prog: str, description: str, *, wrap: bool = True, **kwargs: Any) -> OneLineErrorParser:
+    """The parser every console script starts from: one-line usage errors, defaults shown in --help, the
+    description filled to 100 columns (``wrap=False`` keeps its own line breaks)."""
+    kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+    text = textwrap.fill(description, width=100) if wrap else description
+    return OneLineErrorParser(prog=prog, description=text, **kwargs)
+
+
+def add_policy_path(p: argparse.ArgumentParser, help: str, required: bool = False) -> None:
+    """``--policy.path`` (lerobot's spelling) as ``args.policy_path``."""
+    p.add_argument("--policy.path", dest="policy_path", type=Path, default=None, required=required, help=help)
+
+
+def add_threads(p: argparse.ArgumentParser, help: str = "torch threads (default: bimanual's rule)") -> None:
+    """``--threads N``; None leaves the choice to ``bimanual.runtime.default_threads``."""
+    p.add_argument("--threads", type=int, default=None, help=help)
+
+
+def config_from_args[C](cls: type[C], args: argparse.Namespace, **given: Any) -> C:
+    """A stage's config dataclass filled from the parsed flags of the same names; ``given`` adds or
+    replaces values (what the command computed from several flags)."""
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    values = {k: v for k, v in vars(args).items() if k in names}
+    unknown = set(given) - names
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no field {sorted(unknown)}")
+    return cls(**{**values, **given})
 
 
 def add_executor_args(p: argparse.ArgumentParser, local: str, shared: str) -> None:

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import os
-import textwrap
 from pathlib import Path
 from typing import Any
 
 from bimanual.cli._common import (
-    DefaultsHelpFormatter,
     OneLineErrorParser,
     add_executor_args,
+    add_policy_path,
+    add_threads,
+    command_parser,
+    config_from_args,
     fail,
     setup_runtime,
 )
@@ -19,25 +21,15 @@ PROG = "bimanual-dagger"
 
 
 def build_parser() -> OneLineErrorParser:
-    p = OneLineErrorParser(
-        prog=PROG,
-        description=textwrap.fill(
-            "DAgger: roll the policy out (mixed with the expert with probability beta, decaying per round), "
-            "let the expert label every visited state, append the labelled episodes to the dataset "
-            "(dagger_round = K), fine-tune, evaluate; one atomic round at a time in OUT/round_K (a rerun of "
-            "the same command resumes after the last complete round). Writes OUT/dagger_rounds.json and "
-            "OUT/dagger_rounds.md.",
-            width=100,
-        ),
-        formatter_class=DefaultsHelpFormatter,
+    p = command_parser(
+        PROG,
+        "DAgger: roll the policy out (mixed with the expert with probability beta, decaying per round), "
+        "let the expert label every visited state, append the labelled episodes to the dataset "
+        "(dagger_round = K), fine-tune, evaluate; one atomic round at a time in OUT/round_K (a rerun of "
+        "the same command resumes after the last complete round). Writes OUT/dagger_rounds.json and "
+        "OUT/dagger_rounds.md.",
     )
-    p.add_argument(
-        "--policy.path",
-        dest="policy_path",
-        type=Path,
-        required=True,
-        help="bimanual-train run (or checkpoint) to start from",
-    )
+    add_policy_path(p, "bimanual-train run (or checkpoint) to start from", required=True)
     p.add_argument("--dataset.repo_id", dest="repo_id", required=True, help="dataset id ORG/NAME")
     p.add_argument(
         "--dataset.root",
@@ -65,7 +57,7 @@ def build_parser() -> OneLineErrorParser:
     )
     p.add_argument("--eval_episodes", type=int, default=20, help="evaluation episodes per round")
     p.add_argument("--device", default=None, help="torch device for training and evaluation (default: best)")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: bimanual's rule)")
+    add_threads(p)
     p.add_argument(
         "--workers",
         type=int,
@@ -115,27 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["HF_HUB_OFFLINE"] = "1"  # local checkpoint, local dataset
     from bimanual.dagger import DaggerConfig, DaggerError, run_dagger
 
-    cfg = DaggerConfig(
-        policy_path=args.policy_path,
-        repo_id=args.repo_id,
-        root=args.root,
-        output_dir=args.output_dir,
-        rounds=args.rounds,
-        episodes=args.episodes,
-        steps=args.steps,
-        beta=args.beta,
-        beta_decay=args.beta_decay,
-        target_success=args.target_success,
-        eval_episodes=args.eval_episodes,
-        device=args.device,
-        executor=args.executor,
-        ray_address=args.ray_address,
-        workers=args.workers,
-        threads=args.threads,
-        expert_actions=args.expert_actions,
-        policy_overrides=overrides,
-        round_offset=args.round_offset,
-    )
+    cfg = config_from_args(DaggerConfig, args, policy_overrides=overrides)
     try:
         rows = run_dagger(cfg, progress=not args.quiet)
     except DaggerError as exc:

@@ -5,9 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from bimanual.cli._common import (
-    DefaultsHelpFormatter,
     OneLineErrorParser,
     add_executor_args,
+    add_policy_path,
+    add_threads,
+    command_parser,
+    config_from_args,
     fail,
     setup_runtime,
 )
@@ -25,20 +28,14 @@ def _task_names() -> str:
 def build_parser() -> OneLineErrorParser:
     from bimanual.runtime import default_threads
 
-    p = OneLineErrorParser(
-        prog=PROG,
-        description="Roll a lerobot checkpoint (or a task's scripted expert) out in its task's env and write "
+    p = command_parser(
+        PROG,
+        "Roll a lerobot checkpoint (or a task's scripted expert) out in its task's env and write "
         "OUTPUT_DIR/eval_info.json (and mp4 videos). Task, embodiment, task options and the observation "
         "setup come from the training run unless given.",
-        formatter_class=DefaultsHelpFormatter,
+        wrap=False,
     )
-    p.add_argument(
-        "--policy.path",
-        dest="policy_path",
-        type=Path,
-        default=None,
-        help="a pretrained_model dir, a checkpoint dir or a bimanual-train output dir",
-    )
+    add_policy_path(p, "a pretrained_model dir, a checkpoint dir or a bimanual-train output dir")
     p.add_argument(
         "--expert",
         action="store_true",
@@ -84,12 +81,7 @@ def build_parser() -> OneLineErrorParser:
         metavar="JSON",
         help="task config overrides as a JSON object (default: those the training demos were recorded with)",
     )
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=None,
-        help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})",
-    )
+    add_threads(p, help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})")
     add_executor_args(
         p,
         local="vector envs here (--executor ray: one task per episode, the same episodes as --batch_size 1)",
@@ -110,25 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     setup_runtime()
     from bimanual.evaluate import EvalConfig, EvalError, evaluate, evaluate_expert
 
-    cfg = EvalConfig(
-        policy_path=args.policy_path,
-        output_dir=args.output_dir,
-        task=args.task,
-        n_episodes=args.n_episodes,
-        batch_size=args.batch_size,
-        seed_start=args.seed_start,
-        videos=args.videos,
-        temporal_ensemble_coeff=args.temporal_ensemble_coeff,
-        async_envs=args.async_envs,
-        expert_actions=args.expert_actions,
-        device=args.device,
-        episode_length=args.episode_length,
-        task_options=args.task_options,
-        embodiment=args.embodiment,
-        threads=args.threads,
-        executor=args.executor,
-        ray_address=args.ray_address,
-    )
+    cfg = config_from_args(EvalConfig, args)
     try:
         res = evaluate_expert(cfg) if args.expert else evaluate(cfg)
     except EvalError as exc:

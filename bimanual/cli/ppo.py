@@ -4,36 +4,33 @@
 from __future__ import annotations
 
 import os
-import textwrap
 from pathlib import Path
 
-from bimanual.cli._common import DefaultsHelpFormatter, OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import (
+    OneLineErrorParser,
+    add_policy_path,
+    add_threads,
+    command_parser,
+    config_from_args,
+    fail,
+    setup_runtime,
+)
 
 PROG = "bimanual-ppo"
 
 
 def build_parser() -> OneLineErrorParser:
-    p = OneLineErrorParser(
-        prog=PROG,
-        description=textwrap.fill(
-            "PPO (rsl-rl-lib) on a task's reward terms over N vectorised envs. From --policy.path (a "
-            "closed_loop run, e.g. a bimanual-dagger round) the actor starts as that policy, with a "
-            "behaviour-cloning anchor to it; a preset with actor.type mlp|rnn trains from scratch. Writes "
-            "OUT/ppo_log.jsonl (one row per iteration), OUT/ppo.json and OUT/checkpoints/NNNNNN (rsl-rl "
-            "state and, from a closed_loop start, a lerobot checkpoint: bimanual-eval --policy.path=OUT "
-            "evaluates it). Built in OUT.tmp and renamed when done; rerunning an interrupted command "
-            "resumes it.",
-            width=100,
-        ),
-        formatter_class=DefaultsHelpFormatter,
+    p = command_parser(
+        PROG,
+        "PPO (rsl-rl-lib) on a task's reward terms over N vectorised envs. From --policy.path (a "
+        "closed_loop run, e.g. a bimanual-dagger round) the actor starts as that policy, with a "
+        "behaviour-cloning anchor to it; a preset with actor.type mlp|rnn trains from scratch. Writes "
+        "OUT/ppo_log.jsonl (one row per iteration), OUT/ppo.json and OUT/checkpoints/NNNNNN (rsl-rl "
+        "state and, from a closed_loop start, a lerobot checkpoint: bimanual-eval --policy.path=OUT "
+        "evaluates it). Built in OUT.tmp and renamed when done; rerunning an interrupted command "
+        "resumes it.",
     )
-    p.add_argument(
-        "--policy.path",
-        dest="policy_path",
-        type=Path,
-        default=None,
-        help="closed_loop run (or checkpoint) to start from",
-    )
+    add_policy_path(p, "closed_loop run (or checkpoint) to start from")
     p.add_argument("--task", default=None, help="task (default: the checkpoint's, else the preset's)")
     p.add_argument("--config", type=Path, default=None, help="preset YAML (configs/rl/*.yaml)")
     p.add_argument("--output_dir", type=Path, required=True, help="run directory (must not exist)")
@@ -53,7 +50,7 @@ def build_parser() -> OneLineErrorParser:
         default=None,
         help="stop (complete, checkpointed) after the iteration that passes this wall time",
     )
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: bimanual's rule)")
+    add_threads(p)
     p.add_argument("--quiet", action="store_true", help="no per-iteration lines")
     return p
 
@@ -64,20 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["HF_HUB_OFFLINE"] = "1"  # local checkpoints only
     from bimanual.rl.run import LOG_FILE, PPOError, PPORunConfig, run_ppo
 
-    cfg = PPORunConfig(
-        output_dir=args.output_dir,
-        iterations=args.iterations,
-        policy_path=args.policy_path,
-        task=args.task,
-        config=args.config,
-        num_envs=args.num_envs,
-        device=args.device,
-        seed=args.seed,
-        threads=args.threads,
-        async_envs=args.async_envs,
-        save_interval=args.save_interval,
-        max_minutes=args.max_minutes,
-    )
+    cfg = config_from_args(PPORunConfig, args)
     try:
         result = run_ppo(cfg, log=(lambda *_: None) if args.quiet else print)
     except PPOError as exc:

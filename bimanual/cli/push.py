@@ -4,16 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import command_parser, fail, setup_runtime
 
 PROG = "bimanual-push"
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = OneLineErrorParser(
-        prog=PROG,
-        description="Publish a dataset: --to HUB_DIR copies it to HUB_DIR/ORG/NAME with a dataset card; "
+    p = command_parser(
+        PROG,
+        "Publish a dataset: --to HUB_DIR copies it to HUB_DIR/ORG/NAME with a dataset card; "
         "--hub uploads it to the Hugging Face Hub (needs a token).",
+        wrap=False,
     )
     p.add_argument("--root", type=Path, required=True, help="the dataset directory")
     p.add_argument("--repo-id", required=True, help="ORG/NAME")

@@ -5,10 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import textwrap
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, add_executor_args, fail, setup_runtime
+from bimanual.cli._common import (
+    OneLineErrorParser,
+    add_executor_args,
+    command_parser,
+    config_from_args,
+    fail,
+    setup_runtime,
+)
 from bimanual.constants import DEFAULT_DATASETS_DIR, VIDEO_BACKEND
 
 PROG = "bimanual-record"
@@ -39,14 +45,11 @@ def _tasks_epilog() -> str:
 
 
 def build_parser() -> OneLineErrorParser:
-    p = OneLineErrorParser(
-        prog=PROG,
-        description=textwrap.fill(
-            "Record scripted-expert demonstrations into a LeRobotDataset v3. Episodes are written by worker "
-            "processes as finalized shards and merged as they finish, so a killed run keeps every finished "
-            "episode; running again on the same root resumes and appends.",
-            width=100,
-        ),
+    p = command_parser(
+        PROG,
+        "Record scripted-expert demonstrations into a LeRobotDataset v3. Episodes are written by worker "
+        "processes as finalized shards and merged as they finish, so a killed run keeps every finished "
+        "episode; running again on the same root resumes and appends.",
         epilog=_tasks_epilog(),
         formatter_class=_HelpFormatter,
     )
@@ -196,24 +199,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyError as exc:  # unknown task: the registry's message lists the known ones
         fail(PROG, str(exc))
     repo_id = args.repo_id if args.repo_id is not None else f"local/{args.task}"
-    cfg = RecordConfig(
-        task=args.task,
-        embodiment=args.embodiment,
+    cfg = config_from_args(
+        RecordConfig,
+        args,
         repo_id=repo_id,
-        episodes=args.episodes,
-        root=args.root,
-        workers=args.workers,
         cameras=cameras,
         image_size=image_size,
-        seed=args.seed,
-        keep_failed=args.keep_failed,
         noise_m=args.noise,
-        action_noise=args.action_noise,
-        vcodec=args.vcodec,
-        merge_every_s=args.merge_every_s,
         task_options=options,
-        executor=args.executor,
-        ray_address=args.ray_address,
     )
     try:
         summary = record(cfg, progress=not args.quiet)

@@ -7,19 +7,18 @@ import os
 import sys
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import OneLineErrorParser, command_parser, fail, setup_runtime
 
 PROG = "bimanual-replay"
 
 
 def build_parser() -> OneLineErrorParser:
-    p = OneLineErrorParser(
-        prog=PROG,
-        description=(
-            "Replay one episode of a bimanual-record dataset (with or without videos) in its env:\n"
-            "reset with the episode's seed, apply the recorded actions, check every frame's state\n"
-            "against the recording, and render a camera to an mp4 and / or a PNG contact sheet."
-        ),
+    p = command_parser(
+        PROG,
+        "Replay one episode of a bimanual-record dataset (with or without videos) in its env:\n"
+        "reset with the episode's seed, apply the recorded actions, check every frame's state\n"
+        "against the recording, and render a camera to an mp4 and / or a PNG contact sheet.",
+        wrap=False,
         epilog=(
             "example:\n  bimanual-replay --root datasets/local/cube_transfer_state --episode 0 "
             "--out demo.mp4 --sheet demo.png"

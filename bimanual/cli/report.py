@@ -5,16 +5,17 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, fail, setup_runtime
+from bimanual.cli._common import command_parser, fail, setup_runtime
 
 PROG = "bimanual-report"
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = OneLineErrorParser(
-        prog=PROG,
-        description="Read eval_info.json files (given, or found under the given directories) and write "
+    p = command_parser(
+        PROG,
+        "Read eval_info.json files (given, or found under the given directories) and write "
         "OUTPUT_DIR/report.md, report.html, success.png and latency.png.",
+        wrap=False,
     )
     p.add_argument(
         "runs", nargs="+", type=Path, help="eval output dirs, parents of them, or eval_info.json files"

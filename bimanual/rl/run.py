@@ -39,6 +39,7 @@ import numpy as np
 
 from bimanual.artifacts import ArtifactError, Checkpoint, TaskSpec, TrainMeta
 from bimanual.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT, PRETRAINED_MODEL_DIR
+from bimanual.errors import StageError
 
 RUN_FILE = "ppo.json"
 LOG_FILE = "ppo_log.jsonl"
@@ -47,6 +48,19 @@ ACTOR_TYPES = ("closed_loop", "mlp", "rnn")
 CRITIC_TYPES = ("mlp", "rnn")
 #: settings that must agree for a rerun to resume an interrupted run
 RESUME_KEYS = ("policy_path", "task", "preset", "num_envs", "seed")
+
+
+def _network() -> dict[str, Any]:
+    """The actor's and the critic's network defaults (the issue's [512, 256, 128], an LSTM when recurrent)."""
+    return {
+        "hidden_dims": [512, 256, 128],
+        "activation": "elu",
+        "obs_normalization": True,
+        "rnn_type": "lstm",
+        "rnn_hidden_dim": 256,
+        "rnn_num_layers": 1,
+    }
+
 
 #: every preset key and its default; a preset overrides some of them (configs/rl/*.yaml)
 PRESET_DEFAULTS: dict[str, Any] = {
@@ -60,22 +74,9 @@ PRESET_DEFAULTS: dict[str, Any] = {
         "learn_std": False,
         "std_type": "log",
         "history": 1,
-        "hidden_dims": [512, 256, 128],
-        "activation": "elu",
-        "obs_normalization": True,
-        "rnn_type": "lstm",
-        "rnn_hidden_dim": 256,
-        "rnn_num_layers": 1,
+        **_network(),
     },
-    "critic": {
-        "type": "mlp",
-        "hidden_dims": [512, 256, 128],
-        "activation": "elu",
-        "obs_normalization": True,
-        "rnn_type": "lstm",
-        "rnn_hidden_dim": 256,
-        "rnn_num_layers": 1,
-    },
+    "critic": {"type": "mlp", **_network()},
     "algorithm": {
         "learning_rate": 1e-4,
         "num_learning_epochs": 5,
@@ -95,12 +96,8 @@ PRESET_DEFAULTS: dict[str, Any] = {
 }
 
 
-class PPOError(Exception):
+class PPOError(StageError):
     """A bad request (one line, exit code 2) or a run that failed midway (``exit_code`` 1)."""
-
-    def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
 
 
 @dataclass
@@ -292,11 +289,7 @@ def check_start(cfg: PPORunConfig) -> _Start:
     if from_policy:
         if preset["algorithm"]["bc_coef"] < 0:
             raise PPOError("algorithm.bc_coef must be >= 0")
-        try:
-            ckpt = Checkpoint.locate(Path(cfg.policy_path))
-            meta = ckpt.train_meta()
-        except ArtifactError as exc:
-            raise PPOError(str(exc)) from None
+        ckpt, meta = Checkpoint.open(cfg.policy_path, PPOError)
         if meta is None:
             raise PPOError(
                 f"{cfg.policy_path}: no bimanual_train.json in its run dir (pass a bimanual-train or "
