@@ -56,6 +56,7 @@ __all__ = [
     "evaluate_expert",
     "load_policy",
     "percentiles_ms",
+    "trace_for_inference",
     "summarize",
     "wilson_interval",
 ]
@@ -179,12 +180,52 @@ def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
     cfg.pretrained_path = ckpt
     policy = get_policy_class(cfg.type).from_pretrained(ckpt, config=cfg)
     policy.eval()
+    trace_for_inference(policy)
     pre, post = make_pre_post_processors(
         policy_cfg=cfg,
         pretrained_path=str(ckpt),
         preprocessor_overrides={"device_processor": {"device": device}},
     )
     return policy, pre, post, cfg
+
+
+class TracedUnet:
+    """Diffusion Policy's denoising UNet run as a frozen TorchScript trace, one per input shape.
+
+    At batch 1 on a CPU the 1-D UNet of a state-mode Diffusion Policy is bound by Python and dispatch
+    overhead (hundreds of small ops per denoising step, ten steps a chunk); the trace runs the same aten
+    ops in the same order without it, about 1.5x faster on the UNet (outputs equal eager ones: tested).
+    Inference only: the trace is built on the first call of each input shape (that chunk includes the
+    tracing, tens of milliseconds) and training never sees it.
+    """
+
+    def __init__(self, unet: Any) -> None:
+        self.unet = unet
+        self._traces: dict[tuple, Any] = {}
+
+    def __call__(self, x: Any, timestep: Any, global_cond: Any = None) -> Any:
+        import torch
+
+        key = tuple(None if a is None else tuple(a.shape) for a in (x, timestep, global_cond))
+        trace = self._traces.get(key)
+        if trace is None:
+            # traced outside inference mode (TorchScript records no inference tensors), on clones
+            with torch.inference_mode(False), torch.no_grad():
+                args = tuple(a.clone() for a in (x, timestep, global_cond) if a is not None)
+                trace = torch.jit.freeze(torch.jit.trace(self.unet.eval(), args, check_trace=False))
+            self._traces[key] = trace
+        return trace(x, timestep) if global_cond is None else trace(x, timestep, global_cond)
+
+
+def trace_for_inference(policy: Any) -> None:
+    """Swap in traced inference modules where they pay (Diffusion Policy's UNet); other policies are
+    left as they are."""
+    inner = getattr(policy, "diffusion", None)
+    unet = getattr(inner, "unet", None)
+    if unet is not None and not isinstance(unet, TracedUnet):
+        # set in the instance dict, not through nn.Module.__setattr__: the eager UNet stays the registered
+        # submodule (state_dict, parameters, to() unchanged) and attribute lookup finds the wrapper first
+        object.__setattr__(inner, "unet", TracedUnet(unet))
 
 
 def write_video(path: Path, frames: list[np.ndarray], fps: int) -> None:
