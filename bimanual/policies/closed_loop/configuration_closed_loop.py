@@ -17,18 +17,41 @@ from lerobot.utils.constants import OBS_ENV_STATE
 
 BACKBONES = ("mlp", "gru")
 LOSSES = ("l1", "mse")
+#: the lerobot feature types a history policy's ``normalization_mapping`` names
+FEATURE_TYPES = ("VISUAL", "STATE", "ENV", "ACTION")
+
+
+def every_feature(mode: NormalizationMode) -> dict[str, NormalizationMode]:
+    """A ``normalization_mapping`` that treats every feature type (``FEATURE_TYPES``) with ``mode``."""
+    return dict.fromkeys(FEATURE_TYPES, mode)
+
+
+def check_at_least(config: object, minimum: float, *names: str) -> None:
+    """ValueError ``"<name> must be >= <minimum>, got <value>"`` for the first field of ``names`` below."""
+    for name in names:
+        value = getattr(config, name)
+        if value < minimum:
+            raise ValueError(f"{name} must be >= {minimum}, got {value}")
 
 
 @dataclass
 class HistoryPolicyPresets:
-    """What the closed-loop configs share (``closed_loop``, ``hierarchical``): AdamW from the
-    ``optimizer_*`` fields, a cosine decay with ``scheduler_warmup_steps`` of warm-up, and an observation
-    history of ``n_obs_steps`` frames (a field of each config) ending at the current one."""
+    """What the closed-loop configs share (``closed_loop``, ``moe``, ``hierarchical``): AdamW from the
+    ``optimizer_*`` fields, a cosine decay with ``scheduler_warmup_steps`` of warm-up, an observation
+    history of ``n_obs_steps`` frames ending at the current one, and ``obs_noise_std``: Gaussian noise (in
+    normalized units, training only) on the state inputs. A mixin ahead of ``PreTrainedConfig``."""
 
+    n_obs_steps: int = 4
     optimizer_lr: float = 1e-3
     optimizer_weight_decay: float = 1e-4
     optimizer_grad_clip_norm: float = 10.0
     scheduler_warmup_steps: int = 200
+    obs_noise_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()  # type: ignore[misc]  (PreTrainedConfig's, next in the MRO)
+        check_at_least(self, 1, "n_obs_steps")
+        check_at_least(self, 0, "obs_noise_std")
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(
@@ -50,18 +73,70 @@ class HistoryPolicyPresets:
         return None
 
 
+@dataclass
+class HistoryBackboneConfig(HistoryPolicyPresets, PreTrainedConfig):
+    """The inputs, backbone and action chunk that ``closed_loop`` and ``moe`` share (each registers a
+    subclass; this one is no policy type of its own).
+
+    Inputs per frame: ``observation.state``, ``observation.environment_state`` and, for each camera, a
+    small convolutional encoder's keypoints (``image_feature_dim`` values), all mean/std normalized.
+    ``backbone="mlp"`` flattens the history into one vector; ``"gru"`` runs a GRU over the frames (oldest
+    first) and reads its last output. The network predicts ``chunk_size`` actions (1: one action per
+    step), of which ``n_action_steps`` run before the next inference; ``loss`` (L1 or MSE) compares them
+    with the demonstration's. ``dropout`` follows each hidden layer in training.
+    """
+
+    chunk_size: int = 1
+    n_action_steps: int = 1
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: every_feature(NormalizationMode.MEAN_STD)
+    )
+    backbone: str = "mlp"
+    dropout: float = 0.0
+    image_feature_dim: int = 64
+    loss: str = "l1"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_at_least(self, 1, "chunk_size")
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise ValueError(
+                f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}"
+            )
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {self.backbone!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
+        check_at_least(self, 1, "image_feature_dim")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+
+    def validate_features(self) -> None:
+        if self.robot_state_feature is None and self.env_state_feature is None and not self.image_features:
+            raise ValueError(
+                f"{self.type} needs observation.state, observation.environment_state or a camera"
+            )
+        if self.action_feature is None:
+            raise ValueError(f"{self.type} needs an 'action' output feature")
+        for key, ft in self.image_features.items():
+            if len(ft.shape) != 3:
+                raise ValueError(f"{key}: expected a (channels, height, width) image, got shape {ft.shape}")
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.chunk_size))
+
+
 @PreTrainedConfig.register_subclass("closed_loop")
 @dataclass
-class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
+class ClosedLoopConfig(HistoryBackboneConfig):
     """A closed-loop policy over the last ``n_obs_steps`` frames of state, environment state and cameras.
 
-    Inputs per frame: ``observation.state``, ``observation.environment_state`` (when present) and, for each
-    camera, a small convolutional encoder's keypoints (``image_feature_dim`` values); all normalized with
-    mean/std from the dataset. ``backbone="mlp"`` flattens the history into one vector; ``"gru"`` runs a
-    GRU over the frames (oldest first) and reads its last output. Either predicts ``chunk_size`` actions
-    (1: one action per step); ``n_action_steps`` of them run before the next inference, or, with
-    ``temporal_ensemble_coeff``, a new chunk every step is averaged with the earlier chunks' predictions
-    for the same step (ACT's ensembling; needs ``n_action_steps == 1``).
+    Inputs, backbone and chunk as ``HistoryBackboneConfig``: the backbone's hidden layers are
+    ``n_layers`` of ``hidden_dim`` (the GRU's frame projection and the GRU itself count as one), the
+    last of them feeding a linear output. ``n_action_steps`` of the ``chunk_size`` actions run before the
+    next inference, or, with ``temporal_ensemble_coeff``, a new chunk every step is averaged with the
+    earlier chunks' predictions for the same step (ACT's ensembling; needs ``n_action_steps == 1``).
 
     ``obs_noise_std`` adds Gaussian noise (in normalized units, training only) to the state inputs: a
     cheap way to show the network states a little off the demonstrations.
@@ -76,27 +151,9 @@ class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
     evaluation needs no dataset. The defaults (nothing excluded, no estimator) give the plain network.
     """
 
-    n_obs_steps: int = 4
-    chunk_size: int = 1
-    n_action_steps: int = 1
     temporal_ensemble_coeff: float | None = None
-
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {
-            "VISUAL": NormalizationMode.MEAN_STD,
-            "STATE": NormalizationMode.MEAN_STD,
-            "ENV": NormalizationMode.MEAN_STD,
-            "ACTION": NormalizationMode.MEAN_STD,
-        }
-    )
-
-    backbone: str = "mlp"
     hidden_dim: int = 512
     n_layers: int = 3
-    dropout: float = 0.0
-    image_feature_dim: int = 64
-    loss: str = "l1"
-    obs_noise_std: float = 0.0
 
     #: name prefixes of environment_state values that are never inputs (privileged values in the dataset)
     env_state_exclude: list[str] = field(default_factory=list)
@@ -109,26 +166,9 @@ class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.n_obs_steps < 1:
-            raise ValueError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
-        if self.chunk_size < 1:
-            raise ValueError(f"chunk_size must be >= 1, got {self.chunk_size}")
-        if not 1 <= self.n_action_steps <= self.chunk_size:
-            raise ValueError(
-                f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}"
-            )
         if self.temporal_ensemble_coeff is not None and self.n_action_steps != 1:
             raise ValueError("temporal ensembling re-plans every step: set n_action_steps=1")
-        if self.backbone not in BACKBONES:
-            raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {self.backbone!r}")
-        if self.loss not in LOSSES:
-            raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
-        if self.hidden_dim < 1 or self.n_layers < 1 or self.image_feature_dim < 1:
-            raise ValueError("hidden_dim, n_layers and image_feature_dim must be >= 1")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
-        if self.obs_noise_std < 0:
-            raise ValueError(f"obs_noise_std must be >= 0, got {self.obs_noise_std}")
+        check_at_least(self, 1, "hidden_dim", "n_layers")
         if not self.aux_loss_weight >= 0:
             raise ValueError(f"aux_loss_weight must be >= 0, got {self.aux_loss_weight}")
         if self.aux_target is not None and not self.aux_target:
@@ -157,13 +197,7 @@ class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
         )
 
     def validate_features(self) -> None:
-        if self.robot_state_feature is None and self.env_state_feature is None and not self.image_features:
-            raise ValueError("closed_loop needs observation.state, observation.environment_state or a camera")
-        if self.action_feature is None:
-            raise ValueError("closed_loop needs an 'action' output feature")
-        for key, ft in self.image_features.items():
-            if len(ft.shape) != 3:
-                raise ValueError(f"{key}: expected a (channels, height, width) image, got shape {ft.shape}")
+        super().validate_features()
         if self.uses_env_state_names:
             if self.env_state_feature is None:
                 raise ValueError(f"env_state_exclude / aux_target need {OBS_ENV_STATE} among the inputs")
@@ -178,10 +212,6 @@ class ClosedLoopConfig(HistoryPolicyPresets, PreTrainedConfig):
             used = [*self.env_state_input_indices, *(self.aux_target_indices or [])]
             if any(not 0 <= i < dim for i in used):
                 raise ValueError(f"environment_state indices out of range for its {dim} values")
-
-    @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.chunk_size))
 
 
 def resolve_env_state(

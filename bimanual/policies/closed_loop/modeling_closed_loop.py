@@ -11,7 +11,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor, nn
 
-from bimanual.policies.closed_loop.configuration_closed_loop import ClosedLoopConfig
+from bimanual.policies.closed_loop.configuration_closed_loop import ClosedLoopConfig, HistoryBackboneConfig
 
 
 def mlp(in_dim: int, hidden_dim: int, n_hidden: int, out_dim: int, dropout: float) -> nn.Sequential:
@@ -55,20 +55,17 @@ class KeypointEncoder(nn.Module):
         return self.out((attn @ grid).reshape(n, 2 * k))
 
 
-class ClosedLoopModel(nn.Module):
-    """Normalized observation history ``{key: (B, T, ...)}`` -> normalized action chunk ``(B, chunk, A)``.
+class HistoryNet(nn.Module):
+    """What the ``closed_loop`` and ``moe`` networks share: a history ``{key: (B, T, ...)}`` as one vector
+    per frame (``observation.state``, ``observation.environment_state`` or its values at ``env_index``,
+    then each camera's keypoints), and the GRU backbone's frame projection and recurrence."""
 
-    With ``env_state_input_indices`` only those environment_state values enter the network; with
-    ``aux_target_indices`` a linear head on the last hidden layer estimates those values (``forward_aux``).
-    Neither adds a parameter or changes a name of the plain network, so older checkpoints load unchanged.
-    """
-
-    def __init__(self, config: ClosedLoopConfig) -> None:
-        super().__init__()
-        self.config = config
+    def _build_inputs(self, config: HistoryBackboneConfig, env_idx: list[int] | None = None) -> int:
+        """Set the input keys, the environment-state selection (``env_idx``: all values when None) and
+        the camera encoders; return the width of one frame's vector."""
         self.vector_keys = [k for k in (OBS_STATE, OBS_ENV_STATE) if k in config.input_features]
         self.image_keys = list(config.image_features)
-        env_idx = config.env_state_input_indices if OBS_ENV_STATE in self.vector_keys else None
+        env_idx = env_idx if OBS_ENV_STATE in self.vector_keys else None
         # a buffer (not saved: the indices live in the config) so that it follows the module's device
         index = None if env_idx is None else torch.tensor(env_idx, dtype=torch.long)
         self.register_buffer("env_index", index, persistent=False)
@@ -82,25 +79,18 @@ class ClosedLoopModel(nn.Module):
                 for key, ft in config.image_features.items()
             }
         )
-        frame_dim += len(self.image_keys) * config.image_feature_dim
-        self.action_dim = config.action_feature.shape[0]
-        out_dim = config.chunk_size * self.action_dim
-        h = config.hidden_dim
-        if config.backbone == "mlp":
-            self.net = mlp(config.n_obs_steps * frame_dim, h, config.n_layers, out_dim, config.dropout)
-        else:
-            self.frame_in = nn.Sequential(nn.Linear(frame_dim, h), nn.ReLU())
-            self.gru = nn.GRU(h, h, batch_first=True)
-            self.head = mlp(h, h, config.n_layers - 1, out_dim, config.dropout)
-        aux = config.aux_target_indices if config.aux_target is not None else None
-        self.aux_head = nn.Linear(h, len(aux)) if aux else None
+        return frame_dim + len(self.image_keys) * config.image_feature_dim
+
+    def _build_gru(self, frame_dim: int, width: int) -> None:
+        self.frame_in = nn.Sequential(nn.Linear(frame_dim, width), nn.ReLU())
+        self.gru = nn.GRU(width, width, batch_first=True)
 
     def select_env_state(self, env_state: Tensor) -> Tensor:
-        """The environment_state values that are inputs (all of them without ``env_state_input_indices``)."""
+        """The environment_state values that are inputs (all of them without ``env_index``)."""
         return env_state if self.env_index is None else env_state.index_select(-1, self.env_index)
 
-    def forward_aux(self, frames: dict[str, Tensor]) -> tuple[Tensor, Tensor | None]:
-        """(normalized action chunk ``(B, chunk, A)``, the auxiliary estimate ``(B, n_aux)`` or None)."""
+    def frame_vectors(self, frames: dict[str, Tensor]) -> Tensor:
+        """``(B, T, frame_dim)``, oldest frame first."""
         parts = [
             self.select_env_state(frames[k]) if k == OBS_ENV_STATE else frames[k] for k in self.vector_keys
         ]
@@ -108,12 +98,44 @@ class ClosedLoopModel(nn.Module):
             img = frames[key]  # (B, T, C, H, W)
             b, t = img.shape[:2]
             parts.append(self.encoders[key.replace(".", "_")](img.flatten(0, 1)).view(b, t, -1))
-        x = torch.cat(parts, dim=-1)  # (B, T, frame_dim), oldest frame first
+        return torch.cat(parts, dim=-1)
+
+    def gru_last(self, x: Tensor) -> Tensor:
+        """The GRU's output ``(B, width)`` at the latest frame of ``x`` ``(B, T, frame_dim)``."""
+        seq, _ = self.gru(self.frame_in(x))
+        return seq[:, -1]
+
+
+class ClosedLoopModel(HistoryNet):
+    """Normalized observation history ``{key: (B, T, ...)}`` -> normalized action chunk ``(B, chunk, A)``.
+
+    With ``env_state_input_indices`` only those environment_state values enter the network; with
+    ``aux_target_indices`` a linear head on the last hidden layer estimates those values (``forward_aux``).
+    Neither adds a parameter or changes a name of the plain network, so older checkpoints load unchanged.
+    """
+
+    def __init__(self, config: ClosedLoopConfig) -> None:
+        super().__init__()
+        self.config = config
+        frame_dim = self._build_inputs(config, config.env_state_input_indices)
+        self.action_dim = config.action_feature.shape[0]
+        out_dim = config.chunk_size * self.action_dim
+        h = config.hidden_dim
+        if config.backbone == "mlp":
+            self.net = mlp(config.n_obs_steps * frame_dim, h, config.n_layers, out_dim, config.dropout)
+        else:
+            self._build_gru(frame_dim, h)
+            self.head = mlp(h, h, config.n_layers - 1, out_dim, config.dropout)
+        aux = config.aux_target_indices if config.aux_target is not None else None
+        self.aux_head = nn.Linear(h, len(aux)) if aux else None
+
+    def forward_aux(self, frames: dict[str, Tensor]) -> tuple[Tensor, Tensor | None]:
+        """(normalized action chunk ``(B, chunk, A)``, the auxiliary estimate ``(B, n_aux)`` or None)."""
+        x = self.frame_vectors(frames)
         if self.config.backbone == "mlp":
             net, feat = self.net, x.flatten(1)
         else:
-            seq, _ = self.gru(self.frame_in(x))
-            net, feat = self.head, seq[:, -1]
+            net, feat = self.head, self.gru_last(x)
         for layer in net[:-1]:  # the hidden layers; the last hidden features also feed the aux head
             feat = layer(feat)
         out = net[-1](feat).view(x.shape[0], self.config.chunk_size, self.action_dim)
@@ -140,7 +162,26 @@ class HistoryActing:
     """How the closed-loop policies (``closed_loop``, ``moe``) act: a queue per input (``input_keys``) of
     the last ``n_obs_steps`` frames (the first frame after a reset fills it, as lerobot's datasets pad an
     episode's start), the network run through ``predict_action_chunk`` every ``n_action_steps`` steps, or
-    every step with ``temporal_ensemble_coeff`` (ACT's ensembling)."""
+    every step with ``temporal_ensemble_coeff`` (ACT's ensembling). A mixin ahead of ``PreTrainedPolicy``
+    whose network (``model_class``) is a :class:`HistoryNet`."""
+
+    model_class: type[HistoryNet]
+
+    def __init__(self, config: HistoryBackboneConfig, **kwargs) -> None:
+        super().__init__(config)  # type: ignore[call-arg]  (PreTrainedPolicy's, next in the MRO)
+        config.validate_features()
+        self.config = config
+        self.model = self.model_class(config)
+        self.input_keys = [*self.model.vector_keys, *self.model.image_keys]
+        self.reset()
+
+    def noisy_inputs(self, frames: dict[str, Tensor]) -> dict[str, Tensor]:
+        """``frames`` with ``obs_noise_std`` x Gaussian noise on the state and environment state, in
+        training only (``frames`` itself is updated)."""
+        if self.training and self.config.obs_noise_std > 0:
+            for key in self.model.vector_keys:
+                frames[key] = frames[key] + self.config.obs_noise_std * torch.randn_like(frames[key])
+        return frames
 
     def get_optim_params(self) -> dict:
         return self.parameters()
@@ -205,14 +246,7 @@ class ClosedLoopPolicy(HistoryActing, PreTrainedPolicy):
 
     config_class = ClosedLoopConfig
     name = "closed_loop"
-
-    def __init__(self, config: ClosedLoopConfig, **kwargs) -> None:
-        super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.model = ClosedLoopModel(config)
-        self.input_keys = [*self.model.vector_keys, *self.model.image_keys]
-        self.reset()
+    model_class = ClosedLoopModel
 
     def reset(self) -> None:
         """Forget the observation history and any queued or ensembled actions."""
@@ -236,10 +270,7 @@ class ClosedLoopPolicy(HistoryActing, PreTrainedPolicy):
             # the current frame's privileged values, taken before any input noise
             idx = torch.as_tensor(self.config.aux_target_indices, device=frames[OBS_ENV_STATE].device)
             target_aux = frames[OBS_ENV_STATE][:, -1].index_select(-1, idx)
-        if self.training and self.config.obs_noise_std > 0:
-            for key in self.model.vector_keys:
-                frames[key] = frames[key] + self.config.obs_noise_std * torch.randn_like(frames[key])
-        pred, aux = self.model.forward_aux(frames)
+        pred, aux = self.model.forward_aux(self.noisy_inputs(frames))
         loss = chunk_loss(pred, batch, self.config.loss)
         info = {f"{self.config.loss}_loss": loss.item()}
         if aux is not None:

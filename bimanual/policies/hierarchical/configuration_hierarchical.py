@@ -25,7 +25,11 @@ from dataclasses import dataclass, field
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import NormalizationMode
 
-from bimanual.policies.closed_loop.configuration_closed_loop import HistoryPolicyPresets
+from bimanual.policies.closed_loop.configuration_closed_loop import (
+    HistoryPolicyPresets,
+    check_at_least,
+    every_feature,
+)
 
 PARTS = ("legs", "arms")
 TRAIN_PARTS = ("legs", "arms", "all")
@@ -36,18 +40,12 @@ TRAIN_PARTS = ("legs", "arms", "all")
 class HierarchicalConfig(HistoryPolicyPresets, PreTrainedConfig):
     """Leg and arm closed-loop MLPs; see the module docstring."""
 
-    n_obs_steps: int = 4
     #: frames of the history the arm policy reads (the latest ``arm_obs_steps`` of ``n_obs_steps``)
     arm_obs_steps: int = 1
 
     # the whole lerobot pipeline passes raw values; each part normalizes itself (module docstring)
     normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {
-            "VISUAL": NormalizationMode.IDENTITY,
-            "STATE": NormalizationMode.IDENTITY,
-            "ENV": NormalizationMode.IDENTITY,
-            "ACTION": NormalizationMode.IDENTITY,
-        }
+        default_factory=lambda: every_feature(NormalizationMode.IDENTITY)
     )
 
     # the dataset's names (filled by bimanual-train; lerobot's features carry shapes only)
@@ -63,7 +61,6 @@ class HierarchicalConfig(HistoryPolicyPresets, PreTrainedConfig):
     leg_layers: int = 3
     arm_hidden_dim: int = 256
     arm_layers: int = 3
-    obs_noise_std: float = 0.0
 
     train_parts: str = "all"
     #: a hierarchical run or checkpoint whose leg policy (weights and normalization) this one starts from;
@@ -73,17 +70,11 @@ class HierarchicalConfig(HistoryPolicyPresets, PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.n_obs_steps < 1:
-            raise ValueError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
         if not 1 <= self.arm_obs_steps <= self.n_obs_steps:
             raise ValueError(f"arm_obs_steps must be in [1, n_obs_steps={self.n_obs_steps}]")
         if self.train_parts not in TRAIN_PARTS:
             raise ValueError(f"train_parts must be one of {', '.join(TRAIN_PARTS)}, got {self.train_parts!r}")
-        for name in ("leg_hidden_dim", "leg_layers", "arm_hidden_dim", "arm_layers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.obs_noise_std < 0:
-            raise ValueError(f"obs_noise_std must be >= 0, got {self.obs_noise_std}")
+        check_at_least(self, 1, "leg_hidden_dim", "leg_layers", "arm_hidden_dim", "arm_layers")
 
     def validate_features(self) -> None:
         if self.robot_state_feature is None:

@@ -11,12 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import NormalizationMode
 
-from bimanual.policies.closed_loop.configuration_closed_loop import HistoryPolicyPresets
+from bimanual.policies.closed_loop.configuration_closed_loop import HistoryBackboneConfig, check_at_least
 
-BACKBONES = ("mlp", "gru")
-LOSSES = ("l1", "mse")
 #: load-balancing terms (``MoEConfig.balance_loss``); see ``bimanual.policies.moe.modeling_moe.balance_loss``
 BALANCE_LOSSES = ("switch", "entropy", "none")
 #: the product's four parkour skills; only labels: which head learns what is up to training
@@ -25,10 +22,10 @@ DEFAULT_EXPERT_NAMES = ("walk", "jump", "climb", "land")
 
 @PreTrainedConfig.register_subclass("moe")
 @dataclass
-class MoEConfig(HistoryPolicyPresets, PreTrainedConfig):
+class MoEConfig(HistoryBackboneConfig):
     """Mixture of experts over the last ``n_obs_steps`` frames of state, environment state and cameras.
 
-    Inputs and history as ``closed_loop`` (``ClosedLoopConfig``): ``observation.state``,
+    Inputs, history and backbone as ``closed_loop`` (``HistoryBackboneConfig``): ``observation.state``,
     ``observation.environment_state`` and a keypoint encoding of each camera per frame, mean/std normalized;
     ``backbone="mlp"`` flattens the history, ``"gru"`` runs a GRU over it. The backbone's ``backbone_dim``
     features go to
@@ -59,20 +56,6 @@ class MoEConfig(HistoryPolicyPresets, PreTrainedConfig):
     (``gate_sample_entropy``) and each expert's batch-mean gate weight (``gate_<name>``).
     """
 
-    n_obs_steps: int = 4
-    chunk_size: int = 1
-    n_action_steps: int = 1
-
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {
-            "VISUAL": NormalizationMode.MEAN_STD,
-            "STATE": NormalizationMode.MEAN_STD,
-            "ENV": NormalizationMode.MEAN_STD,
-            "ACTION": NormalizationMode.MEAN_STD,
-        }
-    )
-
-    backbone: str = "mlp"
     backbone_dim: int = 256
     backbone_layers: int = 2
     n_experts: int = 4
@@ -85,25 +68,9 @@ class MoEConfig(HistoryPolicyPresets, PreTrainedConfig):
     balance_loss: str = "switch"
     balance_weight: float = 0.01
     sharpness_weight: float = 0.0
-    dropout: float = 0.0
-    image_feature_dim: int = 64
-    loss: str = "l1"
-    obs_noise_std: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.n_obs_steps < 1:
-            raise ValueError(f"n_obs_steps must be >= 1, got {self.n_obs_steps}")
-        if self.chunk_size < 1:
-            raise ValueError(f"chunk_size must be >= 1, got {self.chunk_size}")
-        if not 1 <= self.n_action_steps <= self.chunk_size:
-            raise ValueError(
-                f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}"
-            )
-        if self.backbone not in BACKBONES:
-            raise ValueError(f"backbone must be one of {', '.join(BACKBONES)}, got {self.backbone!r}")
-        if self.loss not in LOSSES:
-            raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
         if self.balance_loss not in BALANCE_LOSSES:
             raise ValueError(
                 f"balance_loss must be one of {', '.join(BALANCE_LOSSES)}, got {self.balance_loss!r}"
@@ -122,32 +89,12 @@ class MoEConfig(HistoryPolicyPresets, PreTrainedConfig):
             raise ValueError(f"expert_names must be distinct, got {self.expert_names}")
         if self.top_k is not None and not 1 <= self.top_k <= self.n_experts:
             raise ValueError(f"top_k must be None or in [1, n_experts={self.n_experts}], got {self.top_k}")
-        sizes = ("backbone_dim", "backbone_layers", "expert_hidden_dim", "image_feature_dim")
-        for name in sizes:
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        check_at_least(self, 1, "backbone_dim", "backbone_layers", "expert_hidden_dim")
         if self.expert_layers < 0 or self.gate_hidden_dim < 0:
             raise ValueError("expert_layers and gate_hidden_dim must be >= 0")
-        for name in ("gate_noise_std", "balance_weight", "sharpness_weight", "obs_noise_std"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        check_at_least(self, 0, "gate_noise_std", "balance_weight", "sharpness_weight")
 
     @property
     def active_experts(self) -> int:
         """Heads that run for one sample: ``top_k``, or all of them."""
         return self.n_experts if self.top_k is None else self.top_k
-
-    def validate_features(self) -> None:
-        if self.robot_state_feature is None and self.env_state_feature is None and not self.image_features:
-            raise ValueError("moe needs observation.state, observation.environment_state or a camera")
-        if self.action_feature is None:
-            raise ValueError("moe needs an 'action' output feature")
-        for key, ft in self.image_features.items():
-            if len(ft.shape) != 3:
-                raise ValueError(f"{key}: expected a (channels, height, width) image, got shape {ft.shape}")
-
-    @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.chunk_size))

@@ -6,10 +6,9 @@ import math
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from torch import Tensor, nn
 
-from bimanual.policies.closed_loop.modeling_closed_loop import HistoryActing, KeypointEncoder, chunk_loss, mlp
+from bimanual.policies.closed_loop.modeling_closed_loop import HistoryActing, HistoryNet, chunk_loss, mlp
 from bimanual.policies.moe.configuration_moe import MoEConfig
 
 
@@ -49,30 +48,20 @@ def route(probs: Tensor, logits: Tensor, top_k: int | None) -> Tensor:
     return torch.zeros_like(probs).scatter(-1, idx, chosen)
 
 
-class MoEModel(nn.Module):
+class MoEModel(HistoryNet):
     """Normalized observation history ``{key: (B, T, ...)}`` -> (action chunk ``(B, chunk, A)``, gate
     probabilities ``(B, K)``, head weights ``(B, K)``, zero for a head that did not run)."""
 
     def __init__(self, config: MoEConfig) -> None:
         super().__init__()
         self.config = config
-        self.vector_keys = [k for k in (OBS_STATE, OBS_ENV_STATE) if k in config.input_features]
-        self.image_keys = list(config.image_features)
-        frame_dim = sum(config.input_features[k].shape[0] for k in self.vector_keys)
-        self.encoders = nn.ModuleDict(
-            {
-                key.replace(".", "_"): KeypointEncoder(ft.shape[0], config.image_feature_dim)
-                for key, ft in config.image_features.items()
-            }
-        )
-        frame_dim += len(self.image_keys) * config.image_feature_dim
+        frame_dim = self._build_inputs(config)
         self.action_dim = config.action_feature.shape[0]
         d = config.backbone_dim
         if config.backbone == "mlp":
             self.trunk = self._stack(config.n_obs_steps * frame_dim, config.backbone_layers)
         else:
-            self.frame_in = nn.Sequential(nn.Linear(frame_dim, d), nn.ReLU())
-            self.gru = nn.GRU(d, d, batch_first=True)
+            self._build_gru(frame_dim, d)
             self.trunk = self._stack(d, config.backbone_layers - 1)
         out_dim = config.chunk_size * self.action_dim
         self.experts = nn.ModuleList(
@@ -96,16 +85,8 @@ class MoEModel(nn.Module):
 
     def features(self, frames: dict[str, Tensor]) -> Tensor:
         """The shared backbone's ``(B, backbone_dim)`` features of a history."""
-        parts = [frames[k] for k in self.vector_keys]
-        for key in self.image_keys:
-            img = frames[key]  # (B, T, C, H, W)
-            b, t = img.shape[:2]
-            parts.append(self.encoders[key.replace(".", "_")](img.flatten(0, 1)).view(b, t, -1))
-        x = torch.cat(parts, dim=-1)  # (B, T, frame_dim), oldest frame first
-        if self.config.backbone == "mlp":
-            return self.trunk(x.flatten(1))
-        seq, _ = self.gru(self.frame_in(x))
-        return self.trunk(seq[:, -1])
+        x = self.frame_vectors(frames)
+        return self.trunk(x.flatten(1) if self.config.backbone == "mlp" else self.gru_last(x))
 
     def gate_logits(self, h: Tensor) -> Tensor:
         logits = self.gate(h)
@@ -162,15 +143,11 @@ class MoEPolicy(HistoryActing, PreTrainedPolicy):
 
     config_class = MoEConfig
     name = "moe"
+    model_class = MoEModel
 
     def __init__(self, config: MoEConfig, **kwargs) -> None:
-        super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.model = MoEModel(config)
-        self.input_keys = [*self.model.vector_keys, *self.model.image_keys]
+        super().__init__(config, **kwargs)
         self.last_gate: Tensor | None = None
-        self.reset()
 
     def reset(self) -> None:
         """Forget the observation history and any queued actions."""
@@ -192,11 +169,7 @@ class MoEPolicy(HistoryActing, PreTrainedPolicy):
         """Masked L1 / MSE on the action chunk + ``balance_weight`` x the balancing term (+ the sharpness
         term); the dict logs each part, the gate entropies and every expert's mean gate weight."""
         cfg = self.config
-        frames = self._history(batch)
-        if self.training and cfg.obs_noise_std > 0:
-            for key in self.model.vector_keys:
-                frames[key] = frames[key] + cfg.obs_noise_std * torch.randn_like(frames[key])
-        pred, probs, _ = self.model(frames)
+        pred, probs, _ = self.model(self.noisy_inputs(self._history(batch)))
         action_loss = chunk_loss(pred, batch, cfg.loss)
         balance = balance_loss(probs, cfg.balance_loss)
         sample_entropy = entropy(probs).mean()
