@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from history_policy_checks import assert_mean_std_processors, batch, features, fit
 
 import bimanual.train
 from bimanual.policies.closed_loop.configuration_closed_loop import ClosedLoopConfig
@@ -37,19 +38,6 @@ def walk_demos(tmp_path_factory) -> dict:
     return {"root": root, "repo_id": "local/walk_small"}
 
 
-def features(state: int = 5, env: int = 3, action: int = 4, image: tuple[int, int, int] | None = None):
-    from lerobot.configs.types import FeatureType, PolicyFeature
-
-    inputs = {
-        "observation.state": PolicyFeature(FeatureType.STATE, (state,)),
-        "observation.environment_state": PolicyFeature(FeatureType.ENV, (env,)),
-    }
-    if image is not None:
-        inputs["observation.images.top"] = PolicyFeature(FeatureType.VISUAL, image)
-    outputs = {"action": PolicyFeature(FeatureType.ACTION, (action,))}
-    return {"input_features": inputs, "output_features": outputs}
-
-
 def make(**kwargs):
     from bimanual.policies.closed_loop.modeling_closed_loop import ClosedLoopPolicy
 
@@ -76,25 +64,14 @@ def stacked(obs: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
 
 def test_registered_with_lerobot_and_checks_its_config():
     from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+    from lerobot.policies.factory import get_policy_class
     from lerobot.utils.import_utils import register_third_party_plugins
 
     register_third_party_plugins()
     assert PreTrainedConfig.get_choice_class("closed_loop") is ClosedLoopConfig
     assert get_policy_class("closed_loop").__name__ == "ClosedLoopPolicy"
     cfg = ClosedLoopConfig(device="cpu", **features())
-    stats = {
-        k: {"mean": torch.full((n,), 2.0), "std": torch.full((n,), 4.0)}
-        for k, n in (("observation.state", 5), ("observation.environment_state", 3), ("action", 4))
-    }
-    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
-    out = pre(
-        {"observation.state": torch.full((5,), 6.0), "observation.environment_state": torch.full((3,), 2.0)}
-    )
-    # mean/std normalization of the state *and* the environment state, and a batch axis added
-    assert torch.allclose(out["observation.state"], torch.ones(1, 5))
-    assert torch.allclose(out["observation.environment_state"], torch.zeros(1, 3))
-    assert torch.allclose(post(torch.ones(1, 4)), torch.full((1, 4), 6.0))
+    assert_mean_std_processors(cfg)
     assert cfg.observation_delta_indices == [-3, -2, -1, 0] and cfg.action_delta_indices == [0]
     for bad, match in (
         ({"n_obs_steps": 0}, "n_obs_steps"),
@@ -153,28 +130,16 @@ def test_chunks_run_the_network_every_n_action_steps_and_ensemble_otherwise():
 @pytest.mark.parametrize("backbone", ["mlp", "gru"])
 def test_loss_decreases_on_a_fixed_batch(backbone):
     policy = make(backbone=backbone, n_obs_steps=3, chunk_size=2, n_action_steps=2).train()
-    gen = torch.Generator().manual_seed(2)
-    batch = {
-        "observation.state": torch.randn(16, 3, 5, generator=gen),
-        "observation.environment_state": torch.randn(16, 3, 3, generator=gen),
-        "action": torch.randn(16, 2, 4, generator=gen),
-        "action_is_pad": torch.zeros(16, 2, dtype=torch.bool),
-    }
-    opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(50):
-        loss, out = policy.forward(batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
-    assert out == {"l1_loss": pytest.approx(losses[-1])}
+    b = batch(n=16, t=3, chunk=2, seed=2)
+    history = fit(policy, b, 50)
+    losses = [loss for loss, _ in history]
+    assert history[-1][1] == {"l1_loss": pytest.approx(losses[-1])}
     assert losses[-1] < 0.5 * losses[0]
     # padded steps do not count: a wrong target there leaves the loss unchanged
-    batch["action_is_pad"][:, 1] = True
-    before = policy.forward(batch)[0].item()
-    batch["action"][:, 1] += 100.0
-    assert policy.forward(batch)[0].item() == pytest.approx(before)
+    b["action_is_pad"][:, 1] = True
+    before = policy.forward(b)[0].item()
+    b["action"][:, 1] += 100.0
+    assert policy.forward(b)[0].item() == pytest.approx(before)
 
 
 def test_camera_inputs_train_and_act():

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from history_policy_checks import assert_mean_std_processors, batch, features, fit
 
 from bimanual.policies.moe.configuration_moe import MoEConfig
 
@@ -26,19 +27,6 @@ TINY = [
 ]
 
 
-def features(state: int = 5, env: int = 3, action: int = 4, image: tuple[int, int, int] | None = None):
-    from lerobot.configs.types import FeatureType, PolicyFeature
-
-    inputs = {
-        "observation.state": PolicyFeature(FeatureType.STATE, (state,)),
-        "observation.environment_state": PolicyFeature(FeatureType.ENV, (env,)),
-    }
-    if image is not None:
-        inputs["observation.images.top"] = PolicyFeature(FeatureType.VISUAL, image)
-    outputs = {"action": PolicyFeature(FeatureType.ACTION, (action,))}
-    return {"input_features": inputs, "output_features": outputs}
-
-
 def make(feat: dict | None = None, **kwargs):
     from bimanual.policies.moe.modeling_moe import MoEPolicy
 
@@ -47,19 +35,9 @@ def make(feat: dict | None = None, **kwargs):
     return MoEPolicy(MoEConfig(device="cpu", **(feat or features()), **sizes)).eval()
 
 
-def batch(n: int = 8, t: int = 4, chunk: int = 1, seed: int = 1) -> dict[str, torch.Tensor]:
-    gen = torch.Generator().manual_seed(seed)
-    return {
-        "observation.state": torch.randn(n, t, 5, generator=gen),
-        "observation.environment_state": torch.randn(n, t, 3, generator=gen),
-        "action": torch.randn(n, chunk, 4, generator=gen),
-        "action_is_pad": torch.zeros(n, chunk, dtype=torch.bool),
-    }
-
-
 def test_registered_with_lerobot_and_checks_its_config():
     from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+    from lerobot.policies.factory import get_policy_class
 
     import bimanual.train
 
@@ -67,15 +45,7 @@ def test_registered_with_lerobot_and_checks_its_config():
     assert get_policy_class("moe").__name__ == "MoEPolicy"
     assert "moe" in bimanual.train.POLICY_TYPES
     cfg = MoEConfig(device="cpu", **features())
-    stats = {k: {"mean": torch.full((n,), 2.0), "std": torch.full((n,), 4.0)}
-             for k, n in (("observation.state", 5), ("observation.environment_state", 3), ("action", 4))}
-    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
-    out = pre(
-        {"observation.state": torch.full((5,), 6.0), "observation.environment_state": torch.full((3,), 2.0)}
-    )
-    assert torch.allclose(out["observation.state"], torch.ones(1, 5))
-    assert torch.allclose(out["observation.environment_state"], torch.zeros(1, 3))
-    assert torch.allclose(post(torch.ones(1, 4)), torch.full((1, 4), 6.0))
+    assert_mean_std_processors(cfg)
     assert cfg.expert_names == ["walk", "jump", "climb", "land"] and cfg.active_experts == 4
     assert MoEConfig(device="cpu", n_experts=3).expert_names == ["expert0", "expert1", "expert2"]
     assert MoEConfig(device="cpu", top_k=2).active_experts == 2
@@ -194,15 +164,7 @@ def test_top_k_runs_only_k_heads():
 
 def test_loss_decreases_on_a_fixed_batch():
     policy = make(top_k=2, n_obs_steps=3).train()
-    b = batch(n=32, t=3, seed=4)
-    opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(60):
-        loss, info = policy.forward(b)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(info["l1_loss"])
+    losses = [info["l1_loss"] for _, info in fit(policy, batch(n=32, t=3, seed=4), 60)]
     assert losses[-1] < 0.5 * losses[0]
 
 
