@@ -27,7 +27,8 @@ def every_feature(mode: NormalizationMode) -> dict[str, NormalizationMode]:
 
 
 def check_at_least(config: object, minimum: float, *names: str) -> None:
-    """ValueError ``"<name> must be >= <minimum>, got <value>"`` for the first field of ``names`` below."""
+    """ValueError ``"<name> must be >= <minimum>, got <value>"`` for the first of the fields ``names``
+    whose value is below ``minimum``."""
     for name in names:
         value = getattr(config, name)
         if value < minimum:
