@@ -102,6 +102,7 @@ from typing import Any, ClassVar
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import at_least, positive, within
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import tilt_of, yaw_of, yaw_quat
 from sim_tasks.registry import embodiments_in_family
@@ -136,16 +137,11 @@ class AssemblyConfig(TaskConfig):
     """Settings both assembly tasks share (SI units)."""
 
     #: the right's part counts as lifted when its lowest point is this far above the table (m)
-    lift_height_m: float = 0.004
+    lift_height_m: float = positive(0.004)
     #: control steps without left-finger contact on the held part that count as a slip
-    slip_steps: int = 5
+    slip_steps: int = at_least(1, default=5)
     #: part-to-part normal contact force that counts as a collision (N)
-    impact_force_n: float = 40.0
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.check_positive("lift_height_m", "impact_force_n")
-        self.check_at_least(1, "slip_steps")
+    impact_force_n: float = positive(40.0)
 
 
 class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
@@ -381,42 +377,36 @@ class ScrewCapConfig(AssemblyConfig):
     cap_x_range_m: tuple[float, float] = (0.07, 0.15)
     cap_y_range_m: tuple[float, float] = (-0.08, 0.08)
     #: cap advance per turn (m)
-    thread_pitch_m: float = 0.003
+    thread_pitch_m: float = within(0.0005, 0.006, default=0.003)
     #: turns from the thread's start to the seated stop
-    turns_to_tighten: float = 1.5
+    turns_to_tighten: float = within(0.5, 2.5, default=1.5)
     #: how far short of ``turns_to_tighten`` still counts as tight (turns)
     turn_tolerance: float = 0.1
     #: cap's inner top within this of the neck's rim counts as seated (m)
     seat_tolerance_m: float = 0.0012
     #: turns after which the screwing stage is reached
     screw_start_turns: float = 0.25
-    neck_radius_m: float = 0.014
+    neck_radius_m: float = within(0.008, 0.015, default=0.014)
     #: radial gap between the neck and the cap's inner skirt (m)
-    cap_clearance_m: float = 0.0012
-    engage_radius_m: float = 0.002
-    engage_tilt_rad: float = 0.17
+    cap_clearance_m: float = within(0.0003, 0.003, default=0.0012)
+    engage_radius_m: float = positive(0.002)
+    engage_tilt_rad: float = positive(0.17)
     #: unscrewing this far past the thread's start releases the cap (rad)
-    disengage_rad: float = 0.3
+    disengage_rad: float = positive(0.3)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_within("thread_pitch_m", 0.0005, 0.006)
         # the neck's thread length (1 cm below the rim) bounds the travel
-        self.check_within("turns_to_tighten", 0.5, 2.5)
         if self.turns_to_tighten * self.thread_pitch_m > 0.01:
             raise ValueError("turns_to_tighten * thread_pitch_m must not exceed the 1 cm thread length")
         if not 0 <= self.turn_tolerance < self.turns_to_tighten:
             raise ValueError("turn_tolerance must be in [0, turns_to_tighten)")
         if not 0 < self.screw_start_turns < self.turns_to_tighten - self.turn_tolerance:
             raise ValueError("screw_start_turns must be in (0, turns_to_tighten - turn_tolerance)")
-        self.check_within("cap_clearance_m", 0.0003, 0.003)
-        self.check_within("neck_radius_m", 0.008, 0.015)
-        if self.seat_tolerance_m <= SEAT_GAP or self.engage_radius_m <= 0 or self.engage_tilt_rad <= 0:
+        if not self.seat_tolerance_m > SEAT_GAP:
             raise ValueError(
-                f"seat_tolerance_m must exceed the seated gap ({SEAT_GAP} m); engage_radius_m and "
-                "engage_tilt_rad must be positive"
+                f"seat_tolerance_m must exceed the seated gap ({SEAT_GAP} m), got {self.seat_tolerance_m}"
             )
-        self.check_positive("disengage_rad")
 
 
 #: geometry of the bottle (m, bottle frame: origin at the bottom centre) and cap (cap frame: centre)
@@ -621,27 +611,22 @@ class PegInHoleConfig(AssemblyConfig):
     base_yaw_range_rad: tuple[float, float] = (-0.3, 0.3)
     peg_x_range_m: tuple[float, float] = (0.06, 0.14)
     peg_y_range_m: tuple[float, float] = (-0.08, 0.08)
-    peg_radius_m: float = 0.01
+    peg_radius_m: float = within(0.005, 0.015, default=0.01)
     #: hole side minus peg diameter (m): the peg's play in the hole
-    hole_clearance_m: float = 0.003
-    hole_depth_m: float = 0.03
+    hole_clearance_m: float = within(0.0005, 0.008, default=0.003)
+    hole_depth_m: float = within(0.01, 0.04, default=0.03)
     #: inserted when the peg's tip is at least this deep in the hole (m)
     depth_threshold_m: float = 0.025
     #: the insertion stage starts when the tip is this deep (m)
     enter_depth_m: float = 0.005
-    align_radius_m: float = 0.003
-    align_height_m: float = 0.015
-    align_tilt_rad: float = 0.1
+    align_radius_m: float = positive(0.003)
+    align_height_m: float = positive(0.015)
+    align_tilt_rad: float = positive(0.1)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_within("peg_radius_m", 0.005, 0.015)
-        self.check_within("hole_clearance_m", 0.0005, 0.008)
-        self.check_within("hole_depth_m", 0.01, 0.04)
         if not 0 < self.enter_depth_m < self.depth_threshold_m <= self.hole_depth_m:
             raise ValueError("need 0 < enter_depth_m < depth_threshold_m <= hole_depth_m")
-        if self.align_radius_m <= 0 or self.align_height_m <= 0 or self.align_tilt_rad <= 0:
-            raise ValueError("align_radius_m, align_height_m and align_tilt_rad must be positive")
 
 
 #: base block half width (m; the left's fingers open to 8 cm) and bottom plate thickness (m)

@@ -18,7 +18,7 @@ from typing import Any, ClassVar, cast, get_args
 import mujoco
 import numpy as np
 
-from sim_tasks.checks import ConfigChecks
+from sim_tasks.checks import ConfigChecks, positive
 from sim_tasks.embodiments.base import Embodiment
 
 #: failure-mode tags an evaluation may count (tasks use a subset)
@@ -27,22 +27,24 @@ FAILURE_TAGS = ("temporal_desync", "grasp_slip", "contact_collision", "wrong_seq
 
 @dataclass(frozen=True)
 class TaskConfig(ConfigChecks):
-    """Settings common to every task; tasks subclass it with their own fields (SI units) and validate them
-    with the ``check_*`` helpers of ``ConfigChecks``.
+    """Settings common to every task; tasks subclass it with their own fields (SI units). A rule on one
+    field is declared with it (``positive``, ``at_least``, ``within`` from ``sim_tasks.checks``); rules
+    across fields go in the subclass's ``__post_init__`` (after ``super().__post_init__()``), written with
+    the ``check_*`` helpers of ``ConfigChecks`` where one fits.
 
     Two rules hold by field name for every task: a ``*_range*`` field (``cube_x_range_m``, ``vx_range``) is
     a (low, high) pair with low <= high, and a ``reward_*`` scale is a finite number.
     """
 
-    episode_steps: int = 300
-    control_hz: int = 50
+    episode_steps: int = positive(300)
+    control_hz: int = positive(50)
     terminate_on_success: bool = False
 
     def __post_init__(self) -> None:
-        self.check_positive("episode_steps", "control_hz")
         names = [f.name for f in fields(self)]
         self.check_ranges(*(n for n in names if "_range" in n))
         self.check_finite(*(n for n in names if n.startswith("reward_")))
+        self.check_declared()
 
 
 def sample_planar_pose(

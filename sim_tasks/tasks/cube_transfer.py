@@ -32,6 +32,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import within
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import yaw_quat
 from sim_tasks.registry import embodiments_in_family
@@ -49,11 +50,7 @@ class CubeTransferConfig(TaskConfig):
     cube_x_range_m: tuple[float, float] = (0.02, 0.18)
     cube_y_range_m: tuple[float, float] = (-0.12, 0.12)
     cube_yaw_range_rad: tuple[float, float] = (0.0, 0.0)
-    cube_half_size_m: float = 0.02
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.check_within("cube_half_size_m", 0.005, 0.035)
+    cube_half_size_m: float = within(0.005, 0.035, default=0.02)
 
 
 _CUBE, _TABLE, _LEFT, _RIGHT = 1, 2, 4, 8

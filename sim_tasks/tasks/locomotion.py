@@ -83,6 +83,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import at_least, positive, within
 from sim_tasks.embodiments.base import Embodiment, Humanoid
 from sim_tasks.geometry import rot_z, tilt_of, to_heading, yaw_of
 from sim_tasks.registry import EMBODIMENTS, embodiments_in_family
@@ -105,20 +106,20 @@ class WalkConfig(TaskConfig):
     #: draw a second command at a random time in ``command_change_s``
     command_change: bool = True
     command_change_s: tuple[float, float] = (4.0, 7.0)
-    push_mps: float = 0.05
+    push_mps: float = at_least(0, default=0.05)
     #: "idle" (arms hang) or "reach" (the task asks for a new hand target every ``reach_period_s``)
     arm_task: str = "idle"
-    reach_period_s: float = 2.0
-    fall_height_m: float = 0.6
+    reach_period_s: float = positive(2.0)
+    fall_height_m: float = within(0.2, NOMINAL_HEIGHT_M, default=0.6, open_low=True, open_high=True)
     fall_tilt_rad: float = 0.8
-    warmup_s: float = 2.0
-    tracking_window_s: float = 1.0
+    warmup_s: float = at_least(0, default=2.0)
+    tracking_window_s: float = positive(1.0)
     success_tracking_mps: float = 0.15
     # --- reward scales (the module docstring gives each term's formula)
     reward_lin_vel_tracking: float = 1.5
     reward_yaw_tracking: float = 0.8
     #: width of the tracking kernels exp(-err^2 / sigma), (m/s)^2 and (rad/s)^2
-    reward_tracking_sigma: float = 0.25
+    reward_tracking_sigma: float = positive(0.25)
     reward_base_height: float = -0.8
     reward_upright: float = -2.0
     reward_arm_disturbance: float = -0.005
@@ -130,12 +131,8 @@ class WalkConfig(TaskConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.check_ranges("command_change_s")
-        self.check_positive("reward_tracking_sigma", "reach_period_s")
         if self.arm_task not in ARM_TASKS:
             raise ValueError(f"arm_task must be one of {', '.join(ARM_TASKS)}, got {self.arm_task!r}")
-        if self.push_mps < 0 or self.tracking_window_s <= 0 or self.warmup_s < 0:
-            raise ValueError("push_mps and warmup_s must be >= 0 and tracking_window_s > 0")
-        self.check_within("fall_height_m", 0.2, NOMINAL_HEIGHT_M, open_low=True, open_high=True)
         if not 0 < self.fall_tilt_rad < np.pi / 2:
             raise ValueError(f"fall_tilt_rad must be in (0, pi/2), got {self.fall_tilt_rad}")
 
@@ -459,26 +456,20 @@ class WalkAndReachConfig(WalkConfig):
     #: reach point ahead of the walk target (m) and its height
     stand_off_m: float = 0.3
     reach_height_m: float = 0.8
-    approach_speed_mps: float = 0.4
+    approach_speed_mps: float = positive(0.4)
     #: forward command per metre of remaining distance (1/s): the approach slows down exponentially, so
     #: the walk ends from a slow step
-    approach_gain: float = 0.8
+    approach_gain: float = positive(0.8)
     #: the walk target counts as reached (the command drops to zero) within this distance
     arrive_radius_m: float = 0.06
-    success_radius_m: float = 0.05
+    success_radius_m: float = positive(0.05)
     reach_gate_m: float = 0.5
     # --- reward scales of the walk_and_reach terms (added to the walk terms)
     reward_walk_progress: float = 1.0
     reward_reach: float = 1.0
     #: distance scale of the reach kernel exp(-|hand - point| / scale), m
-    reward_reach_scale_m: float = 0.1
+    reward_reach_scale_m: float = positive(0.1)
     reward_arm_phase: float = -0.01
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.check_positive("reward_reach_scale_m")
-        if self.success_radius_m <= 0 or self.approach_speed_mps <= 0 or self.approach_gain <= 0:
-            raise ValueError("success_radius_m, approach_speed_mps and approach_gain must be positive")
 
 
 class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
@@ -626,14 +617,9 @@ PAYLOAD_HOLD_OFFSET = (-0.025, 0.0, -0.002)
 class CarryConfig(WalkConfig):
     """Payload mass (kg; 0 removes the box) and the drop threshold (m)."""
 
-    payload_mass_kg: float = 2.0
+    payload_mass_kg: float = within(0, 10, default=2.0)
     #: the payload counts as dropped once its centre is this far from where the hands hold it
-    drop_distance_m: float = 0.12
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.check_within("payload_mass_kg", 0, 10)
-        self.check_positive("drop_distance_m")
+    drop_distance_m: float = positive(0.12)
 
 
 class CarryTask(WalkTask[CarryConfig]):

@@ -88,6 +88,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import positive, within
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import tilt_of
 from sim_tasks.rendering import CameraRenderer
@@ -141,16 +142,16 @@ class ParkourConfig(WalkConfig, CourseLayout):
     privileged_scan: bool = False
     # --- head depth camera (rendered only when on)
     depth_camera: bool = False
-    depth_size: int = 64
-    depth_max_m: float = 3.0
+    depth_size: int = within(8, 256, default=64)
+    depth_max_m: float = positive(3.0)
     # --- falls, phases and metric thresholds
     #: a sole below this height (m) has gone down a gap or a pit
     hole_fall_m: float = -0.2
-    clearance_target_m: float = 0.05
-    recovery_window_s: float = 1.0
-    impact_window_s: float = 0.15
-    stable_gyro_rad_s: float = 0.6
-    stable_com_vz_mps: float = 0.15
+    clearance_target_m: float = positive(0.05)
+    recovery_window_s: float = positive(1.0)
+    impact_window_s: float = positive(0.15)
+    stable_gyro_rad_s: float = positive(0.6)
+    stable_com_vz_mps: float = positive(0.15)
     # --- reward scales (the module docstring gives each term)
     reward_approach: float = 1.0
     reward_takeoff: float = 0.5
@@ -176,19 +177,6 @@ class ParkourConfig(WalkConfig, CourseLayout):
                 f"unknown scan pattern {self.scan_pattern!r} (known: {', '.join(SCAN_PATTERNS)})"
             )
         self.scan_config()
-        if not 8 <= self.depth_size <= 256:
-            raise ValueError(f"depth_size must be in [8, 256], got {self.depth_size}")
-        positive = (
-            "depth_max_m",
-            "clearance_target_m",
-            "recovery_window_s",
-            "impact_window_s",
-            "stable_gyro_rad_s",
-            "stable_com_vz_mps",
-        )
-        for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.hole_fall_m >= 0:
             raise ValueError(f"hole_fall_m must be below the ground (< 0), got {self.hole_fall_m}")
 

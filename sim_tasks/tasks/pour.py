@@ -65,6 +65,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import at_least, positive, within
 from sim_tasks.embodiments.base import Embodiment
 from sim_tasks.geometry import quat_to_mat, tilt_of, yaw_of, yaw_quat
 from sim_tasks.registry import embodiments_in_family
@@ -94,13 +95,13 @@ class PourConfig(TaskConfig):
     """Water proxy, placement ranges (m, rad), the expert's tilt schedule and the success thresholds."""
 
     episode_steps: int = 760
-    n_particles: int = REFERENCE_PARTICLES
+    n_particles: int = within(1, 400, default=REFERENCE_PARTICLES)
     #: None: scaled with the count so the pitcher's fill level does not change
     particle_radius_m: float | None = None
-    full_volume_ml: float = 500.0
-    cup_capacity_ml: float = 250.0
+    full_volume_ml: float = positive(500.0)
+    cup_capacity_ml: float = positive(250.0)
     #: total mass of the water proxy (lighter than 500 ml of water: the grippers hold by friction)
-    water_mass_kg: float = 0.25
+    water_mass_kg: float = positive(0.25)
     pitcher_x_range_m: tuple[float, float] = (0.08, 0.14)
     pitcher_y_range_m: tuple[float, float] = (0.06, 0.14)
     pitcher_yaw_range_rad: tuple[float, float] = (-0.2, 0.2)
@@ -110,18 +111,18 @@ class PourConfig(TaskConfig):
     # --- the expert's pour (read by PourExpert from env.task.config)
     tilt_schedule_rad: tuple[float, ...] = (0.5236, 1.0472, 1.309)
     #: mean angular speed of each tilt step
-    tilt_speed_rad_s: float = 0.6
+    tilt_speed_rad_s: float = positive(0.6)
     #: pause at each intermediate angle of the schedule
-    tilt_pause_s: float = 0.2
+    tilt_pause_s: float = at_least(0, default=0.2)
     #: hold at the last angle while the water runs out
-    pour_hold_s: float = 1.5
+    pour_hold_s: float = at_least(0, default=1.5)
     # --- success and failure thresholds
-    min_accuracy: float = 0.9
+    min_accuracy: float = within(0, 1, default=0.9, open_high=True)
     min_poured_ml: float = 100.0
-    spill_event_ml: float = 10.0
-    upright_tilt_rad: float = 0.35
-    overshoot_tilt_rad: float = 1.66
-    desync_tilt_rad: float = 0.45
+    spill_event_ml: float = at_least(0, default=10.0)
+    upright_tilt_rad: float = positive(0.35)
+    overshoot_tilt_rad: float = positive(1.66)
+    desync_tilt_rad: float = positive(0.45)
     #: how far (m) beyond the cup's inner walls the lip may be and still count as above the mouth
     desync_margin_m: float = 0.01
     # --- reward scales: each term is its scale times its quantity (see the module docstring)
@@ -132,26 +133,19 @@ class PourConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.check_within("n_particles", 1, 400)
         if self.particle_radius_m is not None:
             self.check_within("particle_radius_m", 0.002, 0.012)
-        self.check_positive("full_volume_ml", "cup_capacity_ml", "water_mass_kg", "tilt_speed_rad_s")
         if not self.tilt_schedule_rad or list(self.tilt_schedule_rad) != sorted(self.tilt_schedule_rad):
             raise ValueError(f"tilt_schedule_rad must be increasing angles, got {self.tilt_schedule_rad}")
         if not 0 < self.tilt_schedule_rad[-1] < np.pi / 2 + 0.5:
             raise ValueError(
                 f"the last tilt angle must be in (0, pi/2 + 0.5), got {self.tilt_schedule_rad[-1]}"
             )
-        if self.tilt_pause_s < 0 or self.pour_hold_s < 0:
-            raise ValueError("tilt_pause_s and pour_hold_s must be >= 0")
-        self.check_within("min_accuracy", 0, 1, open_high=True)
         if not 0 < self.min_poured_ml <= min(self.cup_capacity_ml, self.full_volume_ml):
             raise ValueError(
                 "min_poured_ml must be positive and at most cup_capacity_ml and full_volume_ml, "
                 f"got {self.min_poured_ml}"
             )
-        self.check_at_least(0, "spill_event_ml")
-        self.check_positive("upright_tilt_rad", "overshoot_tilt_rad", "desync_tilt_rad")
 
     @property
     def radius_m(self) -> float:

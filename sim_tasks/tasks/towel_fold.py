@@ -98,6 +98,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sim_tasks.checks import at_least, positive, within
 from sim_tasks.embodiments.base import Embodiment, ParallelGripper
 from sim_tasks.geometry import rot_z
 from sim_tasks.registry import embodiments_in_family
@@ -123,15 +124,15 @@ class TowelFoldConfig(TaskConfig):
     #: 0 picks DEFAULT_EPISODE_STEPS[fold_type]
     episode_steps: int = 0
     fold_type: str = "half"
-    towel_size_m: float = 0.30
+    towel_size_m: float = within(0.1, 0.4, default=0.30, note="(reach of both arms)")
     #: vertices per side of the square grid
-    resolution: int = 9
-    towel_mass_kg: float = 0.05
-    vertex_radius_m: float = 0.003
+    resolution: int = within(4, 32, default=9, note="vertices per side")
+    towel_mass_kg: float = positive(0.05)
+    vertex_radius_m: float = positive(0.003)
     #: 2-D stretch elasticity of the cloth (flexcomp <elasticity>)
-    young_pa: float = 5.0e4
-    poisson: float = 0.2
-    thickness_m: float = 0.002
+    young_pa: float = positive(5.0e4)
+    poisson: float = within(0, 0.5, default=0.2, open_high=True)
+    thickness_m: float = positive(0.002)
     edge_damping: float = 0.01
     #: damping of every vertex slide joint (N s/m): air drag that keeps a hanging towel from swinging
     vertex_damping: float = 0.005
@@ -145,25 +146,27 @@ class TowelFoldConfig(TaskConfig):
     #: grasp model: tie when a gripper closes below this finger slide, untie when it opens above the other
     pinch_opening_m: float = 0.012
     release_opening_m: float = 0.016
-    grasp_vertices: int = 3
-    slip_distance_m: float = 0.015
-    success_score: float = 0.8
+    grasp_vertices: int = at_least(1, default=3)
+    slip_distance_m: float = positive(0.015)
+    success_score: float = within(0, 1, default=0.8, open_low=True)
     #: triangle fold: the grasp points sit this fraction of the edge length from the moving corner
-    triangle_grasp_fraction: float = 0.25
+    triangle_grasp_fraction: float = within(
+        0, 0.5, default=0.25, open_low=True, open_high=True, note="of an edge"
+    )
     #: phase and failure-tag thresholds (see the module docstring)
-    lift_height_m: float = 0.03
-    slip_height_m: float = 0.05
-    desync_s: float = 0.6
-    desync_height_m: float = 0.06
+    lift_height_m: float = positive(0.03)
+    slip_height_m: float = positive(0.05)
+    desync_s: float = positive(0.6)
+    desync_height_m: float = positive(0.06)
     #: temporal_desync from the hands' speeds while both hold cloth: each tool's speed is its displacement
     #: over the last ``desync_window_s``; a faster hand above ``desync_min_speed_mps`` moving more than
     #: ``desync_speed_ratio`` times as fast as the other for longer than ``desync_ratio_s`` is a desync
-    desync_window_s: float = 0.2
+    desync_window_s: float = positive(0.2)
     desync_speed_ratio: float = 2.0
-    desync_ratio_s: float = 0.3
-    desync_min_speed_mps: float = 0.05
-    overshoot_m: float = 0.04
-    max_strain: float = 0.3
+    desync_ratio_s: float = positive(0.3)
+    desync_min_speed_mps: float = positive(0.05)
+    overshoot_m: float = positive(0.04)
+    max_strain: float = positive(0.3)
 
     def __post_init__(self) -> None:
         if self.fold_type not in FOLD_TYPES:
@@ -171,21 +174,10 @@ class TowelFoldConfig(TaskConfig):
         if self.episode_steps == 0:
             object.__setattr__(self, "episode_steps", DEFAULT_EPISODE_STEPS[self.fold_type])
         super().__post_init__()
-        self.check_within("resolution", 4, 32, note="vertices per side")
-        self.check_within("towel_size_m", 0.1, 0.4, note="(reach of both arms)")
         if self.timestep_s < 0:
             raise ValueError(f"timestep_s must be >= 0 (0: automatic), got {self.timestep_s}")
-        self.check_positive("towel_mass_kg", "vertex_radius_m", "young_pa", "thickness_m")
         if not 0 < self.pinch_opening_m < self.release_opening_m <= 0.04:
             raise ValueError("need 0 < pinch_opening_m < release_opening_m <= 0.04 (the finger travel)")
-        self.check_at_least(1, "grasp_vertices")
-        self.check_within("success_score", 0, 1, open_low=True)
-        self.check_within("triangle_grasp_fraction", 0, 0.5, open_low=True, open_high=True, note="of an edge")
-        self.check_within("poisson", 0, 0.5, open_high=True)
-        self.check_positive(
-            "lift_height_m", "slip_distance_m", "slip_height_m", "desync_s", "desync_height_m", "overshoot_m",
-            "max_strain", "desync_window_s", "desync_ratio_s", "desync_min_speed_mps",
-        )
         if self.desync_speed_ratio <= 1.0:
             raise ValueError(f"desync_speed_ratio must be > 1, got {self.desync_speed_ratio}")
 

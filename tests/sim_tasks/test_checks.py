@@ -7,8 +7,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from sim_tasks.checks import ConfigChecks
+from sim_tasks.checks import ConfigChecks, at_least, positive, within
 from sim_tasks.embodiments.aloha import AlohaConfig
+from sim_tasks.tasks.locomotion import WalkAndReachConfig
 from sim_tasks.tasks.pour import PourConfig
 from sim_tasks.tasks.towel_fold import TowelFoldConfig
 from sim_tasks.terrain import HeightScanConfig, TerrainConfig
@@ -82,3 +83,42 @@ def test_nan_fails_every_rule(check):
 def test_configs_refuse_a_nan_setting(config, field):
     with pytest.raises(ValueError, match=f"^{field} must be .*got nan$"):
         config(**{field: math.nan})
+
+
+@dataclass(frozen=True)
+class Declared(ConfigChecks):
+    count: int = at_least(1, default=2)
+    gain: float = positive(0.5)
+    share: float = within(0, 1, default=0.25, open_high=True, note="of the total")
+
+    def __post_init__(self) -> None:
+        self.check_declared()
+
+
+@dataclass(frozen=True)
+class Overridden(Declared):
+    gain: float = 3.0  # a new default without the rule: Declared's rule still holds
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"count": 0}, "count must be >= 1, got 0"),
+        ({"gain": 0.0}, "gain must be positive, got 0.0"),
+        ({"share": 1.0}, "share must be in [0, 1) of the total, got 1.0"),
+        ({"share": math.nan}, "share must be in [0, 1) of the total, got nan"),
+    ],
+)
+def test_rules_declared_with_the_fields_give_the_check_messages(options, message):
+    assert Declared().gain == 0.5 and Overridden().gain == 3.0  # the declared defaults
+    for config in (Declared, Overridden):
+        with pytest.raises(ValueError) as err:
+            config(**options)
+        assert str(err.value) == message
+
+
+def test_a_task_config_checks_a_declared_rule_after_a_subclass_default():
+    # push_mps is declared >= 0 on WalkConfig; WalkAndReachConfig only changes its default
+    assert WalkAndReachConfig().push_mps == 0.03
+    with pytest.raises(ValueError, match=r"^push_mps must be >= 0, got -0.1$"):
+        WalkAndReachConfig(push_mps=-0.1)
