@@ -324,6 +324,7 @@ class BimanualEnv(gym.Env):
         rng = self.np_random
         mujoco.mj_resetData(self.model, self.data)
         self.embodiment.reset(self.model, self.data, rng)
+        self.task.clear_failure_tags()
         self.task.initialize_episode(self.model, self.data, rng)
         mujoco.mj_forward(self.model, self.data)
         self._step_count = 0

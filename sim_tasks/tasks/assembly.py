@@ -216,7 +216,6 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
     # ----- episode -----
     def _reset_episode_state(self) -> None:
         self._reached = 0
-        self.clear_failure_tags()
         self._left_lost_steps = 0
         self.reset_parts()
 

@@ -153,7 +153,8 @@ class Task[C: TaskConfig](abc.ABC):
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> None:
-        """Randomize object poses and reset the task's own episode state."""
+        """Randomize object poses and reset the task's own episode state (the env has already cleared the
+        failure tags)."""
 
     def after_step(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:  # noqa: B027 - optional hook
         """Update episode state (stages, counters) once per control step. Default: nothing."""
@@ -189,7 +190,8 @@ class Task[C: TaskConfig](abc.ABC):
         self._tags.add(tag)
 
     def clear_failure_tags(self) -> None:
-        """Forget the failure modes recorded so far (a new episode)."""
+        """Forget the failure modes recorded so far (a new episode: the env calls it before every
+        ``initialize_episode``, so a task need not)."""
         self._tags = set()
 
     def failure_tags(self, model: mujoco.MjModel, data: mujoco.MjData) -> list[str]:

@@ -87,7 +87,6 @@ class CubeTransferTask(Task[CubeTransferConfig]):
     def _reset_episode_state(self) -> None:
         self._max_stage = 0
         self._was_lifted = False
-        self.clear_failure_tags()
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator

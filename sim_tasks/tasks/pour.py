@@ -313,7 +313,6 @@ class PourTask(Task[PourConfig]):
 
     def _reset_episode_state(self) -> None:
         self._max_tilt = 0.0
-        self.clear_failure_tags()
         self._lifted = {"pitcher": False, "cup": False}
         self._air_steps = {"pitcher": 0, "cup": 0}
         self._dropped = {"pitcher": False, "cup": False}

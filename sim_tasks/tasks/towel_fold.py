@@ -439,7 +439,6 @@ class TowelFoldTask(Task[TowelFoldConfig]):
         self._tool_history: list[list[list[float]]] = []
         #: consecutive control steps of the hands' speed ratio out of bounds while both hold cloth
         self._desync_steps = 0
-        self.clear_failure_tags()
 
     def initialize_episode(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
