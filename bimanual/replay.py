@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from bimanual.artifacts import TaskSpec
 from bimanual.constants import ACTION, EPISODE_SEED, OBS_ENV_STATE, OBS_STATE, RECORD_META_FILE, SUCCESS
 from bimanual.errors import StageError
 from bimanual.paths import check_writable
@@ -46,9 +47,8 @@ class RecordedEpisode:
 
     root: Path
     index: int
-    task: str
-    task_options: dict[str, Any]
-    embodiment: str | None
+    #: task, embodiment and options the episode was recorded with
+    spec: TaskSpec
     seed: int
     fps: int
     actions: np.ndarray
@@ -108,16 +108,16 @@ def dataset_episodes(root: Path) -> list[dict[str, Any]]:
     return sorted(rows, key=lambda r: r["episode_index"])
 
 
-def _embodiment_for(task: str, meta: dict[str, Any], info: dict[str, Any]) -> str | None:
+def _embodiment_for(task: str, meta: dict[str, Any], info: dict[str, Any]) -> str:
     """The embodiment to rebuild: the record metadata's, else the dataset's robot type if the task
-    supports it, else None (the task's default)."""
+    supports it, else the task's first."""
     from sim_tasks import TASKS
 
     supported = TASKS.get(task).supported_embodiments
     for cand in (meta.get("embodiment"), info.get("robot_type")):
         if isinstance(cand, str) and cand in supported:
             return cand
-    return None
+    return supported[0]
 
 
 def load_episode(root: Path, episode: int) -> RecordedEpisode:
@@ -184,9 +184,7 @@ def load_episode(root: Path, episode: int) -> RecordedEpisode:
     return RecordedEpisode(
         root=root,
         index=episode,
-        task=task,
-        task_options=dict(meta.get("task_options") or {}),
-        embodiment=_embodiment_for(task, meta, info),
+        spec=TaskSpec(task, _embodiment_for(task, meta, info), dict(meta.get("task_options") or {})),
         seed=int(seeds.pop()),
         fps=int(info["fps"]),
         actions=column(ACTION),
@@ -207,13 +205,7 @@ def make_env(ep: RecordedEpisode):
     from sim_tasks.env import BimanualEnv
 
     try:
-        return BimanualEnv(
-            ep.task,
-            embodiment=ep.embodiment,
-            obs_type="state",
-            render_mode=None,
-            task_options=ep.task_options,
-        )
+        return BimanualEnv(**ep.spec.env_kwargs(), obs_type="state", render_mode=None)
     except (KeyError, ValueError, TypeError) as exc:
         raise ReplayError(f"cannot rebuild the env of {ep.root}: {str(exc).strip(chr(39))}") from None
 
@@ -239,7 +231,8 @@ class Replay:
         self.camera = camera or default_camera(cams)
         if self.camera not in cams:
             self.env.close()
-            raise ReplayError(f"unknown camera {self.camera!r} for {ep.task} (available: {', '.join(cams)})")
+            known = ", ".join(cams)
+            raise ReplayError(f"unknown camera {self.camera!r} for {ep.spec.name} (available: {known})")
         h, w = size or ep.video_sizes.get(self.camera, DEFAULT_SIZE)
         self.size = (int(h), int(w))
         self._renderer = None

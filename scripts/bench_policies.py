@@ -22,6 +22,7 @@ from pathlib import Path
 import bench_common as bc
 
 from bimanual.artifacts import ArtifactError, RecordMeta
+from bimanual.cli import _common as cli
 
 PROG = "bench_policies.py"
 #: (success bar, chunk-latency bar in ms) per task and policy; success references where no bar is set
@@ -42,12 +43,7 @@ def main() -> None:
     p.add_argument("--dataset", type=Path, default=None, help="reuse a state-only dataset of the task")
     p.add_argument("--task", default="cube_transfer")
     p.add_argument("--steps", type=int, default=None, help="override the presets' training steps")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=None,
-        help="torch threads for training and evaluation (default: bimanual.runtime.default_threads())",
-    )
+    cli.add_threads(p, help="torch threads for training and evaluation (default: bimanual's rule)")
     args, task_flags = p.parse_known_args()  # the rest: task options for bimanual-record (--fold-type half)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import logging
 import os
 import sys
 import textwrap
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from bimanual.errors import StageError
 from bimanual.runtime import quiet_ffmpeg
 
 
@@ -88,6 +91,20 @@ def fail(prog: str, message: str, code: int = 2) -> None:
     """Print a one-line error and exit non-zero."""
     print(f"{prog}: error: {message}", file=sys.stderr)
     raise SystemExit(code)
+
+
+@contextlib.contextmanager
+def stage_errors(prog: str, interrupted: str | None = None) -> Iterator[None]:
+    """Run a stage: its ``StageError`` becomes the one-line error and the error's exit code; Ctrl-C (with
+    ``interrupted``, what was kept and how to go on) exits 130 with that line."""
+    try:
+        yield
+    except StageError as exc:
+        fail(prog, str(exc), code=exc.exit_code)
+    except KeyboardInterrupt:
+        if interrupted is None:
+            raise
+        fail(prog, interrupted, code=130)
 
 
 def setup_runtime() -> None:

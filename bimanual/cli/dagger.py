@@ -6,22 +6,13 @@ import os
 from pathlib import Path
 from typing import Any
 
-from bimanual.cli._common import (
-    OneLineErrorParser,
-    add_executor_args,
-    add_policy_path,
-    add_threads,
-    command_parser,
-    config_from_args,
-    fail,
-    setup_runtime,
-)
+from bimanual.cli import _common as cli
 
 PROG = "bimanual-dagger"
 
 
-def build_parser() -> OneLineErrorParser:
-    p = command_parser(
+def build_parser() -> cli.OneLineErrorParser:
+    p = cli.command_parser(
         PROG,
         "DAgger: roll the policy out (mixed with the expert with probability beta, decaying per round), "
         "let the expert label every visited state, append the labelled episodes to the dataset "
@@ -29,7 +20,7 @@ def build_parser() -> OneLineErrorParser:
         "the same command resumes after the last complete round). Writes OUT/dagger_rounds.json and "
         "OUT/dagger_rounds.md.",
     )
-    add_policy_path(p, "bimanual-train run (or checkpoint) to start from", required=True)
+    cli.add_policy_path(p, "bimanual-train run (or checkpoint) to start from", required=True)
     p.add_argument("--dataset.repo_id", dest="repo_id", required=True, help="dataset id ORG/NAME")
     p.add_argument(
         "--dataset.root",
@@ -57,14 +48,14 @@ def build_parser() -> OneLineErrorParser:
     )
     p.add_argument("--eval_episodes", type=int, default=20, help="evaluation episodes per round")
     p.add_argument("--device", default=None, help="torch device for training and evaluation (default: best)")
-    add_threads(p)
+    cli.add_threads(p)
     p.add_argument(
         "--workers",
         type=int,
         default=min(2, os.cpu_count() or 1),
         help="rollout workers (local processes or Ray tasks at once)",
     )
-    add_executor_args(
+    cli.add_executor_args(
         p, local="local worker processes", shared="The dataset root, the output dir and the checkpoint"
     )
     p.add_argument(
@@ -83,7 +74,7 @@ def build_parser() -> OneLineErrorParser:
     return p
 
 
-def policy_overrides(parser: OneLineErrorParser, rest: list[str]) -> dict[str, Any]:
+def policy_overrides(parser: cli.OneLineErrorParser, rest: list[str]) -> dict[str, Any]:
     """``--policy.KEY=VALUE`` flags (YAML-typed values) for the fine-tuning; anything else is an error."""
     import yaml
 
@@ -103,17 +94,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args, rest = parser.parse_known_args(argv)
     overrides = policy_overrides(parser, rest)
-    setup_runtime()
+    cli.setup_runtime()
     os.environ["HF_HUB_OFFLINE"] = "1"  # local checkpoint, local dataset
-    from bimanual.dagger import DaggerConfig, DaggerError, run_dagger
+    from bimanual.dagger import DaggerConfig, run_dagger
 
-    cfg = config_from_args(DaggerConfig, args, policy_overrides=overrides)
-    try:
+    cfg = cli.config_from_args(DaggerConfig, args, policy_overrides=overrides)
+    with cli.stage_errors(
+        PROG, interrupted=f"interrupted; complete rounds are kept in {cfg.output_dir}, rerun to resume"
+    ):
         rows = run_dagger(cfg, progress=not args.quiet)
-    except DaggerError as exc:
-        fail(PROG, str(exc), code=exc.exit_code)
-    except KeyboardInterrupt:
-        fail(PROG, f"interrupted; complete rounds are kept in {cfg.output_dir}, rerun to resume", code=130)
     print((Path(cfg.output_dir) / "dagger_rounds.md").read_text(), end="")
     print(f"rows: {Path(cfg.output_dir) / 'dagger_rounds.json'} ({len(rows)} rounds incl. round 0)")
     return 0

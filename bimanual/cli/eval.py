@@ -4,16 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bimanual.cli._common import (
-    OneLineErrorParser,
-    add_executor_args,
-    add_policy_path,
-    add_threads,
-    command_parser,
-    config_from_args,
-    fail,
-    setup_runtime,
-)
+from bimanual.cli import _common as cli
 from bimanual.constants import EVAL_SEED_START
 
 PROG = "bimanual-eval"
@@ -25,17 +16,17 @@ def _task_names() -> str:
     return ", ".join(TASKS.names())
 
 
-def build_parser() -> OneLineErrorParser:
+def build_parser() -> cli.OneLineErrorParser:
     from bimanual.runtime import default_threads
 
-    p = command_parser(
+    p = cli.command_parser(
         PROG,
         "Roll a lerobot checkpoint (or a task's scripted expert) out in its task's env and write "
         "OUTPUT_DIR/eval_info.json (and mp4 videos). Task, embodiment, task options and the observation "
         "setup come from the training run unless given.",
         wrap=False,
     )
-    add_policy_path(p, "a pretrained_model dir, a checkpoint dir or a bimanual-train output dir")
+    cli.add_policy_path(p, "a pretrained_model dir, a checkpoint dir or a bimanual-train output dir")
     p.add_argument(
         "--expert",
         action="store_true",
@@ -81,8 +72,8 @@ def build_parser() -> OneLineErrorParser:
         metavar="JSON",
         help="task config overrides as a JSON object (default: those the training demos were recorded with)",
     )
-    add_threads(p, help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})")
-    add_executor_args(
+    cli.add_threads(p, help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})")
+    cli.add_executor_args(
         p,
         local="vector envs here (--executor ray: one task per episode, the same episodes as --batch_size 1)",
         shared="The output dir and the checkpoint",
@@ -99,14 +90,12 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--expert needs --task=NAME")
     if args.expert and args.expert_actions is not None:
         p.error("--expert_actions mixes a policy with the expert: give --policy.path=DIR, not --expert")
-    setup_runtime()
-    from bimanual.evaluate import EvalConfig, EvalError, evaluate, evaluate_expert
+    cli.setup_runtime()
+    from bimanual.evaluate import EvalConfig, evaluate, evaluate_expert
 
-    cfg = config_from_args(EvalConfig, args)
-    try:
+    cfg = cli.config_from_args(EvalConfig, args)
+    with cli.stage_errors(PROG):
         res = evaluate_expert(cfg) if args.expert else evaluate(cfg)
-    except EvalError as exc:
-        fail(PROG, str(exc))
     o, lat = res["overall"], res["latency_ms"]
     lo, hi = o["success_ci95"]
     print(

@@ -6,21 +6,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from bimanual.cli._common import (
-    OneLineErrorParser,
-    add_policy_path,
-    add_threads,
-    command_parser,
-    config_from_args,
-    fail,
-    setup_runtime,
-)
+from bimanual.cli import _common as cli
 
 PROG = "bimanual-ppo"
 
 
-def build_parser() -> OneLineErrorParser:
-    p = command_parser(
+def build_parser() -> cli.OneLineErrorParser:
+    p = cli.command_parser(
         PROG,
         "PPO (rsl-rl-lib) on a task's reward terms over N vectorised envs. From --policy.path (a "
         "closed_loop run, e.g. a bimanual-dagger round) the actor starts as that policy, with a "
@@ -30,7 +22,7 @@ def build_parser() -> OneLineErrorParser:
         "evaluates it). Built in OUT.tmp and renamed when done; rerunning an interrupted command "
         "resumes it.",
     )
-    add_policy_path(p, "closed_loop run (or checkpoint) to start from")
+    cli.add_policy_path(p, "closed_loop run (or checkpoint) to start from")
     p.add_argument("--task", default=None, help="task (default: the checkpoint's, else the preset's)")
     p.add_argument("--config", type=Path, default=None, help="preset YAML (configs/rl/*.yaml)")
     p.add_argument("--output_dir", type=Path, required=True, help="run directory (must not exist)")
@@ -50,24 +42,22 @@ def build_parser() -> OneLineErrorParser:
         default=None,
         help="stop (complete, checkpointed) after the iteration that passes this wall time",
     )
-    add_threads(p)
+    cli.add_threads(p)
     p.add_argument("--quiet", action="store_true", help="no per-iteration lines")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    setup_runtime()
+    cli.setup_runtime()
     os.environ["HF_HUB_OFFLINE"] = "1"  # local checkpoints only
-    from bimanual.rl.run import LOG_FILE, PPOError, PPORunConfig, run_ppo
+    from bimanual.rl.run import LOG_FILE, PPORunConfig, run_ppo
 
-    cfg = config_from_args(PPORunConfig, args)
-    try:
+    cfg = cli.config_from_args(PPORunConfig, args)
+    with cli.stage_errors(
+        PROG, interrupted=f"interrupted; rerun the same command to resume from {cfg.output_dir}.tmp"
+    ):
         result = run_ppo(cfg, log=(lambda *_: None) if args.quiet else print)
-    except PPOError as exc:
-        fail(PROG, str(exc), code=exc.exit_code)
-    except KeyboardInterrupt:
-        fail(PROG, f"interrupted; rerun the same command to resume from {cfg.output_dir}.tmp", code=130)
     s = result["summary"]
     print(
         f"{s['iterations']} iterations, {s['env_steps']} env steps, {s['episodes']} episodes "

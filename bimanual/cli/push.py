@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bimanual.cli._common import command_parser, fail, setup_runtime
+from bimanual.cli import _common as cli
 
 PROG = "bimanual-push"
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = command_parser(
+    p = cli.command_parser(
         PROG,
         "Publish a dataset: --to HUB_DIR copies it to HUB_DIR/ORG/NAME with a dataset card; "
         "--hub uploads it to the Hugging Face Hub (needs a token).",
@@ -24,16 +24,14 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.to is None and not args.hub:
         p.error("give --to HUB_DIR and/or --hub")
-    setup_runtime()
-    from bimanual.hub import HubError, push_hub, push_local
+    cli.setup_runtime()
+    from bimanual.hub import push_hub, push_local
 
-    try:
+    with cli.stage_errors(PROG):
         if args.to is not None:
             print(push_local(args.root, args.repo_id, args.to))
         if args.hub:
             print(push_hub(args.root, args.repo_id, private=args.private))
-    except HubError as exc:
-        fail(PROG, str(exc))
     return 0
 
 

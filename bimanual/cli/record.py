@@ -7,14 +7,7 @@ import json
 import os
 from pathlib import Path
 
-from bimanual.cli._common import (
-    OneLineErrorParser,
-    add_executor_args,
-    command_parser,
-    config_from_args,
-    fail,
-    setup_runtime,
-)
+from bimanual.cli import _common as cli
 from bimanual.constants import DEFAULT_DATASETS_DIR, VIDEO_BACKEND
 
 PROG = "bimanual-record"
@@ -44,8 +37,8 @@ def _tasks_epilog() -> str:
     return "tasks and their embodiments (--embodiment defaults to the first):\n" + "\n".join(lines)
 
 
-def build_parser() -> OneLineErrorParser:
-    p = command_parser(
+def build_parser() -> cli.OneLineErrorParser:
+    p = cli.command_parser(
         PROG,
         "Record scripted-expert demonstrations into a LeRobotDataset v3. Episodes are written by worker "
         "processes as finalized shards and merged as they finish, so a killed run keeps every finished "
@@ -75,7 +68,7 @@ def build_parser() -> OneLineErrorParser:
         help="parallel workers (local: processes, capped by the CPU cores and the available memory; "
         "ray: tasks at once, capped by the cluster's CPUs)",
     )
-    add_executor_args(p, local="local worker processes", shared="The root")
+    cli.add_executor_args(p, local="local worker processes", shared="The root")
     p.add_argument(
         "--cameras",
         default="top,left_wrist,right_wrist",
@@ -150,7 +143,7 @@ def parse_task_options(items: list[str]) -> dict:
     return options
 
 
-def load_preset(parser: OneLineErrorParser, path: Path) -> None:
+def load_preset(parser: cli.OneLineErrorParser, path: Path) -> None:
     """Apply a YAML preset as parser defaults (so command-line flags still win)."""
     import yaml
 
@@ -180,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     args, extra = parser.parse_known_args(argv)
     if args.task is None or args.episodes is None:
         parser.error("--task and --episodes are required (on the command line or in --config)")
-    setup_runtime()
+    cli.setup_runtime()
     # The recorder only reads and writes local files: never let lerobot ask the Hub about a root.
     # (--push-to-hub goes online on purpose, after the recording, and says so if offline is forced.)
     if not args.push_to_hub:
@@ -195,11 +188,11 @@ def main(argv: list[str] | None = None) -> int:
         options = {**(args.task_options or {}), **parse_task_options(args.task_option)}
         options.update(parse_task_flags(args.task, extra))
     except ValueError as exc:
-        fail(PROG, str(exc))
+        cli.fail(PROG, str(exc))
     except KeyError as exc:  # unknown task: the registry's message lists the known ones
-        fail(PROG, str(exc))
+        cli.fail(PROG, str(exc))
     repo_id = args.repo_id if args.repo_id is not None else f"local/{args.task}"
-    cfg = config_from_args(
+    cfg = cli.config_from_args(
         RecordConfig,
         args,
         repo_id=repo_id,
@@ -211,17 +204,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = record(cfg, progress=not args.quiet)
     except RecordError as exc:
-        fail(PROG, str(exc), code=exc.exit_code)
+        cli.fail(PROG, str(exc), code=exc.exit_code)
     except RecordInterrupted as exc:
         s = exc.summary
-        fail(
+        cli.fail(
             PROG,
             f"{exc}; kept {s.kept} finished episode(s) of this run, the dataset at {s.root} has "
             f"{s.total_episodes}; run again to add more",
             code=128 + exc.signum,
         )
     except KeyboardInterrupt:
-        fail(PROG, f"interrupted; finished episodes were kept in {cfg.dataset_root}", code=130)
+        cli.fail(PROG, f"interrupted; finished episodes were kept in {cfg.dataset_root}", code=130)
     print_summary(summary, cfg.episodes)
     try:
         if args.push_to is not None:
@@ -229,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.push_to_hub:
             print(f"pushed to {push_hub(Path(summary.root), repo_id)}")
     except HubError as exc:
-        fail(PROG, str(exc))
+        cli.fail(PROG, str(exc))
     return 0 if summary.kept >= cfg.episodes else 1
 
 

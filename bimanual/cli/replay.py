@@ -7,13 +7,13 @@ import os
 import sys
 from pathlib import Path
 
-from bimanual.cli._common import OneLineErrorParser, command_parser, fail, setup_runtime
+from bimanual.cli import _common as cli
 
 PROG = "bimanual-replay"
 
 
-def build_parser() -> OneLineErrorParser:
-    p = command_parser(
+def build_parser() -> cli.OneLineErrorParser:
+    p = cli.command_parser(
         PROG,
         "Replay one episode of a bimanual-record dataset (with or without videos) in its env:\n"
         "reset with the episode's seed, apply the recorded actions, check every frame's state\n"
@@ -55,7 +55,7 @@ def build_parser() -> OneLineErrorParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.out is None and args.sheet is None and args.viewer is None:
-        fail(PROG, "nothing to do: give --out FILE.mp4, --sheet FILE.png and / or --viewer lerobot")
+        cli.fail(PROG, "nothing to do: give --out FILE.mp4, --sheet FILE.png and / or --viewer lerobot")
     size = None
     if args.size is not None:
         from sim_tasks.env import parse_image_size
@@ -63,19 +63,19 @@ def main(argv: list[str] | None = None) -> int:
         try:
             size = parse_image_size(args.size)
         except ValueError as exc:
-            fail(PROG, f"--size: {exc}")
-    setup_runtime()
+            cli.fail(PROG, f"--size: {exc}")
+    cli.setup_runtime()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # a local dataset; never ask the Hub about it
-    from bimanual.replay import ReplayError, load_episode, open_lerobot_viewer, render_episode
+    from bimanual.replay import load_episode, open_lerobot_viewer, render_episode
 
-    try:
+    with cli.stage_errors(PROG):
         ep = load_episode(args.root, args.episode)
         if args.out is not None or args.sheet is not None:
             res = render_episode(ep, args.out, args.sheet, args.camera, size, args.frames)
             st = res.stats
             print(
-                f"replayed episode {ep.index} of {ep.root} ({ep.task}, seed {ep.seed}): {st.frames} frames "
-                f"from camera {res.camera} at {res.size[0]}x{res.size[1]}"
+                f"replayed episode {ep.index} of {ep.root} ({ep.spec.name}, seed {ep.seed}): "
+                f"{st.frames} frames from camera {res.camera} at {res.size[0]}x{res.size[1]}"
             )
             verdict = (
                 f"drifts from frame {st.first_drift_frame}: the images show the replay, not the recording"
@@ -98,8 +98,6 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{PROG}: warning: the replay drifted from the recording", file=sys.stderr)
         if args.viewer == "lerobot":
             open_lerobot_viewer(args.root, args.episode)
-    except ReplayError as exc:
-        fail(PROG, str(exc))
     return 0
 
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bimanual.cli._common import command_parser, fail, setup_runtime
+from bimanual.cli import _common as cli
 
 PROG = "bimanual-report"
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = command_parser(
+    p = cli.command_parser(
         PROG,
         "Read eval_info.json files (given, or found under the given directories) and write "
         "OUTPUT_DIR/report.md, report.html, success.png and latency.png.",
@@ -23,15 +23,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--output_dir", type=Path, required=True)
     p.add_argument("--title", default="bimanual policy report")
     args = p.parse_args(argv)
-    setup_runtime()
-    from bimanual.report import ReportError, find_runs, write_report
+    cli.setup_runtime()
+    from bimanual.report import find_runs, write_report
 
     notes: list[str] = []
-    try:
+    with cli.stage_errors(PROG):
         runs = find_runs(args.runs, notes=notes)
         files = write_report(runs, args.output_dir, title=args.title)
-    except ReportError as exc:
-        fail(PROG, str(exc))
     for note in notes:
         print(f"{PROG}: note: {note}", file=sys.stderr)
     print(f"{len(runs)} run(s) -> {files['md']} and {files['html']}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bimanual.cli._common import fail, setup_runtime
+from bimanual.cli import _common as cli
 
 PROG = "bimanual-train"
 SWITCHES = ("--resume", "--verbose")
@@ -82,17 +82,14 @@ def main(argv: list[str] | None = None) -> int:
         print(help_text())
         return 0
     if not argv:
-        fail(PROG, "nothing to train (see --help)")
+        cli.fail(PROG, "nothing to train (see --help)")
     argv = _join_space_separated(argv)
-    setup_runtime()
-    from bimanual.train import TrainError, train
+    cli.setup_runtime()
+    from bimanual.train import train
 
-    try:
+    resume = "interrupted; continue with --resume --output_dir=DIR from the last checkpoint"
+    with cli.stage_errors(PROG, interrupted=resume):
         out = train(argv)
-    except TrainError as exc:
-        fail(PROG, str(exc))
-    except KeyboardInterrupt:
-        fail(PROG, "interrupted; continue with --resume --output_dir=DIR from the last checkpoint", code=130)
     print(f"checkpoint: {out}/checkpoints/last/pretrained_model")
     return 0
 

@@ -50,7 +50,8 @@ def test_traced_unet_matches_eager_and_keeps_the_weights(batch_sizes):
     assert sd_e.keys() == sd_t.keys()
     assert all(torch.equal(sd_e[k], sd_t[k]) for k in sd_e)
     for b in batch_sizes:
-        obs = {"observation.state": torch.randn(b, 2, 6), "observation.environment_state": torch.randn(b, 2, 3)}
+        obs = {"observation.state": torch.randn(b, 2, 6)}
+        obs["observation.environment_state"] = torch.randn(b, 2, 3)
         noise = torch.randn(b, 16, 6)
         with torch.inference_mode():
             cond = eager.diffusion._prepare_global_conditioning(obs)
