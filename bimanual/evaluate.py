@@ -117,6 +117,8 @@ class EvalConfig:
     #: an action group of the robot (``arms``, ``legs``: ``Embodiment.action_groups``) that the task's
     #: expert drives while the policy drives the rest (a leg policy evaluated under the expert's arms)
     expert_actions: str | None = None
+    #: run Diffusion Policy's UNet as a TorchScript trace (``trace_for_inference``); False: eager
+    trace: bool = True
 
     def validate(self) -> None:
         if self.n_episodes < 1:
@@ -160,8 +162,9 @@ class EvalConfig:
             raise EvalError(str(exc)) from None
 
 
-def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
-    """Policy + processors from a lerobot ``pretrained_model`` directory (offline)."""
+def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None, trace: bool = True):
+    """Policy + processors from a lerobot ``pretrained_model`` directory (offline); ``trace``: run the
+    modules that pay for it as TorchScript traces (``trace_for_inference``)."""
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies import make_pre_post_processors
     from lerobot.policies.factory import get_policy_class
@@ -180,7 +183,8 @@ def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None):
     cfg.pretrained_path = ckpt
     policy = get_policy_class(cfg.type).from_pretrained(ckpt, config=cfg)
     policy.eval()
-    trace_for_inference(policy)
+    if trace:
+        trace_for_inference(policy)
     pre, post = make_pre_post_processors(
         policy_cfg=cfg,
         pretrained_path=str(ckpt),
@@ -625,7 +629,7 @@ def _build_worker(payload: dict[str, Any]) -> _EvalWorker:
     else:
         device = payload["device"] or best_device()
         coeff = payload["temporal_ensemble_coeff"]
-        policy, pre, post, _ = load_policy(Path(payload["policy"]), device, coeff)
+        policy, pre, post, _ = load_policy(Path(payload["policy"]), device, coeff, payload.get("trace", True))
         actor = _policy_actor(policy, pre, post, spec, payload.get("expert_actions"))
     return _EvalWorker(setup, actor, _vector_env(setup, 1, False), device)
 
@@ -796,7 +800,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         expert_action_index(spec, cfg.expert_actions)  # a bad group fails before the policy loads
     set_torch_threads(cfg.threads)
     device = cfg.device or best_device()
-    policy, pre, post, pcfg = load_policy(ckpt.model_dir, device, cfg.temporal_ensemble_coeff)
+    policy, pre, post, pcfg = load_policy(ckpt.model_dir, device, cfg.temporal_ensemble_coeff, cfg.trace)
     try:
         cams = CameraSetup.from_policy_features(pcfg.input_features)
     except ValueError as exc:
@@ -809,12 +813,14 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
         "obs_mode": train_meta.obs_mode if train_meta else ("pixels" if cams.cameras else "state"),
         "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
         "expert_actions": cfg.expert_actions,
+        "trace": cfg.trace,
     }
     worker = {
         "policy": str(ckpt.model_dir),
         "device": cfg.device,
         "temporal_ensemble_coeff": cfg.temporal_ensemble_coeff,
         "expert_actions": cfg.expert_actions,
+        "trace": cfg.trace,
     }
     actor = _policy_actor(policy, pre, post, spec, cfg.expert_actions)
     return _run(cfg, setup, actor, policy_info, device, train_meta, progress, worker)

@@ -64,6 +64,12 @@ def build_parser() -> cli.OneLineErrorParser:
     )
     p.add_argument("--device", default=None, help="cpu, cuda, mps (default: best available)")
     p.add_argument(
+        "--no_trace",
+        dest="trace",
+        action="store_false",
+        help="run Diffusion Policy's UNet eagerly instead of as a TorchScript trace (same actions, slower)",
+    )
+    p.add_argument(
         "--episode_length", type=int, default=None, help="override the task's episode length (steps)"
     )
     p.add_argument(
