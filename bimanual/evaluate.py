@@ -198,9 +198,10 @@ class TracedUnet:
 
     At batch 1 on a CPU the 1-D UNet of a state-mode Diffusion Policy is bound by Python and dispatch
     overhead (hundreds of small ops per denoising step, ten steps a chunk); the trace runs the same aten
-    ops in the same order without it, about 1.5x faster on the UNet (outputs equal eager ones: tested).
+    ops in the same order without it (README: 1.75x off the median chunk; outputs equal eager ones: tested).
     Inference only: the trace is built on the first call of each input shape (that chunk includes the
-    tracing, tens of milliseconds) and training never sees it.
+    tracing, tens of milliseconds) and training never sees it. A trace holds a frozen copy of the weights
+    and is built on the device of its first input: move or change the policy before its first chunk.
     """
 
     def __init__(self, unet: Any) -> None:
