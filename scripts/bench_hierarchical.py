@@ -7,7 +7,11 @@ condition after every phase, and write the table and a report.
 Phase 1, the legs (`walk` with the arms reaching, so the expert's arms move while the legs learn):
 DART demos (`bimanual-record --action-noise`), `configs/train/walk_hierarchical_legs.yaml` (the leg policy
 alone), then `bimanual-dagger` rounds in which the expert drives the arms (`--expert_actions arms`) and
-labels every state the learned legs reach.
+labels every state the learned legs reach. Then, for each condition whose task is not `walk` (the payloads of
+`carry`, the standing reach of `walk_and_reach`), the same legs go on learning on that task before any arm
+is trained: a leg-only run on the condition's demos started from the phase-1 legs (`--policy.legs_from`,
+`--policy.train_parts=legs`) and `--phase1-task-rounds` DAgger rounds of the legs under the expert's arms on
+a copy of those demos. That condition's controller is built on these legs.
 Phase 2, the arms, per condition: clean expert demos of the condition's task, the arm policy trained with
 the phase-1 legs frozen (`configs/train/hierarchical_arms.yaml`, `--policy.legs_from`), then one DAgger round
 with beta 0 in which the learned legs walk and the expert's arms act and label (demos recorded with the
@@ -53,8 +57,8 @@ ROWS = ("expert", "phase1", "phase2", "phase3")
 def sizes(args) -> dict[str, int]:
     if args.quick:
         return dict(
-            demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, episodes2=1,
-            dsteps2=20, rounds3=1, episodes3=1, dsteps3=20, eval=2, round_eval=1,
+            demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, steps1t=20, rounds1t=1,
+            episodes2=1, dsteps2=20, rounds3=1, episodes3=1, dsteps3=20, eval=2, round_eval=1,
         )
     return dict(
         demos1=args.demos,
@@ -64,6 +68,8 @@ def sizes(args) -> dict[str, int]:
         rounds1=args.phase1_rounds,
         episodes1=15,
         dsteps1=1500,
+        steps1t=1000,
+        rounds1t=args.phase1_task_rounds,
         episodes2=10,
         dsteps2=1000,
         rounds3=args.phase3_rounds,
@@ -125,6 +131,8 @@ def main() -> None:
     p.add_argument("--demos2", type=int, default=30, help="phase-2 demos per condition")
     p.add_argument("--action-noise", type=float, default=0.03, help="phase-1 DART sigma (rad)")
     p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
+    p.add_argument("--phase1-task-rounds", type=int, default=4,
+                   help="phase-1 DAgger rounds of the legs on each condition whose task is not walk (0: none)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
     p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
     p.add_argument("--phase3-beta", type=float, default=0.25, help="phase-3 DAgger beta of its first round")
@@ -138,12 +146,16 @@ def main() -> None:
         conditions = bc.parse_list(args.conditions, tuple(CONDITIONS), "conditions")
         bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "eval_episodes",
                           "workers", "threads")
+        if args.phase1_task_rounds < 0:
+            raise bc.BenchError("--phase1-task-rounds must be >= 0")
         if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
             raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
         n = sizes(args)
         want = {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr}
         if args.phase3_beta != 0.25:  # recorded when not the default (runs made before the option resume)
             want["phase3_beta"] = args.phase3_beta
+        if not n["rounds1t"]:  # sizes of runs made before phase 1 went on per task
+            del want["steps1t"], want["rounds1t"]
         bc.check_run_sizes(out, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
@@ -192,8 +204,13 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         else:
             bc.record(task, option_flags(opts), n["demos2"], d2, logs / f"record_{cond}.log",
                       workers=args.workers)
+        cond_legs = legs
+        if task != task1 and n["rounds1t"]:
+            cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads, workers)
+            times.took(f"{cond}_phase1_task_min", t2)
+            t2 = time.monotonic()
         bc.train(preset2, d2, task, runs / f"{cond}_phase2_bc", logs / f"train_{cond}_phase2.log",
-                 [f"--task={task}", f"--policy.legs_from={legs}", f"--steps={n['steps2']}",
+                 [f"--task={task}", f"--policy.legs_from={cond_legs}", f"--steps={n['steps2']}",
                   f"--save_freq={n['steps2']}", *threads])
         arms = dagger(
             runs / f"{cond}_phase2_bc", d2, task, runs / f"{cond}_phase2_dagger",
@@ -228,6 +245,23 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
     times.took("this_run_min", t0)
     bc.report([evals], out / "report", "Hierarchical humanoid controller", logs / "report.log")
     return write_table(out, results, times, loads, n)
+
+
+def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: dict[str, int], data: Path,
+              runs: Path, logs: Path, threads: list[str], workers: list[str]) -> Path:
+    """Phase 1 continued on ``task``: the phase-1 legs fine-tuned on the condition's demos, then DAgger rounds
+    of the legs alone (the expert drives the arms and labels every state) on a copy of the demos, so the
+    arms' phase-2 dataset stays the clean demos. The last round's run: its legs are the condition's."""
+    d = data / f"{cond}_legs"
+    copy_dataset(demos, d)
+    bc.train(preset, d, task, runs / f"{cond}_phase1_bc", logs / f"train_{cond}_phase1.log",
+             [f"--task={task}", f"--policy.legs_from={legs}", "--policy.train_parts=legs",
+              f"--steps={n['steps1t']}", f"--save_freq={n['steps1t']}", *threads])
+    return dagger(
+        runs / f"{cond}_phase1_bc", d, task, runs / f"{cond}_phase1_dagger", logs / f"dagger_{cond}_phase1.log",
+        [f"--rounds={n['rounds1t']}", f"--episodes={n['episodes1']}", f"--steps={n['dsteps1']}",
+         f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
+    )
 
 
 def write_table(out: Path, results, times, loads, n) -> str:
