@@ -232,6 +232,23 @@ def test_dropped_cap_is_grasp_slip(screw):
     assert "grasp_slip" in info["failure_tags"] and info["stage"] == 2
 
 
+def test_a_cap_knocked_off_the_table_lands_on_the_floor(screw):
+    """The workcell's floor collides: a part off the table edge comes to rest 0.75 m down, and the metrics
+    stay finite (before, it fell without end: a seat gap of tens of metres in the failed episodes)."""
+    env = screw
+    env.reset(seed=0)
+    task, m, d = env.task, env.model, env.data
+    q, v = task._part_qadr, task._part_dofadr
+    d.qpos[q : q + 3] = (0.75, 0.0, 0.05)  # beyond the table's edge (x = 0.6)
+    d.qvel[v : v + 6] = 0.0
+    hold_action = hold(env)
+    for _ in range(40):  # 2 s at 20 Hz: the fall takes 0.4 s
+        _, _, _, _, info = env.step(hold_action)
+    z = d.xpos[task._part_bid, 2]
+    assert -0.76 < z < -0.72, z
+    assert -1.0 < env.task.evaluate(m, d)["seat_gap_m"] < 0
+
+
 def test_grippers_touching_is_contact_collision(peg):
     env = peg
     env.reset(seed=0)
