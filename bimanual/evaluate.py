@@ -199,27 +199,41 @@ class TracedUnet:
     At batch 1 on a CPU the 1-D UNet of a state-mode Diffusion Policy is bound by Python and dispatch
     overhead (hundreds of small ops per denoising step, ten steps a chunk); the trace runs the same aten
     ops in the same order without it (README: 1.75x off the median chunk; outputs equal eager ones: tested).
-    Inference only: the trace is built on the first call of each input shape (that chunk includes the
-    tracing, tens of milliseconds) and training never sees it. A trace holds a frozen copy of the weights
-    and is built on the device of its first input: move or change the policy before its first chunk.
+    Inference only: the trace is built on the first call of each input shape, device and dtype (that chunk
+    includes the tracing, tens of milliseconds). A trace holds a frozen copy of the weights, so the traces
+    are dropped and rebuilt when any weight changes in place (an optimizer step, ``load_state_dict``: the
+    tensors' version counters) or moves; a call with gradients enabled (training) runs the eager UNet.
     """
 
     def __init__(self, unet: Any) -> None:
         self.unet = unet
         self._traces: dict[tuple, Any] = {}
+        self._weights: tuple | None = None
+
+    def _weights_key(self) -> tuple:
+        params = list(self.unet.parameters())
+        return (tuple(p.device for p in params[:1]), sum(p._version for p in params),
+                tuple(p.data_ptr() for p in params[:1]))
 
     def __call__(self, x: Any, timestep: Any, global_cond: Any = None) -> Any:
         import torch
 
-        key = tuple(None if a is None else tuple(a.shape) for a in (x, timestep, global_cond))
+        if torch.is_grad_enabled():  # a trace has no gradients to the weights
+            return self.unet(x, timestep, global_cond=global_cond)
+        weights = self._weights_key()
+        if weights != self._weights:
+            self._traces.clear()
+            self._weights = weights
+        args = tuple(a for a in (x, timestep, global_cond) if a is not None)
+        key = tuple((tuple(a.shape), a.device, a.dtype) for a in args) + ((global_cond is None),)
         trace = self._traces.get(key)
         if trace is None:
             # traced outside inference mode (TorchScript records no inference tensors), on clones
             with torch.inference_mode(False), torch.no_grad():
-                args = tuple(a.clone() for a in (x, timestep, global_cond) if a is not None)
-                trace = torch.jit.freeze(torch.jit.trace(self.unet.eval(), args, check_trace=False))
+                clones = tuple(a.clone() for a in args)
+                trace = torch.jit.freeze(torch.jit.trace(self.unet.eval(), clones, check_trace=False))
             self._traces[key] = trace
-        return trace(x, timestep) if global_cond is None else trace(x, timestep, global_cond)
+        return trace(*args)
 
 
 def trace_for_inference(policy: Any) -> None:

@@ -69,3 +69,25 @@ def test_other_policies_are_left_alone():
     policy = Plain()
     trace_for_inference(policy)
     assert not hasattr(policy, "diffusion")
+
+
+def test_trace_follows_changed_weights_and_training():
+    policy = _policy()
+    trace_for_inference(policy)
+    unet = policy.diffusion.unet
+    x, t, cond = torch.randn(1, 16, 6), torch.tensor([5]), torch.randn(1, 2 * (6 + 3))
+    with torch.inference_mode():
+        first = unet(x, t, global_cond=cond)
+    # an in-place change of the weights (what an optimizer step or load_state_dict does)
+    with torch.no_grad():
+        for p in unet.unet.parameters():
+            p.mul_(1.5)
+    with torch.inference_mode():
+        second = unet(x, t, global_cond=cond)
+        eager = unet.unet(x, t, global_cond=cond)
+    assert not torch.allclose(first, second)
+    assert torch.allclose(second, eager, atol=1e-6, rtol=0)
+    # with gradients on (training), the eager UNet runs: the loss reaches the weights
+    out = unet(x, t, global_cond=cond)
+    out.sum().backward()
+    assert all(p.grad is not None for p in unet.unet.parameters() if p.requires_grad)
