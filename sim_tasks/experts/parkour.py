@@ -155,8 +155,10 @@ class ParkourPlanParams:
     leg_reach_m: float = 0.83
     leg_fold_m: float = 0.5
     #: the walking controller's own settings (its step adjustment, swing-leg IK, pelvis height rate); the
-    #: per-step timing above replaces its fixed step time
-    walking: WalkingParams = WalkingParams(height_rate_mps=0.2)
+    #: per-step timing above replaces its fixed step time. The pelvis height changes at up to 0.1 m/s: at
+    #: 0.2 m/s the pelvis dropped so fast on a step down that the weight swung past the landing foot and the
+    #: robot fell sideways (boxes 0.26-0.32 m: 0/7 seeds at 0.2 m/s, 7/7 at 0.1; stairs at d = 0.4: 2/4 -> 4/4)
+    walking: WalkingParams = WalkingParams(height_rate_mps=0.1)
 
 
 @dataclass(frozen=True)
