@@ -69,6 +69,7 @@ def test_help(name):
         ("bench_pixels.py", ["--task", "pour"], "no pixel preset"),
         ("bench_hierarchical.py", ["--conditions", "idle,dance"], "unknown conditions dance"),
         ("bench_hierarchical.py", ["--phase1-rounds", "0"], "--phase1-rounds must be at least 1"),
+        ("bench_hierarchical.py", ["--phase1-task-rounds", "-1"], "--phase1-task-rounds must be >= 0"),
         ("why_bc_falls.py", ["--policy.path", "/nonexistent/run"], "no checkpoint"),
     ],
 )
