@@ -195,25 +195,35 @@ def centre_line(
 ) -> np.ndarray:
     """The path's lateral centre at ``xs`` (the feet go ``step_width_m`` / 2 either side of it).
 
-    y = 0 on ground that spans the course's width. Over a run of stepping stones it runs straight from the
-    run-up platform's start through the stones' centres and back to y = 0 a metre past the last stone, each
-    stone's stretch kept where both feet fit on it: so the path shifts sideways a little on every stone and
-    platform rather than all at once in the step across a gap.
+    y = 0 on ground that spans the course's width. Over a run of stepping stones it moves sideways only as
+    far as the stones force it: each stone allows the centre within ``room`` of its own centre (where both
+    feet fit on it), and the path keeps the previous stone's y while that is allowed, else goes to the
+    nearest allowed y (so it shifts by the least the stones need, not from centre to centre); between stones it
+    runs straight from one stone's middle to the next, and back to y = 0 a metre past the last. Centre to
+    centre, consecutive stones up to 0.6 m apart sideways swung the weight across in one step and past the
+    landing foot (d = 0: 0 of 3 evaluation seeds crossed; the least shift: 3 of 3, and 4 of 4 at d = 0.1).
+    Keeping the line 5 cm further inside each stone than the feet need made it worse (d = 0.1: 1 of 4).
     """
     yc = np.zeros_like(xs)
     half_foot = FOOT_HALF[1]
     for seg in course.segments:
         if not seg.stones:
             continue
-        px = [seg.x_range[0]] + [0.5 * (a + b) for a, b, _, _ in seg.stones] + [seg.obstacle_x[1] + 1.0]
-        py = [0.0] + [0.5 * (c + d) for _, _, c, d in seg.stones] + [0.0]
-        sel = (xs >= px[0]) & (xs <= px[-1])
-        yc[sel] = np.interp(xs[sel], px, py)
+        py, y = [0.0], 0.0
+        rooms = []
         for x0, x1, y0, y1 in seg.stones:
-            on = (xs >= x0) & (xs <= x1)
             room = max(0.0, 0.5 * (y1 - y0) - 0.5 * step_width_m - half_foot - margin_m)
             mid = 0.5 * (y0 + y1)
-            yc[on] = np.clip(yc[on], mid - room, mid + room)
+            y = float(np.clip(y, mid - room, mid + room))
+            py.append(y)
+            rooms.append((mid - room, mid + room))
+        py.append(0.0)
+        px = [seg.x_range[0]] + [0.5 * (a + b) for a, b, _, _ in seg.stones] + [seg.obstacle_x[1] + 1.0]
+        sel = (xs >= px[0]) & (xs <= px[-1])
+        yc[sel] = np.interp(xs[sel], px, py)
+        for (x0, x1, _, _), (lo, hi) in zip(seg.stones, rooms):
+            on = (xs >= x0) & (xs <= x1)
+            yc[on] = np.clip(yc[on], lo, hi)
     return yc
 
 

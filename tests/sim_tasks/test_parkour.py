@@ -12,7 +12,7 @@ import pytest
 import sim_tasks
 from sim_tasks import EXPERTS, TASKS, gym_id
 from sim_tasks.env import BimanualEnv, describe
-from sim_tasks.experts.parkour import ParkourExpert, PlanError, plan_footholds
+from sim_tasks.experts.parkour import ParkourExpert, PlanError, centre_line, plan_footholds
 from sim_tasks.tasks.parkour import DifficultyCurriculum, ParkourConfig, ParkourTask
 from sim_tasks.terrain import generate_course
 
@@ -262,11 +262,11 @@ def test_foothold_plan_avoids_edges_and_holes():
 
     for f in plan:
         assert not course.is_hole(f.x, f.y)
-        for dx in (-0.11, 0.11):
-            for dy in (-0.05, 0.05):
-                # every sole corner on the foothold's top (stones are at the ground's height), not the pit
+        for dx in (-0.11 - 0.025 + 1e-6, 0.11 + 0.025 - 1e-6):
+            for dy in (-0.05 - 0.02 + 1e-6, 0.05 + 0.02 - 1e-6):
+                # every corner of the sole grown by the plan's margins (2.5 cm along x, 2 cm sideways) on the
+                # foothold's top (stones are at the ground's height), not the pit
                 assert top_at(f.x + dx, f.y + dy) == pytest.approx(f.z, abs=1e-9)
-        assert course.edge_distance(f.x, f.y) > 0.05  # the grid's edges are at least a cell away
     sides = [f.side for f in plan]
     assert all(a != b for a, b in zip(sides, sides[1:], strict=False))
     wide = generate_course(ParkourConfig(terrain="gaps", difficulty=1.0).terrain_config(), 0)
@@ -274,8 +274,35 @@ def test_foothold_plan_avoids_edges_and_holes():
         plan_footholds(wide, feet)  # a 1 m gap is beyond a step
 
 
-@pytest.mark.parametrize("options", [{"terrain": "flat"}, {"terrain": "stairs", "difficulty": 0.1}])
-def test_teacher_crosses_flat_ground_and_easy_stairs(options):
+def test_path_over_stones_shifts_sideways_only_as_far_as_the_stones_force_it():
+    """Over a run of stones the feet's centre line keeps its y from stone to stone while both feet fit, and
+    otherwise moves to the nearest y where they do: each shift is the least the next stone needs. (Centre to
+    centre, the weight swung up to 0.6 m sideways in one step and the teacher fell at d = 0.)"""
+    course = generate_course(ParkourConfig(terrain="stones", difficulty=0.0).terrain_config(), 1_000_000)
+    xs = np.arange(0.0, course.end_x, 0.01)
+    yc = centre_line(course, xs)
+    runs = [seg.stones for seg in course.segments if seg.stones]
+    assert runs
+    for stones in runs:
+        prev, moved = 0.0, 0.0
+        at_middles = centre_line(course, np.array([0.5 * (s[0] + s[1]) for s in stones]))
+        for (x0, x1, y0, y1), y in zip(stones, at_middles, strict=True):
+            on = yc[(xs >= x0) & (xs <= x1)]
+            room = 0.5 * (y1 - y0) - 0.1 - 0.05 - 0.02  # half the stone less half the stance, a sole, a margin
+            mid = 0.5 * (y0 + y1)
+            assert np.all(np.abs(on - mid) <= room + 1e-9)  # both feet on the stone
+            need = max(0.0, abs(prev - mid) - room)
+            assert abs(y - prev) == pytest.approx(need, abs=1e-6)
+            moved += abs(y - prev)
+            prev = y
+        centres = [0.0] + [0.5 * (c + d) for _, _, c, d in stones]
+        assert moved < 0.5 * sum(abs(b - a) for a, b in zip(centres, centres[1:], strict=False))
+
+
+@pytest.mark.parametrize(
+    "options", [{"terrain": "flat"}, {"terrain": "stairs", "difficulty": 0.1}, {"terrain": "stones", "difficulty": 0.0}]
+)
+def test_teacher_crosses_flat_ground_easy_stairs_and_stones(options):
     env = BimanualEnv("parkour", render_mode=None, task_options=options)
     obs, _ = env.reset(seed=0)
     expert = ParkourExpert(env)
