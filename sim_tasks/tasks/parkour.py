@@ -120,7 +120,9 @@ class ParkourConfig(WalkConfig, CourseLayout):
     """Course (the ``CourseLayout`` knobs of ``TerrainConfig``), height scan, depth camera, reward scales and
     thresholds (SI)."""
 
-    episode_steps: int = 3000
+    #: 150 s: the default mixed course (8 segments, 30-33 m) takes the teacher ~105 s at ~0.3 m/s; at 3000
+    #: steps (60 s) it timed out at ~57% of the course in 20 of 20 episodes without a fall (d = 0)
+    episode_steps: int = 7500
     terminate_on_success: bool = True
     vx_range: tuple[float, float] = (0.4, 0.4)
     vy_range: tuple[float, float] = (0.0, 0.0)

@@ -354,6 +354,20 @@ def test_teacher_labels_states_off_its_own_plan():
     assert after > 0.02  # rad: the labels after the perturbation answer the perturbed state
 
 
+@pytest.mark.parametrize("difficulty", [0.0, 0.3])
+def test_the_default_mixed_course_fits_in_an_episode(difficulty):
+    """The teacher's planned crossing of the default course (mixed, 8 segments, 30-34 m) ends, with a tenth
+    to spare, before the episode is truncated (at 3000 steps every crossing timed out at ~57%)."""
+    env = BimanualEnv("parkour", render_mode=None, task_options={"difficulty": difficulty})
+    assert env.task.config.terrain == "mixed"
+    for seed in range(3):
+        env.reset(seed=seed)
+        expert = ParkourExpert(env)
+        expert.reset(env.np_random)
+        assert expert.plan_error is None
+        assert expert.controller._starts[-1] < 0.9 * env.episode_steps
+
+
 def test_teacher_takes_no_noise():
     env = BimanualEnv("parkour", render_mode=None, task_options={"terrain": "flat"})
     with pytest.raises(ValueError, match="no waypoint noise"):
