@@ -105,18 +105,26 @@ def copy_dataset(src: Path, dst: Path) -> None:
 
 
 class Times:
-    """Minutes per phase, kept in ``path`` across resumed runs: a phase a rerun skipped keeps the time it
-    took when it ran (a phase counts as run when it took over 0.2 min)."""
+    """Minutes per phase and the machine's load at its end, kept in ``path`` (and ``*_loads.json`` beside it)
+    across resumed runs: a phase a rerun skipped keeps the time it took and the load it ran under when it ran
+    (a phase counts as run when it took over 0.2 min)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self.load_path = path.with_name(path.stem + "_loads.json")
         self.minutes: dict[str, float] = json.loads(path.read_text()) if path.is_file() else {}
+        self.loads: dict[str, list[float]] = (
+            json.loads(self.load_path.read_text()) if self.load_path.is_file() else {}
+        )
 
     def took(self, name: str, since: float) -> None:
         minutes = (time.monotonic() - since) / 60
         if minutes > 0.2 or name not in self.minutes:
             self.minutes[name] = minutes
             self.path.write_text(json.dumps(self.minutes, indent=1))
+            # the 5- and 15-minute averages at a phase's end are the load it ran under
+            self.loads[name] = bc.load_now()
+            self.load_path.write_text(json.dumps(self.loads, indent=1))
 
 
 def metric(info: dict[str, Any], name: str) -> float | None:
@@ -293,10 +301,12 @@ def write_table(out: Path, results, times, loads, n) -> str:
     header = ["condition", "policy", "falls", "tracking error (m/s)", "success (95% CI)", "bar", "verdict"]
     table = bc.markdown_table(header, rows)
     timing = ", ".join(f"{k} {v:.1f}" for k, v in times.minutes.items())
-    text = f"{table}\n\ntimes (min): {timing}\nload (1/5/15 min): {json.dumps(loads)}\n"
+    text = f"{table}\n\ntimes (min): {timing}\n"
+    text += f"load at each phase's end (1/5/15 min, from the run that ran it): {json.dumps(times.loads)}\n"
+    text += f"load of this run (1/5/15 min): {json.dumps(loads)}\n"
     text += f"sizes: {json.dumps(n)}\n"
     (out / "hierarchical.md").write_text(text)
-    summary = {"rows": data, "times_min": times.minutes, "load": loads, "sizes": n}
+    summary = {"rows": data, "times_min": times.minutes, "phase_load": times.loads, "load": loads, "sizes": n}
     (out / "hierarchical.json").write_text(json.dumps(summary, indent=1))
     return text
 

@@ -157,7 +157,8 @@ class ParkourPlanParams:
     #: the walking controller's own settings (its step adjustment, swing-leg IK, pelvis height rate); the
     #: per-step timing above replaces its fixed step time. The pelvis height changes at up to 0.1 m/s: at
     #: 0.2 m/s the pelvis dropped so fast on a step down that the weight swung past the landing foot and the
-    #: robot fell sideways (boxes 0.26-0.32 m: 0/7 seeds at 0.2 m/s, 7/7 at 0.1; stairs at d = 0.4: 2/4 -> 4/4)
+    #: robot fell sideways (boxes 0.26-0.32 m: 0/7 seeds at 0.2 m/s, 7/7 at 0.1; stairs at d = 0.4: 2/4 ->
+    #: 4/4)
     walking: WalkingParams = WalkingParams(height_rate_mps=0.1)
 
 
@@ -198,8 +199,8 @@ def centre_line(
     y = 0 on ground that spans the course's width. Over a run of stepping stones it moves sideways only as
     far as the stones force it: each stone allows the centre within ``room`` of its own centre (where both
     feet fit on it), and the path keeps the previous stone's y while that is allowed, else goes to the
-    nearest allowed y (so it shifts by the least the stones need, not from centre to centre); between stones it
-    runs straight from one stone's middle to the next, and back to y = 0 a metre past the last. Centre to
+    nearest allowed y (so it shifts by the least the stones need, not from centre to centre); between stones
+    it runs straight from one stone's middle to the next, and back to y = 0 a metre past the last. Centre to
     centre, consecutive stones up to 0.6 m apart sideways swung the weight across in one step and past the
     landing foot (d = 0: 0 of 3 evaluation seeds crossed; the least shift: 3 of 3, and 4 of 4 at d = 0.1).
     Keeping the line 5 cm further inside each stone than the feet need made it worse (d = 0.1: 1 of 4).
@@ -211,7 +212,7 @@ def centre_line(
             continue
         py, y = [0.0], 0.0
         rooms = []
-        for x0, x1, y0, y1 in seg.stones:
+        for _, _, y0, y1 in seg.stones:
             room = max(0.0, 0.5 * (y1 - y0) - 0.5 * step_width_m - half_foot - margin_m)
             mid = 0.5 * (y0 + y1)
             y = float(np.clip(y, mid - room, mid + room))
@@ -221,7 +222,7 @@ def centre_line(
         px = [seg.x_range[0]] + [0.5 * (a + b) for a, b, _, _ in seg.stones] + [seg.obstacle_x[1] + 1.0]
         sel = (xs >= px[0]) & (xs <= px[-1])
         yc[sel] = np.interp(xs[sel], px, py)
-        for (x0, x1, _, _), (lo, hi) in zip(seg.stones, rooms):
+        for (x0, x1, _, _), (lo, hi) in zip(seg.stones, rooms, strict=True):
             on = (xs >= x0) & (xs <= x1)
             yc[on] = np.clip(yc[on], lo, hi)
     return yc

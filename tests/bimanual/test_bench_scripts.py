@@ -292,3 +292,24 @@ def test_pixels_smoke_end_to_end(policy, tmp_path):
     info = json.loads((out / "eval" / "eval_info.json").read_text())
     assert info["policy"]["obs_mode"] == "pixels" and info["overall"]["n_episodes"] == 2
     assert (out / "report" / "report.md").is_file()
+
+
+def test_hierarchical_times_keep_each_phase_and_its_load_across_a_resume(monkeypatch, tmp_path):
+    """A phase a rerun skips keeps the minutes and the load of the run that ran it (the table reports the
+    load a phase ran under, not the resumed run's)."""
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    import time
+
+    import bench_common
+    import bench_hierarchical
+
+    monkeypatch.setattr(bench_common, "load_now", lambda: [2.5, 2.0, 1.5])
+    first = bench_hierarchical.Times(tmp_path / "bench_times.json")
+    first.took("phase1_min", time.monotonic() - 600)  # ran: 10 min at load 2.5
+    monkeypatch.setattr(bench_common, "load_now", lambda: [0.1, 0.1, 0.1])
+    again = bench_hierarchical.Times(tmp_path / "bench_times.json")
+    again.took("phase1_min", time.monotonic())  # skipped on the rerun: took no time
+    again.took("idle_phase2_min", time.monotonic() - 120)  # ran now
+    reread = bench_hierarchical.Times(tmp_path / "bench_times.json")
+    assert reread.minutes["phase1_min"] == pytest.approx(10.0, abs=0.05)
+    assert reread.loads == {"phase1_min": [2.5, 2.0, 1.5], "idle_phase2_min": [0.1, 0.1, 0.1]}

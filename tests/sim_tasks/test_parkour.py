@@ -288,7 +288,7 @@ def test_path_over_stones_shifts_sideways_only_as_far_as_the_stones_force_it():
         at_middles = centre_line(course, np.array([0.5 * (s[0] + s[1]) for s in stones]))
         for (x0, x1, y0, y1), y in zip(stones, at_middles, strict=True):
             on = yc[(xs >= x0) & (xs <= x1)]
-            room = 0.5 * (y1 - y0) - 0.1 - 0.05 - 0.02  # half the stone less half the stance, a sole, a margin
+            room = 0.5 * (y1 - y0) - 0.1 - 0.05 - 0.02  # half the stone less half the stance, sole, margin
             mid = 0.5 * (y0 + y1)
             assert np.all(np.abs(on - mid) <= room + 1e-9)  # both feet on the stone
             need = max(0.0, abs(prev - mid) - room)
@@ -300,7 +300,8 @@ def test_path_over_stones_shifts_sideways_only_as_far_as_the_stones_force_it():
 
 
 @pytest.mark.parametrize(
-    "options", [{"terrain": "flat"}, {"terrain": "stairs", "difficulty": 0.1}, {"terrain": "stones", "difficulty": 0.0}]
+    "options",
+    [{"terrain": "flat"}, {"terrain": "stairs", "difficulty": 0.1}, {"terrain": "stones", "difficulty": 0.0}],
 )
 def test_teacher_crosses_flat_ground_easy_stairs_and_stones(options):
     env = BimanualEnv("parkour", render_mode=None, task_options=options)
