@@ -209,11 +209,13 @@ class TracedUnet:
         self.unet = unet
         self._traces: dict[tuple, Any] = {}
         self._weights: tuple | None = None
+        # the Parameter objects stay the same through load_state_dict and .to() (their data changes): listed
+        # once, not on every denoising step
+        self._params = list(unet.parameters())
 
     def _weights_key(self) -> tuple:
-        params = list(self.unet.parameters())
-        return (tuple(p.device for p in params[:1]), sum(p._version for p in params),
-                tuple(p.data_ptr() for p in params[:1]))
+        first = self._params[0]
+        return first.device, first.data_ptr(), sum(p._version for p in self._params)
 
     def __call__(self, x: Any, timestep: Any, global_cond: Any = None) -> Any:
         import torch
