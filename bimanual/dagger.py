@@ -783,7 +783,7 @@ def run_dagger(cfg: DaggerConfig, progress: bool = True, log=print) -> list[dict
                 raise DaggerError(f"round {k}: {exc}", exit_code=1) from None
             added, total, episodes = round_frames(cfg.root, cfg.data_round(k))
             log(
-                f"round {k}: dataset has {episodes} round-{k} episode(s), {added} frames; "
+                f"round {k}: dataset has {episodes} round-{cfg.data_round(k)} episode(s), {added} frames; "
                 f"fine-tuning {cfg.steps} steps"
             )
             run_dir = finetune(cfg, start, prev, tmp / "train")

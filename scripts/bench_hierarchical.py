@@ -15,7 +15,9 @@ a copy of those demos. That condition's controller is built on these legs.
 Phase 2, the arms, per condition: clean expert demos of the condition's task, the arm policy trained with
 the phase-1 legs frozen (`configs/train/hierarchical_arms.yaml`, `--policy.legs_from`), then one DAgger round
 with beta 0 in which the learned legs walk and the expert's arms act and label (demos recorded with the
-learned legs in the loop), fine-tuning the arms only.
+learned legs in the loop), fine-tuning the arms only; then `--phase2-arm-rounds` DAgger rounds in which the
+learned arms act (the expert's with probability 0.5, halving), the expert labels and the arms alone are
+fine-tuned, so that the arms learn from their own deviations before phase 3 moves the legs.
 Phase 3, both, per condition: DAgger rounds of the whole policy (`--policy.train_parts=all`) at a low
 learning rate.
 
@@ -58,7 +60,7 @@ def sizes(args) -> dict[str, int]:
     if args.quick:
         return dict(
             demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, steps1t=20, rounds1t=1,
-            episodes2=1, dsteps2=20, rounds3=1, episodes3=1, dsteps3=20, eval=2, round_eval=1,
+            episodes2=1, dsteps2=20, rounds2a=1, rounds3=1, episodes3=1, dsteps3=20, eval=2, round_eval=1,
         )
     return dict(
         demos1=args.demos,
@@ -72,8 +74,9 @@ def sizes(args) -> dict[str, int]:
         rounds1t=args.phase1_task_rounds,
         episodes2=10,
         dsteps2=1000,
+        rounds2a=args.phase2_arm_rounds,
         rounds3=args.phase3_rounds,
-        episodes3=10,
+        episodes3=args.phase3_episodes,
         dsteps3=1000,
         eval=args.eval_episodes,
         round_eval=10,
@@ -141,7 +144,10 @@ def main() -> None:
     p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
     p.add_argument("--phase1-task-rounds", type=int, default=4,
                    help="phase-1 DAgger rounds of the legs on each condition whose task is not walk (0: none)")
+    p.add_argument("--phase2-arm-rounds", type=int, default=2,
+                   help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
+    p.add_argument("--phase3-episodes", type=int, default=10, help="phase-3 DAgger rollouts per round")
     p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
     p.add_argument("--phase3-beta", type=float, default=0.25, help="phase-3 DAgger beta of its first round")
     p.add_argument("--eval-episodes", type=int, default=50, help="evaluation episodes per row")
@@ -152,10 +158,12 @@ def main() -> None:
     out = args.out or Path("outputs/bench_hierarchical")
     try:
         conditions = bc.parse_list(args.conditions, tuple(CONDITIONS), "conditions")
-        bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "eval_episodes",
+        bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "phase3_episodes",
+                          "eval_episodes",
                           "workers", "threads")
-        if args.phase1_task_rounds < 0:
-            raise bc.BenchError("--phase1-task-rounds must be >= 0")
+        for name in ("phase1_task_rounds", "phase2_arm_rounds"):
+            if getattr(args, name) < 0:
+                raise bc.BenchError(f"--{name.replace('_', '-')} must be >= 0")
         if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
             raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
         n = sizes(args)
@@ -164,6 +172,8 @@ def main() -> None:
             want["phase3_beta"] = args.phase3_beta
         if not n["rounds1t"]:  # sizes of runs made before phase 1 went on per task
             del want["steps1t"], want["rounds1t"]
+        if not n["rounds2a"]:  # sizes of runs made before phase 2 had rounds of its own arms
+            del want["rounds2a"]
         bc.check_run_sizes(out, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
@@ -220,18 +230,29 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         bc.train(preset2, d2, task, runs / f"{cond}_phase2_bc", logs / f"train_{cond}_phase2.log",
                  [f"--task={task}", f"--policy.legs_from={cond_legs}", f"--steps={n['steps2']}",
                   f"--save_freq={n['steps2']}", *threads])
-        arms = dagger(
+        arms_bc = dagger(
             runs / f"{cond}_phase2_bc", d2, task, runs / f"{cond}_phase2_dagger",
             logs / f"dagger_{cond}_phase2.log",
             ["--rounds=1", "--beta=0", f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
              f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
         )
+        arms, offset = arms_bc, 1
+        if n["rounds2a"]:
+            # the learned arms act (with the expert's, beta 0.5 halving) on the frozen legs: the arms meet
+            # their own deviations before phase 3; rounds 2.. of this dataset
+            arms = dagger(
+                arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger", logs / f"dagger_{cond}_phase2_arms.log",
+                [f"--rounds={n['rounds2a']}", f"--round_offset={offset}", "--beta=0.5",
+                 f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}", f"--eval_episodes={n['round_eval']}",
+                 *workers, *threads],
+            )
+            offset += n["rounds2a"]
         times.took(f"{cond}_phase2_min", t2)
         t3 = time.monotonic()
         both = dagger(
             arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
-            # the phase-2 round is round 1 of this dataset: phase 3's rounds continue from 2 (new seeds)
-            [f"--rounds={n['rounds3']}", "--round_offset=1", f"--beta={args.phase3_beta}",
+            # phase 2's rounds come first in this dataset: phase 3's rounds continue after them (new seeds)
+            [f"--rounds={n['rounds3']}", f"--round_offset={offset}", f"--beta={args.phase3_beta}",
              f"--episodes={n['episodes3']}", f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}",
              "--policy.train_parts=all", f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
         )
@@ -241,7 +262,7 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         results[cond] = {
             "expert": bc.evaluate_expert(task, opts, ev / "expert", logs / f"eval_{cond}_expert.log",
                                          episodes=ep),
-            "phase1": bc.evaluate(arms, ev / "phase1", logs / f"eval_{cond}_phase1.log", episodes=ep,
+            "phase1": bc.evaluate(arms_bc, ev / "phase1", logs / f"eval_{cond}_phase1.log", episodes=ep,
                                   extra=["--expert_actions=arms", *threads]),
             "phase2": bc.evaluate(arms, ev / "phase2", logs / f"eval_{cond}_phase2.log", episodes=ep,
                                   extra=threads),

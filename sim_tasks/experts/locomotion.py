@@ -633,6 +633,11 @@ class WalkAndReachExpert(WalkExpert):
     over the feet while it does), then, once settled, the hand on the reach point's side moves on a
     min-jerk path to it (null-space-regularised arm IK every tick); the controller plans with the
     reaching arm, so its CoM matching shifts the pelvis back as the arm goes forward.
+
+    The side is chosen when the reach starts, from the point's side of the measured pelvis (heading
+    frame), which a policy sees (``reach_point_y`` of the task's state), not from the point's world y:
+    where the robot stopped a few cm beside the centre line, the two differ for points near it, and a
+    label from the world y would be the other arm than the one the learner's observation points to.
     """
 
     name = "walk_and_reach"
@@ -651,8 +656,14 @@ class WalkAndReachExpert(WalkExpert):
         super().reset(rng)
         self._reach_start: int | None = None
         self._stood: int | None = None
-        point = self.env.task.reach_point
-        self.side = "left" if point[1] >= 0 else "right"
+        self.side = self._point_side()
+
+    def _point_side(self) -> str:
+        """The arm on the reach point's side of the measured pelvis (heading frame)."""
+        emb, d = self.env.embodiment, self.env.data
+        pos, mat = emb.base_pose(d)
+        rel = rot_z(yaw_of(mat)).T @ (self.env.task.reach_point - pos)
+        return "left" if rel[1] >= 0 else "right"
 
     def act(self, obs: dict) -> np.ndarray:
         env, ctl = self.env, self.controller
@@ -663,10 +674,11 @@ class WalkAndReachExpert(WalkExpert):
             if self._stood is None:
                 self._stood = self._steps
         if self._stood is not None and (self._steps - self._stood) * env.control_dt >= self.settle_s:
-            eff = self.side
             if self._reach_start is None:
                 self._reach_start = self._steps
-                self._hand0, _ = env.embodiment.effector_pose(env.data, eff)
+                self.side = self._point_side()
+                self._hand0, _ = env.embodiment.effector_pose(env.data, self.side)
+            eff = self.side
             t = (self._steps - self._reach_start) * env.control_dt
             point = env.task.reach_point
             above = point + np.array(self.above_m)

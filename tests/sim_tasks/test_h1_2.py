@@ -271,6 +271,35 @@ def test_walk_and_reach_expert_touches_the_point():
     assert not info["fallen"] and info["success"] and info["hand_distance_m"] < 0.03
 
 
+def test_walk_and_reach_expert_takes_the_arm_on_the_points_side_of_the_pelvis_not_of_the_world():
+    # a point 3 cm left of the centre line; once the robot has stopped, it is moved 8 cm to the left (the whole
+    # robot, before the reach starts): the point is then on the pelvis's right, which is what a policy sees,
+    # so the right arm reaches (the world y would say left)
+    env = BimanualEnv(
+        "walk_and_reach",
+        task_options={"target_distance_range_m": [2.0, 2.0], "lateral_offset_range_m": [0.03, 0.03]},
+    )
+    expert = EXPERTS.get("walk_and_reach")(env)
+    obs, _ = env.reset(seed=3)
+    expert.reset(env.np_random)
+    info: dict = {}
+    moved = False
+    for _ in range(env.task.config.episode_steps):
+        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        if expert._stood is not None and not moved:
+            env.data.qpos[1] += 0.08  # the free joint's y
+            mujoco.mj_forward(env.model, env.data)
+            moved = True  # the experts read the state from env.data, not from obs
+        if terminated or truncated:
+            break
+    assert moved and expert._reach_start is not None
+    assert env.task.reach_point[1] > 0 and expert.side == "right"
+    assert not info["fallen"] and info["success"]
+    hand = {side: env.embodiment.effector_pose(env.data, side)[0] for side in ("left", "right")}
+    assert np.linalg.norm(hand["right"] - env.task.reach_point) < 0.03
+    assert np.linalg.norm(hand["left"] - env.task.reach_point) > 0.15
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("task", "options", "max_falls"),
