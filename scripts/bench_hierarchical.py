@@ -59,8 +59,9 @@ ROWS = ("expert", "phase1", "phase2", "phase3")
 def sizes(args) -> dict[str, int]:
     if args.quick:
         return dict(
-            demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, steps1t=20, rounds1t=1,
-            episodes2=1, dsteps2=20, rounds2a=1, rounds3=1, episodes3=1, dsteps3=20, eval=2, round_eval=1,
+            demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, steps1t=20,
+            rounds1t=1, episodes2=1, dsteps2=20, rounds2a=1, rounds3=1, episodes3=1, dsteps3=20, eval=2,
+            round_eval=1,
         )
     return dict(
         demos1=args.demos,
@@ -143,7 +144,7 @@ def main() -> None:
     p.add_argument("--action-noise", type=float, default=0.03, help="phase-1 DART sigma (rad)")
     p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
     p.add_argument("--phase1-task-rounds", type=int, default=4,
-                   help="phase-1 DAgger rounds of the legs on each condition whose task is not walk (0: none)")
+                   help="phase-1 DAgger rounds of the legs on each condition not on walk (0: none)")
     p.add_argument("--phase2-arm-rounds", type=int, default=2,
                    help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
@@ -241,10 +242,11 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
             # the learned arms act (with the expert's, beta 0.5 halving) on the frozen legs: the arms meet
             # their own deviations before phase 3; rounds 2.. of this dataset
             arms = dagger(
-                arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger", logs / f"dagger_{cond}_phase2_arms.log",
+                arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger",
+                logs / f"dagger_{cond}_phase2_arms.log",
                 [f"--rounds={n['rounds2a']}", f"--round_offset={offset}", "--beta=0.5",
-                 f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}", f"--eval_episodes={n['round_eval']}",
-                 *workers, *threads],
+                 f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
+                 f"--eval_episodes={n['round_eval']}", *workers, *threads],
             )
             offset += n["rounds2a"]
         times.took(f"{cond}_phase2_min", t2)
@@ -287,7 +289,8 @@ def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: di
              [f"--task={task}", f"--policy.legs_from={legs}", "--policy.train_parts=legs",
               f"--steps={n['steps1t']}", f"--save_freq={n['steps1t']}", *threads])
     return dagger(
-        runs / f"{cond}_phase1_bc", d, task, runs / f"{cond}_phase1_dagger", logs / f"dagger_{cond}_phase1.log",
+        runs / f"{cond}_phase1_bc", d, task, runs / f"{cond}_phase1_dagger",
+        logs / f"dagger_{cond}_phase1.log",
         [f"--rounds={n['rounds1t']}", f"--episodes={n['episodes1']}", f"--steps={n['dsteps1']}",
          f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
     )

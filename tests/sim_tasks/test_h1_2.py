@@ -272,9 +272,9 @@ def test_walk_and_reach_expert_touches_the_point():
 
 
 def test_walk_and_reach_expert_takes_the_arm_on_the_points_side_of_the_pelvis_not_of_the_world():
-    # a point 3 cm left of the centre line; once the robot has stopped, it is moved 8 cm to the left (the whole
-    # robot, before the reach starts): the point is then on the pelvis's right, which is what a policy sees,
-    # so the right arm reaches (the world y would say left)
+    # a point 3 cm left of the centre line; once the robot has stopped, it is moved 8 cm to the left (the
+    # whole robot, before the reach starts): the point is then on the pelvis's right, which is what a policy
+    # sees, so the right arm reaches (the world y would say left)
     env = BimanualEnv(
         "walk_and_reach",
         task_options={"target_distance_range_m": [2.0, 2.0], "lateral_offset_range_m": [0.03, 0.03]},
