@@ -14,6 +14,9 @@ DAGGER_ROUND = "dagger_round"
 
 #: recording seeds live in [0, EVAL_SEED_START); evaluation seeds start at EVAL_SEED_START
 EVAL_SEED_START = 1_000_000
+#: validation seeds (choosing between checkpoints), apart from the evaluation seeds and from DAgger's rollout
+#: seeds (2,000,000 + round x 10,000, rounds up to 200)
+VALIDATION_SEED_START = 5_000_000
 
 #: decoder that works without system FFmpeg libraries (torchcodec needs them)
 VIDEO_BACKEND = "pyav"

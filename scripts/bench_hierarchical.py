@@ -22,7 +22,11 @@ Phase 3, both, per condition: DAgger rounds of the whole policy (`--policy.train
 learning rate.
 
 Rows per condition: the expert; phase 1 (the phase-2 checkpoint with `--expert_actions arms`: its legs are
-the phase-1 legs unchanged, the expert's arms); phase 2; phase 3. Conditions (the issue's table): arms idle
+the phase-1 legs unchanged, the expert's arms); phase 2; phase 3; and the final controller: the phase-2 or
+the phase-3 checkpoint, whichever does better on `--eval-episodes` validation episodes (seeds from
+5,000,000, apart from the evaluation seeds; success for walk_and_reach, else the bar, then falls, then the
+tracking error), shown with its evaluation-seed row (phase 3 fine-tunes the legs on few states of a
+condition, which can cost a condition the legs already walked). Conditions (the issue's table): arms idle
 (`walk`), arms reaching (`walk`, arm_task reach), carrying 2 kg and 5 kg (`carry`), `walk_and_reach`.
 Writes DIR/eval/<condition>/<row>/eval_info.json (fall rate `overall.metrics.fallen`, tracking error
 `overall.metrics.tracking_error_mps`), DIR/hierarchical.md and .json (the table with the bars, the phase
@@ -40,6 +44,8 @@ from typing import Any
 
 import bench_common as bc
 
+from bimanual.constants import VALIDATION_SEED_START
+
 PROG = "bench_hierarchical.py"
 #: condition -> (task, task options, product's typical tracking error m/s, typical fall rate); the bar for
 #: the learned controller is to match the typical figures (issue: closed-loop imitation)
@@ -53,7 +59,9 @@ CONDITIONS: dict[str, tuple[str, dict[str, Any], float | None, float | None]] = 
 #: the walk_and_reach success bar
 REACH_SUCCESS_BAR = 0.80
 PHASE1 = "reach"
-ROWS = ("expert", "phase1", "phase2", "phase3")
+ROWS = ("expert", "phase1", "phase2", "phase3", "final")
+#: the checkpoints the final controller is chosen from, by their validation episodes
+CANDIDATES = ("phase2", "phase3")
 
 
 def sizes(args) -> dict[str, int]:
@@ -271,6 +279,14 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
             "phase3": bc.evaluate(both, ev / "phase3", logs / f"eval_{cond}_phase3.log", episodes=ep,
                                   extra=threads),
         }
+        val = {
+            row: bc.evaluate(ckpt, out / "validation" / cond / row, logs / f"validation_{cond}_{row}.log",
+                             episodes=ep, extra=[f"--seed_start={VALIDATION_SEED_START}", *threads])
+            for row, ckpt in zip(CANDIDATES, (arms, both), strict=True)
+        }
+        chosen = choose(cond, val)
+        results[cond]["final"] = {**results[cond][chosen], "chosen": chosen,
+                                  "validation": {r: summary(cond, v) for r, v in val.items()}}
         write_table(out, results, times, loads, n)  # each finished condition is in the table at once
     loads["end"] = bc.load_now()
     times.took("this_run_min", t0)
@@ -296,32 +312,57 @@ def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: di
     )
 
 
+def summary(cond: str, info: dict[str, Any]) -> dict[str, Any]:
+    """Success, falls, tracking error and whether the condition's bar is met, from an eval_info."""
+    falls, err = metric(info, "fallen"), metric(info, "tracking_error_mps")
+    succ = float(info["overall"]["success_rate"])
+    if cond == "walk_and_reach":
+        ok = succ >= REACH_SUCCESS_BAR
+    else:
+        typ_err, typ_fall = CONDITIONS[cond][2:]
+        ok = err is not None and falls is not None and err <= typ_err and falls <= typ_fall
+    return {"success": succ, "falls": falls, "tracking_error_mps": err, "bar_met": ok}
+
+
+def choose(cond: str, val: dict[str, dict[str, Any]]) -> str:
+    """The candidate that does best on its validation episodes: success first on walk_and_reach, else the
+    bar; then fewer falls, then less tracking error; a tie keeps the later phase."""
+
+    def key(row: str) -> tuple:
+        s = summary(cond, val[row])
+        first = s["success"] if cond == "walk_and_reach" else float(s["bar_met"])
+        return (first, -(s["falls"] or 0.0), -(s["tracking_error_mps"] or 0.0), CANDIDATES.index(row))
+
+    return max(CANDIDATES, key=key)
+
+
 def write_table(out: Path, results, times, loads, n) -> str:
     labels = {
         "expert": "scripted expert",
         "phase1": "phase 1: learned legs, expert arms",
         "phase2": "phase 2: learned legs (frozen) + learned arms",
         "phase3": "phase 3: both fine-tuned (DAgger)",
+        "final": "final: {chosen} (chosen on validation seeds)",
     }
     rows, data = [], []
     for cond, by_row in results.items():
         task, opts, typ_err, typ_fall = CONDITIONS[cond]
+        if cond == "walk_and_reach":
+            bar = f"success >= {REACH_SUCCESS_BAR:.0%}"
+        else:
+            bar = f"<= {typ_err:.2f} m/s, <= {typ_fall:.0%} falls"
         for row in ROWS:
             info = by_row[row]
-            falls, err = metric(info, "fallen"), metric(info, "tracking_error_mps")
-            succ = float(info["overall"]["success_rate"])
-            if cond == "walk_and_reach":
-                bar = f"success >= {REACH_SUCCESS_BAR:.0%}"
-                ok = succ >= REACH_SUCCESS_BAR if row != "expert" else None
-            else:
-                bar = f"<= {typ_err:.2f} m/s, <= {typ_fall:.0%} falls"
-                ok = (err is not None and falls is not None and err <= typ_err and falls <= typ_fall
-                      if row != "expert" else None)
-            rows.append([cond, labels[row], bc.pct(falls), "-" if err is None else f"{err:.3f}",
+            s = summary(cond, info)
+            ok = s["bar_met"] if row != "expert" else None
+            err = s["tracking_error_mps"]
+            label = labels[row].format(chosen=info.get("chosen", "").replace("phase", "phase "))
+            rows.append([cond, label, bc.pct(s["falls"]), "-" if err is None else f"{err:.3f}",
                          bc.success_cell(info), bar, bc.verdict(ok)])
-            data.append({"condition": cond, "task": task, "options": opts, "row": row, "falls": falls,
-                         "tracking_error_mps": err, "success": succ, "bar_met": ok,
-                         "n_episodes": info["overall"]["n_episodes"]})
+            extra = {k: info[k] for k in ("chosen", "validation") if k in info}
+            data.append({"condition": cond, "task": task, "options": opts, "row": row, "falls": s["falls"],
+                         "tracking_error_mps": err, "success": s["success"], "bar_met": ok,
+                         "n_episodes": info["overall"]["n_episodes"], **extra})
     header = ["condition", "policy", "falls", "tracking error (m/s)", "success (95% CI)", "bar", "verdict"]
     table = bc.markdown_table(header, rows)
     timing = ", ".join(f"{k} {v:.1f}" for k, v in times.minutes.items())
@@ -330,8 +371,8 @@ def write_table(out: Path, results, times, loads, n) -> str:
     text += f"load of this run (1/5/15 min): {json.dumps(loads)}\n"
     text += f"sizes: {json.dumps(n)}\n"
     (out / "hierarchical.md").write_text(text)
-    summary = {"rows": data, "times_min": times.minutes, "phase_load": times.loads, "load": loads, "sizes": n}
-    (out / "hierarchical.json").write_text(json.dumps(summary, indent=1))
+    doc = {"rows": data, "times_min": times.minutes, "phase_load": times.loads, "load": loads, "sizes": n}
+    (out / "hierarchical.json").write_text(json.dumps(doc, indent=1))
     return text
 
 

@@ -315,3 +315,25 @@ def test_hierarchical_times_keep_each_phase_and_its_load_across_a_resume(monkeyp
     reread = bench_hierarchical.Times(tmp_path / "bench_times.json")
     assert reread.minutes["phase1_min"] == pytest.approx(10.0, abs=0.05)
     assert reread.loads == {"phase1_min": [2.5, 2.0, 1.5], "idle_phase2_min": [0.1, 0.1, 0.1]}
+
+
+def _hier_info(success: float, falls: float, err: float) -> dict:
+    return {"overall": {"success_rate": success, "n_episodes": 50, "success_ci95": [0.0, 1.0], "n_success": 0,
+                        "metrics": {"fallen": falls, "tracking_error_mps": err}}}
+
+
+def test_hierarchical_final_controller_is_the_better_checkpoint_on_validation(monkeypatch):
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    import bench_hierarchical as bh
+
+    # walk_and_reach: success decides, whatever the falls
+    val = {"phase2": _hier_info(0.82, 0.10, 0.05), "phase3": _hier_info(0.78, 0.02, 0.04)}
+    assert bh.choose("walk_and_reach", val) == "phase2"
+    # idle: the bar (<= 2% falls, <= 0.08 m/s) first, then falls, then the tracking error
+    val = {"phase2": _hier_info(0.98, 0.02, 0.07), "phase3": _hier_info(0.90, 0.10, 0.05)}
+    assert bh.choose("idle", val) == "phase2"
+    val = {"phase2": _hier_info(0.96, 0.04, 0.05), "phase3": _hier_info(0.94, 0.06, 0.04)}
+    assert bh.choose("idle", val) == "phase2"  # neither meets it: fewer falls
+    val = {"phase2": _hier_info(1.0, 0.0, 0.05), "phase3": _hier_info(1.0, 0.0, 0.05)}
+    assert bh.choose("reach", val) == "phase3"  # a tie keeps the later phase
+    assert bh.summary("carry5", _hier_info(0.9, 0.10, 0.2))["bar_met"]  # <= 15%, <= 0.22 m/s
