@@ -261,9 +261,22 @@ def record(
     return run_logged(cmd, log)
 
 
+def train_finished(out_dir: Path) -> bool:
+    """True when the run in ``out_dir`` reached its last step (bimanual-train writes its metadata when
+    training starts, so a run killed part way has the metadata and an earlier checkpoint, or none)."""
+    meta = out_dir / TRAIN_META
+    step = out_dir / "checkpoints" / "last" / "training_state" / "training_step.json"
+    if not (meta.is_file() and step.is_file()):
+        return False
+    try:
+        return int(json.loads(step.read_text())["step"]) >= int(json.loads(meta.read_text())["steps"])
+    except (ValueError, KeyError, TypeError):
+        return False
+
+
 def train(preset: Path, data: Path, task: str, out_dir: Path, log: Path, overrides: list[str]) -> dict:
     """Train a preset on ``data`` into ``out_dir`` (skipped when the run finished before); its metadata."""
-    if not (out_dir / TRAIN_META).is_file():
+    if not train_finished(out_dir):
         if out_dir.exists() and any(out_dir.iterdir()):
             # a run killed part way: bimanual-train refuses a non-empty directory, start it afresh
             import shutil

@@ -337,3 +337,21 @@ def test_hierarchical_final_controller_is_the_better_checkpoint_on_validation(mo
     val = {"phase2": _hier_info(1.0, 0.0, 0.05), "phase3": _hier_info(1.0, 0.0, 0.05)}
     assert bh.choose("reach", val) == "phase3"  # a tie keeps the later phase
     assert bh.summary("carry5", _hier_info(0.9, 0.10, 0.2))["bar_met"]  # <= 15%, <= 0.22 m/s
+
+
+def test_a_training_killed_part_way_is_not_taken_as_finished(monkeypatch, tmp_path):
+    """bimanual-train writes its metadata when training starts: a resumed benchmark must look at the last
+    checkpoint's step, or it would build on a half-trained (or missing) checkpoint."""
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    import bench_common
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "bimanual_train.json").write_text(json.dumps({"steps": 1500}))
+    assert not bench_common.train_finished(run)  # killed before its first checkpoint
+    state = run / "checkpoints" / "last" / "training_state"
+    state.mkdir(parents=True)
+    (state / "training_step.json").write_text(json.dumps({"step": 1000}))
+    assert not bench_common.train_finished(run)  # killed after the step-1000 checkpoint
+    (state / "training_step.json").write_text(json.dumps({"step": 1500}))
+    assert bench_common.train_finished(run)
