@@ -584,11 +584,14 @@ class WalkExpert(Expert):
         cmd = self.env.task.command(self.env.data)
         return cmd, bool(np.any(np.abs(cmd) > 1e-3))
 
+    def _heading_rel(self, point: np.ndarray) -> np.ndarray:
+        """A world point relative to the measured pelvis, in the heading frame."""
+        pos, mat = self.env.embodiment.base_pose(self.env.data)
+        return rot_z(yaw_of(mat)).T @ (point - pos)
+
     def _hand_rel(self, side: str) -> np.ndarray:
         """A hand's position relative to the pelvis, in the heading frame."""
-        emb, d = self.env.embodiment, self.env.data
-        pos, mat = emb.base_pose(d)
-        return rot_z(yaw_of(mat)).T @ (emb.effector_pose(d, side)[0] - pos)
+        return self._heading_rel(self.env.embodiment.effector_pose(self.env.data, side)[0])
 
     def track_hand_targets(self, targets: np.ndarray) -> None:
         """Move the controller's arm joints along min-jerk paths to ``targets`` (2, 3), pelvis-relative."""
@@ -660,10 +663,7 @@ class WalkAndReachExpert(WalkExpert):
 
     def _point_side(self) -> str:
         """The arm on the reach point's side of the measured pelvis (heading frame)."""
-        emb, d = self.env.embodiment, self.env.data
-        pos, mat = emb.base_pose(d)
-        rel = rot_z(yaw_of(mat)).T @ (self.env.task.reach_point - pos)
-        return "left" if rel[1] >= 0 else "right"
+        return "left" if self._heading_rel(self.env.task.reach_point)[1] >= 0 else "right"
 
     def act(self, obs: dict) -> np.ndarray:
         env, ctl = self.env, self.controller
