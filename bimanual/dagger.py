@@ -18,14 +18,18 @@ A round K (1, 2, ...):
    after an interrupt appends nothing twice);
 3. **fine-tune** the previous checkpoint on the grown dataset for ``steps`` steps (``bimanual.train``,
    the previous run's policy settings and batch size, its weights as the init);
-4. **evaluate** it on the evaluation seeds (``bimanual.evaluate``, ``eval_episodes`` episodes).
+4. **evaluate** it (``bimanual.evaluate``, ``eval_episodes`` episodes) on the evaluation seeds, or with
+   ``eval_seeds="validation"`` on the validation seeds (``VALIDATION_SEED_START``): a run that chooses a
+   round by these numbers (``--target_success``, ``dagger_best.json``) then leaves the evaluation seeds
+   for the chosen checkpoint's one honest measurement.
 
 Round K is built in ``OUT/round_K.tmp`` and renamed to ``OUT/round_K`` when its checkpoint, its
 ``eval_info.json`` and its ``round.json`` row are written: ``kill -9`` loses at most the round in flight,
 and the same command again resumes after the last complete round (the dataset keeps the episodes the
 lost round appended; they are not rolled again). ``OUT/dagger.json`` holds the run's settings (a rerun
 with another checkpoint or dataset is refused), ``OUT/dagger_rounds.json`` and ``OUT/dagger_rounds.md``
-the per-round table (round 0: the starting checkpoint, evaluated the same way).
+the per-round table (round 0: the starting checkpoint, evaluated the same way), ``OUT/dagger_best.json``
+the round that evaluated best (success, then fewer falls, then the later round) and its checkpoint.
 
 The beta schedule: ``beta_K = beta * beta_decay ** (K - 1)`` (default 0.5, 0.25, 0.125, ...). Ross et
 al. start at beta 1 (pure expert); here round 0 is already a policy trained on expert demos, so a pure
@@ -67,6 +71,7 @@ from bimanual.constants import (
     EVAL_SEED_START,
     LAST_CHECKPOINT,
     PRETRAINED_MODEL_DIR,
+    VALIDATION_SEED_START,
 )
 from bimanual.errors import StageError
 
@@ -78,6 +83,9 @@ BETA_STREAM = 0xBE7A
 RUN_FILE = "dagger.json"
 ROUNDS_JSON = "dagger_rounds.json"
 ROUNDS_MD = "dagger_rounds.md"
+BEST_FILE = "dagger_best.json"
+#: --eval_seeds -> the first seed of the per-round evaluations
+EVAL_SEEDS = {"evaluation": EVAL_SEED_START, "validation": VALIDATION_SEED_START}
 ROUND_FILE = "round.json"
 #: the fields of dagger.json that must agree for a rerun to resume the run in the same output dir
 RESUME_KEYS = (
@@ -92,6 +100,7 @@ RESUME_KEYS = (
     "expert_actions",
     "policy_overrides",
     "round_offset",
+    "eval_seeds",
 )
 
 
@@ -129,6 +138,9 @@ class DaggerConfig:
     #: round K of this run is ``dagger_round`` offset + K in the dataset, with that round's seeds: a
     #: second DAgger run on a dataset an earlier run grew by N rounds continues with offset N
     round_offset: int = 0
+    #: the seeds of the per-round evaluations: ``evaluation`` (from EVAL_SEED_START) or ``validation``
+    #: (from VALIDATION_SEED_START, for a run whose round is chosen by them)
+    eval_seeds: str = "evaluation"
 
     def beta_of(self, round_k: int) -> float:
         """Probability that the expert's action is executed at a step of round ``round_k`` (1-based)."""
@@ -167,6 +179,8 @@ class DaggerConfig:
         t = self.target_success
         if t is not None and not (math.isfinite(t) and 0 < t <= 1):
             raise DaggerError(f"--target_success must be in (0, 1], got {t!r}")
+        if self.eval_seeds not in EVAL_SEEDS:
+            raise DaggerError(f"--eval_seeds must be one of {', '.join(EVAL_SEEDS)}, got {self.eval_seeds!r}")
         if self.executor not in ("local", "ray"):
             raise DaggerError(f"--executor must be local or ray, got {self.executor!r}")
         if self.ray_address is not None and self.executor != "ray":
@@ -642,7 +656,7 @@ def finetune(cfg: DaggerConfig, start: _Start, prev: Checkpoint, run_dir: Path) 
 def evaluate_checkpoint(
     cfg: DaggerConfig, policy_path: Path, out_dir: Path, progress: bool
 ) -> dict[str, Any]:
-    """``bimanual.evaluate`` on the evaluation seeds; returns the eval_info content."""
+    """``bimanual.evaluate`` on the run's ``eval_seeds``; returns the eval_info content."""
     from bimanual.evaluate import EvalConfig, EvalError, evaluate
 
     ecfg = EvalConfig(
@@ -650,7 +664,7 @@ def evaluate_checkpoint(
         output_dir=out_dir,
         n_episodes=cfg.eval_episodes,
         batch_size=min(cfg.eval_batch_size, cfg.eval_episodes),
-        seed_start=EVAL_SEED_START,
+        seed_start=EVAL_SEEDS[cfg.eval_seeds],
         videos=0,
         device=cfg.device,
         threads=cfg.threads,
@@ -681,11 +695,25 @@ def complete_rounds(out: Path) -> list[int]:
     return sorted(found)
 
 
-def write_tables(out: Path, rows: list[dict[str, Any]]) -> None:
-    """``dagger_rounds.json`` and ``dagger_rounds.md`` from the rows (atomically, each)."""
-    tmp = out / (ROUNDS_JSON + ".tmp")
-    tmp.write_text(json.dumps(rows, indent=2))
-    os.replace(tmp, out / ROUNDS_JSON)
+def best_round(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The row that evaluated best: highest success, then fewest falls, then the later round."""
+    return max(rows, key=lambda r: (r["success"], -(r["falls"] or 0.0), r["round"]))
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_tables(out: Path, rows: list[dict[str, Any]], eval_seeds: str = "evaluation") -> None:
+    """``dagger_rounds.json``, ``dagger_rounds.md`` and ``dagger_best.json`` from the rows (atomically,
+    each)."""
+    _write_atomic(out / ROUNDS_JSON, json.dumps(rows, indent=2))
+    best = best_round(rows)
+    doc = {"round": best["round"], "checkpoint": best["checkpoint"], "success": best["success"],
+           "falls": best["falls"], "eval_seeds": eval_seeds, "seed_start": EVAL_SEEDS[eval_seeds]}
+    _write_atomic(out / BEST_FILE, json.dumps(doc, indent=2))
     lines = [
         "| round | beta | episodes added | frames added | total frames | train (min) | success | falls | "
         "rollout falls |",
@@ -702,9 +730,9 @@ def write_tables(out: Path, rows: list[dict[str, Any]]) -> None:
             f"{r['train_min']:.1f} | {pct(r['success'])} | {pct(r['falls'])} | "
             f"{pct(r.get('rollout_falls'))} |"
         )
-    tmp = out / (ROUNDS_MD + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, out / ROUNDS_MD)
+    seeds = f"the {eval_seeds} seeds (from {EVAL_SEEDS[eval_seeds]:,})"
+    lines += ["", f"Success and falls on {seeds}; best: round {best['round']} ({BEST_FILE})."]
+    _write_atomic(out / ROUNDS_MD, "\n".join(lines) + "\n")
 
 
 def _rows(out: Path) -> list[dict[str, Any]]:
@@ -760,7 +788,7 @@ def run_dagger(cfg: DaggerConfig, progress: bool = True, log=print) -> list[dict
         )
         _finish_round(tmp, out / "round_0", row)
     rows = _rows(out)
-    write_tables(out, rows)
+    write_tables(out, rows, cfg.eval_seeds)
     try:
         executor = make_executor(cfg.executor, cfg.ray_address)
         executor.start(cfg.workers, cfg.episodes)
@@ -808,7 +836,7 @@ def run_dagger(cfg: DaggerConfig, progress: bool = True, log=print) -> list[dict
             )
             _finish_round(tmp, final, row)
             rows = _rows(out)
-            write_tables(out, rows)
+            write_tables(out, rows, cfg.eval_seeds)
             falls = "" if row.falls is None else f", falls {row.falls:.0%}"
             log(f"round {k}: success {row.success:.0%}{falls} ({row.train_min:.1f} min training)")
     finally:

@@ -463,11 +463,14 @@ def dagger_sections(runs: list[Run]) -> tuple[list[str], list[str]]:
         return [], []
     md, frag = ["", "## DAgger rounds"], ["<h2>DAgger rounds</h2>"]
     for d in dirs:
-        lines = [ln for ln in (d / DAGGER_TABLE).read_text().splitlines() if ln.startswith("|")]
-        md += ["", f"### {d.name}", "", *lines]
+        text = (d / DAGGER_TABLE).read_text().splitlines()
+        lines = [ln for ln in text if ln.startswith("|")]
+        notes = [ln for ln in text if ln.strip() and not ln.startswith("|")]  # the seeds and the best round
+        md += ["", f"### {d.name}", "", *lines, *([""] + notes if notes else [])]
         cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines]
         body = [row for row in cells[1:] if not all(set(c) <= {"-"} for c in row)]
-        frag.append(f"<h3>{html.escape(d.name)}</h3>" + (_html_table(cells[0], body) if cells else ""))
+        frag.append(f"<h3>{html.escape(d.name)}</h3>" + (_html_table(cells[0], body) if cells else "")
+                    + "".join(f"<p>{html.escape(n)}</p>" for n in notes))
     return md, frag
 
 

@@ -20,6 +20,9 @@ learned arms act (the expert's with probability 0.5, halving), the expert labels
 fine-tuned, so that the arms learn from their own deviations before phase 3 moves the legs.
 Phase 3, both, per condition: DAgger rounds of the whole policy (`--policy.train_parts=all`) at a low
 learning rate.
+Every DAgger run evaluates its rounds on `--round-eval-episodes` validation episodes (`--eval_seeds
+validation`), and the next step goes on from the round that did best there (`dagger_best.json`; round 0, the
+run's start, when no round improved on it), not from the last round.
 
 Rows per condition: the expert; phase 1 (the phase-2 checkpoint with `--expert_actions arms`: its legs are
 the phase-1 legs unchanged, the expert's arms); phase 2; phase 3; and the final controller: the phase-2 or
@@ -88,7 +91,7 @@ def sizes(args) -> dict[str, int]:
         episodes3=args.phase3_episodes,
         dsteps3=1000,
         eval=args.eval_episodes,
-        round_eval=10,
+        round_eval=args.round_eval_episodes,
     )
 
 
@@ -100,12 +103,14 @@ def option_flags(options: dict[str, Any]) -> list[str]:
 
 
 def dagger(policy: Path, data: Path, task: str, out: Path, log: Path, flags: list[str]) -> Path:
-    """A bimanual-dagger run (it resumes itself); the last round's training run."""
+    """A bimanual-dagger run (it resumes itself) whose rounds are evaluated on validation seeds; the training
+    run of the round that did best there (round 0: ``policy`` itself), so a round that made the policy worse
+    is not what the next phase builds on. The evaluation seeds stay for the rows of the table."""
     cmd = [str(bc.BIN / "bimanual-dagger"), f"--policy.path={policy}", f"--dataset.repo_id=bench/{task}"]
-    cmd += [f"--dataset.root={data}", f"--output_dir={out}", "--quiet", *flags]
+    cmd += [f"--dataset.root={data}", f"--output_dir={out}", "--quiet", "--eval_seeds=validation", *flags]
     bc.run_logged(cmd, log)
-    rows = json.loads((out / "dagger_rounds.json").read_text())
-    return out / f"round_{rows[-1]['round']}" / "train"
+    best = json.loads((out / "dagger_best.json").read_text())["round"]
+    return policy if best == 0 else out / f"round_{best}" / "train"
 
 
 def copy_dataset(src: Path, dst: Path) -> None:
@@ -160,6 +165,8 @@ def main() -> None:
     p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
     p.add_argument("--phase3-beta", type=float, default=0.25, help="phase-3 DAgger beta of its first round")
     p.add_argument("--eval-episodes", type=int, default=50, help="evaluation episodes per row")
+    p.add_argument("--round-eval-episodes", type=int, default=20,
+                   help="validation episodes per DAgger round (each run goes on from its best round)")
     p.add_argument("--workers", type=int, default=2, help="recording and rollout workers")
     p.add_argument("--threads", type=int, default=None, help="bimanual-train/-eval/-dagger --threads")
     p.add_argument("--quick", action="store_true", help="tiny sizes: a check that every step runs")
@@ -168,7 +175,7 @@ def main() -> None:
     try:
         conditions = bc.parse_list(args.conditions, tuple(CONDITIONS), "conditions")
         bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "phase3_episodes",
-                          "eval_episodes",
+                          "eval_episodes", "round_eval_episodes",
                           "workers", "threads")
         for name in ("phase1_task_rounds", "phase2_arm_rounds"):
             if getattr(args, name) < 0:

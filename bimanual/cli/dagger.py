@@ -18,7 +18,7 @@ def build_parser() -> cli.OneLineErrorParser:
         "let the expert label every visited state, append the labelled episodes to the dataset "
         "(dagger_round = K), fine-tune, evaluate; one atomic round at a time in OUT/round_K (a rerun of "
         "the same command resumes after the last complete round). Writes OUT/dagger_rounds.json and "
-        "OUT/dagger_rounds.md.",
+        "OUT/dagger_rounds.md, and OUT/dagger_best.json (the round that evaluated best).",
     )
     cli.add_policy_path(p, "bimanual-train run (or checkpoint) to start from", required=True)
     p.add_argument("--dataset.repo_id", dest="repo_id", required=True, help="dataset id ORG/NAME")
@@ -45,6 +45,13 @@ def build_parser() -> cli.OneLineErrorParser:
         type=float,
         default=None,
         help="stop once a round's evaluation success rate reaches this (0..1)",
+    )
+    p.add_argument(
+        "--eval_seeds",
+        choices=("evaluation", "validation"),
+        default="evaluation",
+        help="seeds of the per-round evaluations: the evaluation seeds (from 1,000,000), or the validation "
+        "seeds (from 5,000,000) when a round is chosen by them (--target_success, dagger_best.json)",
     )
     p.add_argument("--eval_episodes", type=int, default=20, help="evaluation episodes per round")
     p.add_argument("--device", default=None, help="torch device for training and evaluation (default: best)")

@@ -12,8 +12,15 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from bimanual.constants import DAGGER_ROUND, EPISODE_SEED
-from bimanual.dagger import ROLLOUT_SEED_START, ROLLOUT_SEED_STRIDE, DaggerConfig, DaggerError, run_dagger
+from bimanual.constants import DAGGER_ROUND, EPISODE_SEED, EVAL_SEED_START, VALIDATION_SEED_START
+from bimanual.dagger import (
+    ROLLOUT_SEED_START,
+    ROLLOUT_SEED_STRIDE,
+    DaggerConfig,
+    DaggerError,
+    best_round,
+    run_dagger,
+)
 from bimanual.recorder import RecordConfig, read_record_meta, record
 
 STEPS = 30
@@ -103,11 +110,15 @@ def test_one_round_grows_the_dataset_and_writes_the_round(start):
         assert (out / f"round_{k}" / "eval_info.json").is_file()
         info = json.loads((out / f"round_{k}" / "eval_info.json").read_text())
         assert info["overall"]["n_episodes"] == 2 and ".tmp" not in json.dumps(info)
+        assert [e["seed"] for e in info["episodes"]] == [EVAL_SEED_START, EVAL_SEED_START + 1]
     ckpt = Path(rows[1]["checkpoint"])
     assert (ckpt / "model.safetensors").is_file() and str(out / "round_1") in str(ckpt)
     assert json.loads((out / "dagger_rounds.json").read_text()) == rows
     table = (out / "dagger_rounds.md").read_text().splitlines()
-    assert len(table) == 4 and table[3].startswith("| 1 | 0.5 | 2 |")
+    assert len(table) == 6 and table[3].startswith("| 1 | 0.5 | 2 |")
+    best = json.loads((out / "dagger_best.json").read_text())
+    assert best == {**best, **{k: best_round(rows)[k] for k in ("round", "checkpoint", "success", "falls")}}
+    assert best["eval_seeds"] == "evaluation" and f"best: round {best['round']}" in table[5]
     assert not list(out.glob("*.tmp"))
     # bimanual-report shows each round's evaluation and the per-round table
     from bimanual.report import find_runs, write_report
@@ -208,6 +219,31 @@ def test_rollouts_run_as_ray_tasks(start):
     first = ROLLOUT_SEED_START + ROLLOUT_SEED_STRIDE
     assert read_record_meta(root)["episode_seeds"] == [0, 1, first, first + 1]
     assert rows[1]["episodes_added"] == 2 and set(_column(root, DAGGER_ROUND)) == {0, 1}
+
+
+def test_best_round_is_the_highest_success_then_fewer_falls_then_the_later_round():
+    def row(k, success, falls):
+        return {"round": k, "success": success, "falls": falls}
+
+    assert best_round([row(0, 0.2, 0.5), row(1, 0.6, 0.1), row(2, 0.4, 0.0)])["round"] == 1
+    assert best_round([row(0, 0.6, 0.3), row(1, 0.6, 0.1), row(2, 0.6, 0.2)])["round"] == 1
+    assert best_round([row(0, 0.5, None), row(1, 0.5, None)])["round"] == 1
+
+
+def test_rounds_evaluated_on_validation_seeds_for_choosing_one(start):
+    root = _fresh_copy(start, "ds_val")
+    out = start["base"] / "out_val"
+    rows = run_dagger(_cfg(start, root, out, eval_seeds="validation"), progress=False, log=lambda *_: None)
+    for k in (0, 1):
+        info = json.loads((out / f"round_{k}" / "eval_info.json").read_text())
+        assert [e["seed"] for e in info["episodes"]] == [VALIDATION_SEED_START, VALIDATION_SEED_START + 1]
+    best = json.loads((out / "dagger_best.json").read_text())
+    assert best["eval_seeds"] == "validation" and best["round"] == best_round(rows)["round"]
+    assert "validation seeds" in (out / "dagger_rounds.md").read_text()
+    # the same run with the other seeds is another run: refused, not resumed with mixed rows
+    _refused(_cfg(start, root, out, rounds=2), "eval_seeds differ")
+    with pytest.raises(DaggerError, match="--eval_seeds must be one of"):
+        _cfg(start, root, start["base"] / "out_val2", eval_seeds="test").validate()
 
 
 def test_round_offset_gives_a_second_run_new_rounds_and_seeds(tmp_path):
