@@ -31,6 +31,16 @@ and swing paths.
    yaw) shift the walk; the footholds still to come are given in the controller's frame, whose pose in the
    world follows the measured stance foot at every step start (``drift_gain``), and a pelvis yaw feedback
    through the stance hips (``yaw_kp``, ``yaw_kd``) keeps the body from turning on its stance foot.
+6. **Drop landings**: a step down of ``drop_min_m`` or more (boxes from d = 0.25) is deeper than the legs
+   reach from the top it leaves: with the hip over the stance ankle, the ankle's 0.9 rad of dorsiflexion
+   (the MJCF's range) keeps the hip-ankle distance above ~0.54 m, so the landing sole stays ~0.1 m short
+   of the ground at the planned touchdown (measured: 0.11 m under a 1.17 m pelvis on 0.38 m boxes, and the
+   weight then moved onto a foot in the air, which slid sideways: 0 of 50 crossed). The swing's last tick
+   is held until the landing sole is within ``touch_m`` of its top (at most ``drop_hold_s``), the pelvis
+   going down at ``drop_rate_mps``; it goes on at that rate after the hold down to the height the
+   landing leg reaches; and the trailing foot, still on the top, lifts its heel about its toe
+   (``heel_lift_rad``) over the hold and the next double support, so its ankle does not jam the body up
+   and back while the weight moves forward onto the landing foot.
 
 **Labels off its own plan** (``labels_any_state``, for DAgger): the label of a state is the plan's joint
 targets at that tick plus feedback from the state itself (the measured CoM about the measured stance foot
@@ -56,11 +66,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES
+from sim_tasks.embodiments.h1_2 import FOOT_HALF, SIDES, leg_ik
 from sim_tasks.env import BimanualEnv
 from sim_tasks.experts.base import Expert, min_jerk
 from sim_tasks.experts.locomotion import WalkingController, WalkingParams
-from sim_tasks.geometry import wrap_angle, yaw_of
+from sim_tasks.geometry import rot_y, wrap_angle, yaw_of
 from sim_tasks.terrain import Course
 
 
@@ -154,6 +164,20 @@ class ParkourPlanParams:
     # --- pelvis height: the legs' reach (hip to ankle) kept between these, at up to walking.height_rate_mps
     leg_reach_m: float = 0.83
     leg_fold_m: float = 0.5
+    # --- drop landing: a step down of at least ``drop_min_m`` ends its swing only when the sole touches;
+    # until then (at most ``drop_hold_s``) the gait holds at the swing's last tick and the pelvis goes down at
+    # ``drop_rate_mps``; touching: the sole within ``touch_m`` of its top. The held tick's targets are those
+    # of the double support that follows, so the ZMP may already move towards the landing foot and the CoM
+    # keeps going forward over the edge (held one tick earlier, in single support: 0 of 10 crossed)
+    drop_min_m: float = 0.35
+    drop_hold_s: float = 0.5
+    drop_rate_mps: float = 0.3
+    touch_m: float = 0.04
+    #: the trailing foot, left on the top the drop came from, lifts its heel (pitches about its toe) to this
+    #: over the next step's double support and back flat over the first ``heel_return`` of its swing: flat,
+    #: its ankle would need more than its 0.9 rad of dorsiflexion for the body to come down and forward
+    heel_lift_rad: float = 0.55
+    heel_return: float = 0.3
     #: the walking controller's own settings (its step adjustment, swing-leg IK, pelvis height rate); the
     #: per-step timing above replaces its fixed step time. The pelvis height changes at up to 0.1 m/s: at
     #: 0.2 m/s the pelvis dropped so fast on a step down that the weight swung past the landing foot and the
@@ -398,12 +422,20 @@ class ParkourController(WalkingController):
         self.footholds: list[Foothold] = []
         self._steps, self._ds, self._starts, self._swings = [], [], [0], []
         self.stop_step = -1
+        self._drops: set[int] = set()
+        self._held = 0
+        self._heel_phi = 0.0
         self.frame = np.zeros(3)  # the plan frame's pose in the world (x, y, yaw)
         self._profile_x = np.array([float(self.feet0[s][0]) for s in SIDES])
         self._profile_z = np.array([float(self.feet0[s][3]) for s in SIDES])
         feet_xy = {s: self.feet0[s][:2] for s in SIDES}
         self.footholds = plan_footholds(course, feet_xy, self.pp, first="left")
         self._steps, self._ds = step_durations(self.footholds, self.feet0, self.pp, self.dt)
+        plan = [f.placement() for f in self.footholds]
+        self._drops = {
+            j for j in range(1, len(plan)) if plan[j - 1][3] - plan[j][3] >= self.pp.drop_min_m
+        }
+        self._held = 0
         self._starts = np.concatenate([[0], np.cumsum(self._steps)]).astype(int).tolist()
         self.stop_step = len(self.footholds) - 1
         self._swings = [self._swing_profile(j) for j in range(len(self.footholds))]
@@ -583,10 +615,69 @@ class ParkourController(WalkingController):
                 lo = max(lo, float(z) + hip_drop + math.sqrt(pp.leg_fold_m**2 - h * h))
         return float(min(max(goal, lo), hi))
 
+    def _heel_angle(self, j: int) -> float:
+        """Heel lift of step j's swing foot when step j follows a drop (0 otherwise): up over the drop's hold
+        and this step's double support, back flat over the first ``heel_return`` of its swing."""
+        if j - 1 not in self._drops:
+            return 0.0
+        pp = self.pp
+        j_now, i = self.step_of(self.tick)
+        if j_now == j - 1:  # holding at the drop's touchdown
+            return pp.heel_lift_rad * min(1.0, self._held * self.dt / pp.drop_hold_s)
+        n, n_ds = self._ticks(j)
+        if i < n_ds:  # on from where the hold left it
+            return max(self._heel_phi, pp.heel_lift_rad * (i + 1) / n_ds)
+        return pp.heel_lift_rad * max(0.0, 1.0 - (i - n_ds + 1) / (pp.heel_return * (n - n_ds)))
+
+    def _lift_heel(self, action: np.ndarray, side: str, phi: float) -> None:
+        """Pitch foot ``side`` about its toe by ``phi`` (heel up) in ``action``: the same toe on the planned
+        pose, the leg's joint targets moved by the difference of the two IK solutions."""
+        pd, emb = self.plan, self.emb
+        b = emb.base_qadr
+        pelvis = pd.qpos[b : b + 3].copy()
+        pmat = pd.xmat[emb.pelvis_body].reshape(3, 3)
+        sole = pd.site_xpos[emb.sole_site[side]].copy()
+        smat = pd.site_xmat[emb.sole_site[side]].reshape(3, 3)
+        toe = sole + smat @ np.array([FOOT_HALF[0], 0.0, 0.0])
+        tilted = smat @ rot_y(phi)
+        lifted = toe - tilted @ np.array([FOOT_HALF[0], 0.0, 0.0])
+        idx = self._leg_idx[side]
+        action[idx] += leg_ik(side, pelvis, pmat, lifted, tilted) - leg_ik(side, pelvis, pmat, sole, smat)
+
+    def _drop_hold(self) -> bool:
+        """True at the last tick of a drop step's swing while its sole has not touched (for drop_hold_s)."""
+        j, i = self.step_of(self.tick)
+        if j not in self._drops or i != self._ticks(j)[0] - 1 or j >= len(self.placed):
+            self._held = 0
+            return False
+        if self._held * self.dt >= self.pp.drop_hold_s:
+            return False
+        sole, _ = self.emb.sole_pose(self.env.data, self.swing_side(j))
+        return float(sole[2]) - float(self.footholds[j].z) > self.pp.touch_m
+
     def act(self, cmd: np.ndarray, walk: bool) -> np.ndarray:
+        hold = self.t0 is not None and self._drop_hold()
         if self.t0 is not None:
             self.height_goal = self.pelvis_height_goal()
+        j, _ = self.step_of(self.tick)
+        if hold or (j - 1 in self._drops and self.z_plan > self.height_goal):
+            # down at the drop rate (the walking controller's own rate, and this much more): during the hold,
+            # and in the step after the drop until the height the landing leg reaches
+            extra = (self.pp.drop_rate_mps - self.p.height_rate_mps) * self.dt
+            if hold:
+                self.height_goal = -math.inf
+            else:
+                extra = min(extra, self.z_plan - self.height_goal)
+            self.z_plan -= extra
         action = super().act(cmd, walk)
+        if hold:
+            self.tick -= 1  # the same tick again: the swing's end
+            self._held += 1
+        trailing = j + 1 if hold else j  # the step whose swing foot is the trailing one
+        phi = self._heel_angle(trailing) if self.t0 is not None else 0.0
+        if phi > 0:
+            self._lift_heel(action, self.swing_side(trailing), phi)
+        self._heel_phi = phi
         pp = self.pp
         if pp.yaw_kp > 0 or pp.yaw_kd > 0:
             # pelvis yaw feedback through the stance hips' yaw joints (the walking controller has none): the

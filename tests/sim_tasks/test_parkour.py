@@ -319,6 +319,44 @@ def test_teacher_crosses_flat_ground_easy_stairs_and_stones(options):
         assert info["obstacle_crossings"] > 0 and info["clearance_m"] > 0.0
 
 
+def test_teacher_drops_from_a_high_box_onto_a_sole_that_touches():
+    """A 0.38 m box (d = 0.3) is higher than the legs reach down from its top with the stance ankle in its
+    range: the step down is a drop. Its swing ends only once the landing sole touches (the gait holds at the
+    swing's last tick, the pelvis going down), the trailing foot then lifts its heel, and the box is crossed;
+    0.32 m boxes (d = 0.2) have no drop."""
+    assert not _drop_steps({"terrain": "boxes", "difficulty": 0.2})
+    options = {"terrain": "boxes", "difficulty": 0.3, "segments": 1}
+    env = BimanualEnv("parkour", render_mode=None, task_options=options)
+    obs, _ = env.reset(seed=0)
+    expert = ParkourExpert(env)
+    expert.reset(env.np_random)
+    ctl = expert.controller
+    drops = sorted(ctl._drops)
+    assert drops and all(ctl.footholds[j - 1].z - ctl.footholds[j].z > 0.35 for j in drops)
+    held, gaps = 0, []
+    for _ in range(env.episode_steps):
+        j, i = ctl.step_of(ctl.tick)
+        obs, _, term, trunc, info = env.step(expert.act(obs))
+        held = max(held, ctl._held)
+        j_after, _ = ctl.step_of(ctl.tick)
+        if j in drops and j_after == j + 1:  # the drop's swing has just ended: its sole is down
+            sole, _ = ctl.emb.sole_pose(env.data, ctl.swing_side(j))
+            gaps.append(float(sole[2]) - ctl.footholds[j].z)
+        if term or trunc:
+            break
+    assert held > 0, "no drop waited for its sole"
+    assert len(gaps) == len(drops) and max(gaps) <= ctl.pp.touch_m + 0.01
+    assert info["success"] and not info["fallen"]
+
+
+def _drop_steps(options: dict) -> set[int]:
+    env = BimanualEnv("parkour", render_mode=None, task_options=options)
+    env.reset(seed=0)
+    expert = ParkourExpert(env)
+    expert.reset(env.np_random)
+    return expert.controller._drops
+
+
 def test_teacher_labels_states_off_its_own_plan():
     """DAgger needs labels in the states a learner reaches: mid-course (on the stairs) the executed actions
     are perturbed for a second (noise on every joint target) and then frozen for 0.2 s while the teacher
