@@ -158,6 +158,8 @@ def main() -> None:
     p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
     p.add_argument("--phase1-task-rounds", type=int, default=4,
                    help="phase-1 DAgger rounds of the legs on each condition not on walk (0: none)")
+    p.add_argument("--phase1-task-lr", type=float, default=1e-4,
+                   help="learning rate of the legs' DAgger rounds on each condition not on walk")
     p.add_argument("--phase2-arm-rounds", type=int, default=2,
                    help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
@@ -182,12 +184,16 @@ def main() -> None:
                 raise bc.BenchError(f"--{name.replace('_', '-')} must be >= 0")
         if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
             raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
+        if not args.phase1_task_lr > 0:
+            raise bc.BenchError("--phase1-task-lr must be > 0")
         n = sizes(args)
         want = {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr}
         if args.phase3_beta != 0.25:  # recorded when not the default (runs made before the option resume)
             want["phase3_beta"] = args.phase3_beta
         if not n["rounds1t"]:  # sizes of runs made before phase 1 went on per task
             del want["steps1t"], want["rounds1t"]
+        else:
+            want["phase1_task_lr"] = args.phase1_task_lr
         if not n["rounds2a"]:  # sizes of runs made before phase 2 had rounds of its own arms
             del want["rounds2a"]
         bc.check_run_sizes(out, want)
@@ -240,7 +246,8 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
                       workers=args.workers)
         cond_legs = legs
         if task != task1 and n["rounds1t"]:
-            cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads, workers)
+            cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads,
+                                  [*workers, f"--policy.optimizer_lr={args.phase1_task_lr}"])
             times.took(f"{cond}_phase1_task_min", t2)
             t2 = time.monotonic()
         bc.train(preset2, d2, task, runs / f"{cond}_phase2_bc", logs / f"train_{cond}_phase2.log",
@@ -302,10 +309,13 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
 
 
 def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: dict[str, int], data: Path,
-              runs: Path, logs: Path, threads: list[str], workers: list[str]) -> Path:
+              runs: Path, logs: Path, threads: list[str], flags: list[str]) -> Path:
     """Phase 1 continued on ``task``: the phase-1 legs fine-tuned on the condition's demos, then DAgger rounds
     of the legs alone (the expert drives the arms and labels every state) on a copy of the demos, so the
-    arms' phase-2 dataset stays the clean demos. The last round's run: its legs are the condition's."""
+    arms' phase-2 dataset stays the clean demos; ``flags`` go to those rounds (workers, the learning rate).
+    The best round's run: its legs are the condition's. The rounds fine-tune at --phase1-task-lr (1e-4):
+    at the preset's 1e-3 the walk_and_reach legs swung from round to round (validation success 40, 65, 25,
+    60, 55% under the expert's arms), at 1e-4 they climbed (40, 45, 70, 95%) from the same start and seeds."""
     d = data / f"{cond}_legs"
     copy_dataset(demos, d)
     bc.train(preset, d, task, runs / f"{cond}_phase1_bc", logs / f"train_{cond}_phase1.log",
@@ -315,7 +325,7 @@ def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: di
         runs / f"{cond}_phase1_bc", d, task, runs / f"{cond}_phase1_dagger",
         logs / f"dagger_{cond}_phase1.log",
         [f"--rounds={n['rounds1t']}", f"--episodes={n['episodes1']}", f"--steps={n['dsteps1']}",
-         f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
+         f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *flags, *threads],
     )
 
 
