@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 from typing import Any
@@ -91,9 +92,15 @@ def policy_overrides(parser: cli.OneLineErrorParser, rest: list[str]) -> dict[st
         if not key.startswith("--policy.") or not sep or key == "--policy.path" or "." in key[9:]:
             parser.error(f"unrecognized argument: {arg} (fine-tuning settings are --policy.KEY=VALUE)")
         try:
-            out[key[9:]] = yaml.safe_load(raw)
+            value = yaml.safe_load(raw)
         except yaml.YAMLError:
-            out[key[9:]] = raw
+            value = raw
+        if isinstance(value, str):
+            # YAML 1.1 reads 1e-4 (no dot) as a string: a number, so that --policy.optimizer_lr=1e-4 and
+            # =0.0001 are the same setting (a resumed run compares them)
+            with contextlib.suppress(ValueError):
+                value = float(value)
+        out[key[9:]] = value
     return out
 
 

@@ -253,3 +253,14 @@ def test_round_offset_gives_a_second_run_new_rounds_and_seeds(tmp_path):
     with pytest.raises(DaggerError, match="--round_offset must be an integer >= 0"):
         DaggerConfig(policy_path=tmp_path, repo_id=REPO, root=tmp_path, output_dir=tmp_path,
                      round_offset=-1).validate()
+
+
+def test_policy_overrides_read_numbers_as_numbers():
+    """``--policy.optimizer_lr=1e-4`` is 1e-4 (YAML 1.1 alone reads it as a string), the same setting as
+    0.0001 for a resumed run; words stay words."""
+    from bimanual.cli.dagger import build_parser, policy_overrides
+
+    got = policy_overrides(build_parser(), ["--policy.optimizer_lr=1e-4", "--policy.train_parts=all",
+                                            "--policy.n_obs_steps=4"])
+    assert got == {"optimizer_lr": 1e-4, "train_parts": "all", "n_obs_steps": 4}
+    assert isinstance(got["optimizer_lr"], float)
