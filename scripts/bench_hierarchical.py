@@ -315,7 +315,7 @@ def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: di
     arms' phase-2 dataset stays the clean demos; ``flags`` go to those rounds (workers, the learning rate).
     The best round's run: its legs are the condition's. The rounds fine-tune at --phase1-task-lr (1e-4):
     at the preset's 1e-3 the walk_and_reach legs swung from round to round (validation success 40, 65, 25,
-    60, 55% under the expert's arms), at 1e-4 they climbed (40, 45, 70, 95%) from the same start and seeds."""
+    60, 55% under the expert's arms), at 1e-4 they climbed (40, 45, 70, 95, 85%) from the same start."""
     d = data / f"{cond}_legs"
     copy_dataset(demos, d)
     bc.train(preset, d, task, runs / f"{cond}_phase1_bc", logs / f"train_{cond}_phase1.log",
