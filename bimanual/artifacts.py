@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +39,7 @@ from bimanual.constants import (
     camera_of,
     image_key,
 )
+from bimanual.paths import write_text_atomic
 
 #: version of the three files' layout written by this code; a reader accepts this one and older ones
 SCHEMA_VERSION = 1
@@ -107,10 +107,7 @@ def _read_json(path: Path, what: str) -> dict[str, Any]:
 
 def _write_json_atomic(path: Path, payload: Mapping[str, Any]) -> None:
     """Write ``payload`` so that a reader sees the old file or the new one, never half of one."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=1))
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(payload, indent=1))
 
 
 def _check(path: Path, key: str, value: Any, types: type | tuple[type, ...], what: str) -> Any:

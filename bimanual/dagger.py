@@ -74,6 +74,7 @@ from bimanual.constants import (
     VALIDATION_SEED_START,
 )
 from bimanual.errors import StageError
+from bimanual.paths import write_text_atomic
 
 #: first rollout seed; round K uses ROLLOUT_SEED_START + K * ROLLOUT_SEED_STRIDE + i
 ROLLOUT_SEED_START = 2_000_000
@@ -700,20 +701,14 @@ def best_round(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return max(rows, key=lambda r: (r["success"], -(r["falls"] or 0.0), r["round"]))
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_tables(out: Path, rows: list[dict[str, Any]], eval_seeds: str = "evaluation") -> None:
     """``dagger_rounds.json``, ``dagger_rounds.md`` and ``dagger_best.json`` from the rows (atomically,
     each)."""
-    _write_atomic(out / ROUNDS_JSON, json.dumps(rows, indent=2))
+    write_text_atomic(out / ROUNDS_JSON, json.dumps(rows, indent=2))
     best = best_round(rows)
     doc = {"round": best["round"], "checkpoint": best["checkpoint"], "success": best["success"],
            "falls": best["falls"], "eval_seeds": eval_seeds, "seed_start": EVAL_SEEDS[eval_seeds]}
-    _write_atomic(out / BEST_FILE, json.dumps(doc, indent=2))
+    write_text_atomic(out / BEST_FILE, json.dumps(doc, indent=2))
     lines = [
         "| round | beta | episodes added | frames added | total frames | train (min) | success | falls | "
         "rollout falls |",
@@ -732,7 +727,7 @@ def write_tables(out: Path, rows: list[dict[str, Any]], eval_seeds: str = "evalu
         )
     seeds = f"the {eval_seeds} seeds (from {EVAL_SEEDS[eval_seeds]:,})"
     lines += ["", f"Success and falls on {seeds}; best: round {best['round']} ({BEST_FILE})."]
-    _write_atomic(out / ROUNDS_MD, "\n".join(lines) + "\n")
+    write_text_atomic(out / ROUNDS_MD, "\n".join(lines) + "\n")
 
 
 def _rows(out: Path) -> list[dict[str, Any]]:

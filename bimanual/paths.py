@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import os
 import re
 import tempfile
 from pathlib import Path
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader sees the old file or the new one, never half of one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def nearest_existing(path: Path) -> Path:
