@@ -162,6 +162,8 @@ def main() -> None:
                    help="learning rate of the legs' DAgger rounds on each condition not on walk")
     p.add_argument("--phase2-arm-rounds", type=int, default=2,
                    help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
+    p.add_argument("--phase2-arm-lr", type=float, default=None,
+                   help="learning rate of those rounds (default: the arm preset's, 1e-3)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
     p.add_argument("--phase3-episodes", type=int, default=10, help="phase-3 DAgger rollouts per round")
     p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
@@ -186,6 +188,8 @@ def main() -> None:
             raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
         if not args.phase1_task_lr > 0:
             raise bc.BenchError("--phase1-task-lr must be > 0")
+        if args.phase2_arm_lr is not None and not args.phase2_arm_lr > 0:
+            raise bc.BenchError("--phase2-arm-lr must be > 0")
         n = sizes(args)
         want = {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr}
         if args.phase3_beta != 0.25:  # recorded when not the default (runs made before the option resume)
@@ -196,6 +200,8 @@ def main() -> None:
             want["phase1_task_lr"] = args.phase1_task_lr
         if not n["rounds2a"]:  # sizes of runs made before phase 2 had rounds of its own arms
             del want["rounds2a"]
+        if args.phase2_arm_lr is not None:  # recorded when set (runs made before the option resume)
+            want["phase2_arm_lr"] = args.phase2_arm_lr
         bc.check_run_sizes(out, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
@@ -263,12 +269,13 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         if n["rounds2a"]:
             # the learned arms act (with the expert's, beta 0.5 halving) on the frozen legs: the arms meet
             # their own deviations before phase 3; rounds 2.. of this dataset
+            lr = [] if args.phase2_arm_lr is None else [f"--policy.optimizer_lr={args.phase2_arm_lr}"]
             arms = dagger(
                 arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger",
                 logs / f"dagger_{cond}_phase2_arms.log",
                 [f"--rounds={n['rounds2a']}", f"--round_offset={offset}", "--beta=0.5",
                  f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
-                 f"--eval_episodes={n['round_eval']}", *workers, *threads],
+                 f"--eval_episodes={n['round_eval']}", *lr, *workers, *threads],
             )
             offset += n["rounds2a"]
         times.took(f"{cond}_phase2_min", t2)
