@@ -84,7 +84,7 @@ def sizes(args) -> dict[str, int]:
         dsteps1=1500,
         steps1t=1000,
         rounds1t=args.phase1_task_rounds,
-        episodes2=10,
+        episodes2=args.phase2_episodes,
         dsteps2=1000,
         rounds2a=args.phase2_arm_rounds,
         rounds3=args.phase3_rounds,
@@ -162,6 +162,8 @@ def main() -> None:
                    help="learning rate of the legs' DAgger rounds on each condition not on walk")
     p.add_argument("--phase2-arm-rounds", type=int, default=2,
                    help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
+    p.add_argument("--phase2-episodes", type=int, default=10,
+                   help="phase-2 DAgger rollouts per round (the learned legs in the loop)")
     p.add_argument("--phase2-arm-lr", type=float, default=None,
                    help="learning rate of those rounds (default: the arm preset's, 1e-3)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
@@ -178,7 +180,8 @@ def main() -> None:
     out = args.out or Path("outputs/bench_hierarchical")
     try:
         conditions = bc.parse_list(args.conditions, tuple(CONDITIONS), "conditions")
-        bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase3_rounds", "phase3_episodes",
+        bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase2_episodes", "phase3_rounds",
+                          "phase3_episodes",
                           "eval_episodes", "round_eval_episodes",
                           "workers", "threads")
         for name in ("phase1_task_rounds", "phase2_arm_rounds"):
