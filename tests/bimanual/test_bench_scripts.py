@@ -74,6 +74,8 @@ def test_help(name):
         ("bench_hierarchical.py", ["--phase3-episodes", "0"], "--phase3-episodes must be at least 1"),
         ("bench_hierarchical.py", ["--round-eval-episodes", "0"], "--round-eval-episodes must be at least 1"),
         ("bench_hierarchical.py", ["--phase1-task-lr", "0"], "--phase1-task-lr must be > 0"),
+        ("bench_hierarchical.py", ["--phase2-episodes", "0"], "--phase2-episodes must be at least 1"),
+        ("bench_hierarchical.py", ["--phase2-arm-lr", "0"], "--phase2-arm-lr must be > 0"),
         ("why_bc_falls.py", ["--policy.path", "/nonexistent/run"], "no checkpoint"),
     ],
 )
