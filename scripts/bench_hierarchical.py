@@ -189,10 +189,9 @@ def main() -> None:
                 raise bc.BenchError(f"--{name.replace('_', '-')} must be >= 0")
         if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
             raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
-        if not args.phase1_task_lr > 0:
-            raise bc.BenchError("--phase1-task-lr must be > 0")
-        if args.phase2_arm_lr is not None and not args.phase2_arm_lr > 0:
-            raise bc.BenchError("--phase2-arm-lr must be > 0")
+        for name in ("phase1_task_lr", "phase2_arm_lr"):  # None: the preset's
+            if getattr(args, name) is not None and not getattr(args, name) > 0:
+                raise bc.BenchError(f"--{name.replace('_', '-')} must be > 0")
         n = sizes(args)
         want = {**n, "action_noise": args.action_noise, "phase3_lr": args.phase3_lr}
         if args.phase3_beta != 0.25:  # recorded when not the default (runs made before the option resume)
