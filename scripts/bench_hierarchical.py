@@ -252,6 +252,9 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
         else:
             bc.record(task, option_flags(opts), n["demos2"], d2, logs / f"record_{cond}.log",
                       workers=args.workers)
+            # its own entry: a resumed run that re-records must not stand in for the legs' rounds' time
+            times.took(f"{cond}_record_min", t2)
+            t2 = time.monotonic()
         cond_legs = legs
         if task != task1 and n["rounds1t"]:
             cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads,
