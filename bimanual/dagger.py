@@ -74,7 +74,7 @@ from bimanual.constants import (
     VALIDATION_SEED_START,
 )
 from bimanual.errors import StageError
-from bimanual.paths import write_text_atomic
+from bimanual.paths import exclusive_lock, write_text_atomic
 
 #: first rollout seed; round K uses ROLLOUT_SEED_START + K * ROLLOUT_SEED_STRIDE + i
 ROLLOUT_SEED_START = 2_000_000
@@ -88,6 +88,8 @@ BEST_FILE = "dagger_best.json"
 #: --eval_seeds -> the first seed of the per-round evaluations
 EVAL_SEEDS = {"evaluation": EVAL_SEED_START, "validation": VALIDATION_SEED_START}
 ROUND_FILE = "round.json"
+#: held (flock) while a run works in its output dir
+LOCK_FILE = "dagger.lock"
 #: the fields of dagger.json that must agree for a rerun to resume the run in the same output dir
 RESUME_KEYS = (
     "policy_path",
@@ -330,7 +332,8 @@ def _check_output_dir(cfg: DaggerConfig) -> None:
     if out.exists() and not out.is_dir():
         raise DaggerError(f"--output_dir {out} exists and is not a directory")
     check_writable(out, "--output_dir", DaggerError)
-    if out.is_dir() and any(out.iterdir()):
+    # the lock alone: a run killed before it wrote its settings
+    if out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir()):
         run_file = out / RUN_FILE
         if not run_file.is_file():
             raise DaggerError(f"--output_dir {out} is not empty and holds no DAgger run; choose another")
@@ -753,13 +756,20 @@ def _finish_round(tmp: Path, final: Path, row: RoundRow) -> None:
 
 
 def run_dagger(cfg: DaggerConfig, progress: bool = True, log=print) -> list[dict[str, Any]]:
-    """Run (or resume) the DAgger rounds; returns the per-round rows (round 0 first)."""
+    """Run (or resume) the DAgger rounds; returns the per-round rows (round 0 first). One run at a time in
+    an output dir (DaggerError while another holds it)."""
+    start = check_start(cfg)
+    out = Path(cfg.output_dir)
+    # a second run in the same dir would take the first one's round in flight for a killed one and remove it
+    busy = f"another bimanual-dagger is running in {out}; wait for it, or choose another --output_dir"
+    with exclusive_lock(out / LOCK_FILE, busy, DaggerError):
+        return _run_rounds(cfg, start, out, progress, log)
+
+
+def _run_rounds(cfg: DaggerConfig, start: _Start, out: Path, progress: bool, log) -> list[dict[str, Any]]:
     from bimanual.executors import ExecutorError, make_executor
     from bimanual.runtime import set_torch_threads
 
-    start = check_start(cfg)
-    out = Path(cfg.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
     (out / RUN_FILE).write_text(json.dumps(cfg.settings(), indent=2))
     set_torch_threads(cfg.threads)
     for stale in out.glob("round_*.tmp"):  # the round a kill interrupted: built again from its start

@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
-import fcntl
 import json
 import os
 import shutil
@@ -34,7 +33,7 @@ from bimanual.artifacts import ArtifactError, RecordMeta
 from bimanual.constants import EVAL_SEED_START, RECORD_META_FILE
 from bimanual.errors import StageError
 from bimanual.features import comparable
-from bimanual.paths import nearest_existing, write_error
+from bimanual.paths import exclusive_lock, nearest_existing, write_error
 
 #: errno values that mean "the disk (or the user's quota) is full"
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
@@ -315,18 +314,9 @@ def offline_hub() -> Iterator[None]:
 @contextlib.contextmanager
 def locked(wdir: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``wdir`` (one recorder per root at a time)."""
-    wdir.mkdir(parents=True, exist_ok=True)
-    fh = open(wdir / "lock", "w")  # noqa: SIM115 - held for the whole run
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        fh.close()
-        raise StoreError(f"another bimanual-record is writing to {wdir.parent}") from None
-    try:
+    root = wdir.parent / wdir.name.removeprefix(".").removesuffix(".bimanual")  # work_dir's inverse
+    with exclusive_lock(wdir / "lock", f"another bimanual-record is writing to {root}", StoreError):
         yield
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
 
 
 def recover(root: Path, wdir: Path) -> None:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import re
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -14,6 +17,24 @@ def write_text_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def exclusive_lock(lock_file: Path, busy: str, error: type[Exception]) -> Iterator[None]:
+    """Hold an exclusive advisory lock on ``lock_file`` for the block; ``error(busy)`` at once when another
+    process holds it. The kernel drops the lock with its process, so a killed run leaves none behind."""
+    Path(lock_file).parent.mkdir(parents=True, exist_ok=True)
+    fh = open(lock_file, "w")  # noqa: SIM115 - held for the whole block
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise error(busy) from None
+    try:
+        yield
+    finally:
+        fcntl.flock(fh, fcntl.LOCK_UN)
+        fh.close()
 
 
 def nearest_existing(path: Path) -> Path:

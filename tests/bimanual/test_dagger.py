@@ -14,6 +14,7 @@ import pytest
 
 from bimanual.constants import DAGGER_ROUND, EPISODE_SEED, EVAL_SEED_START, VALIDATION_SEED_START
 from bimanual.dagger import (
+    LOCK_FILE,
     ROLLOUT_SEED_START,
     ROLLOUT_SEED_STRIDE,
     DaggerConfig,
@@ -147,6 +148,19 @@ def test_interrupted_round_is_redone_without_appending_twice(start):
     again: list[str] = []
     assert run_dagger(_cfg(start, root, out), progress=False, log=again.append) == rows
     assert not any("rollouts" in line for line in again)
+
+
+def test_a_second_run_in_the_same_output_dir_is_refused_while_the_first_holds_it(start, tmp_path):
+    from bimanual.paths import exclusive_lock
+
+    root = _fresh_copy(start, "ds_lock")
+    out = tmp_path / "out"
+    with exclusive_lock(out / LOCK_FILE, "held", RuntimeError):  # a run in flight (flock: per open file)
+        _refused(_cfg(start, root, out), "another bimanual-dagger is running in")
+        assert [p.name for p in out.iterdir()] == [LOCK_FILE]  # the second run wrote nothing
+    # the lock goes with its holder: the next run goes ahead in the dir the first left with only its lock
+    rows = run_dagger(_cfg(start, root, out), progress=False, log=lambda *_: None)
+    assert [r["round"] for r in rows] == [0, 1]
 
 
 def _refused(cfg: DaggerConfig, match: str) -> None:

@@ -219,3 +219,12 @@ def test_full_disk_for_real(tmp_path):
             assert len(read_record_meta(root)["episode_seeds"]) == total_episodes(root) < 6
     finally:
         subprocess.run(["umount", str(disk)], check=False)
+
+
+def test_one_recorder_per_root_and_the_lock_goes_with_its_holder(tmp_path):
+    wdir = work_dir(tmp_path / "ds")
+    busy = r"^another bimanual-record is writing to .*ds$"
+    with dataset_store.locked(wdir), pytest.raises(StoreError, match=busy), dataset_store.locked(wdir):
+        pass
+    with dataset_store.locked(wdir):  # released: the next recorder goes ahead
+        pass
