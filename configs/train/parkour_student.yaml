@@ -18,4 +18,4 @@ policy:
   aux_loss_weight: 1.0
   env_state_exclude: [depth_]
 batch_size: 256
-steps: 3000
+steps: 4000
