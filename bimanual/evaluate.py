@@ -104,7 +104,8 @@ class EvalConfig:
     async_envs: bool = False
     device: str | None = None
     episode_length: int | None = None
-    #: task config overrides as a JSON object; None: the ones the training demos were recorded with
+    #: task config changes as a JSON object, applied to the options the training demos were recorded with
+    #: (null: a field back to its default); None: those options as they are
     task_options: str | None = None
     #: robot; None: the one the policy was trained with (else the task's first supported one)
     embodiment: str | None = None
@@ -160,6 +161,12 @@ class EvalConfig:
             return TaskSpec.parse_options(self.task_options)
         except ArtifactError as exc:
             raise EvalError(str(exc)) from None
+
+
+def merge_options(base: dict[str, Any], changes: dict[str, Any] | None) -> dict[str, Any]:
+    """``base`` with ``changes`` applied; a change to null drops the field (the task's default again)."""
+    merged = {**base, **(changes or {})}
+    return {k: v for k, v in merged.items() if v is not None}
 
 
 def load_policy(ckpt: Path, device: str, temporal_ensemble_coeff: float | None, trace: bool = True):
@@ -806,9 +813,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     if name is None:
         raise EvalError("the checkpoint does not say its task; pass --task=NAME")
     same_task = trained is not None and name == trained.name
-    options = cfg.options()
-    if options is None:
-        options = trained.options if same_task else {}
+    # --task_options changes fields of the variant the demos were recorded with (on their task)
+    options = merge_options(trained.options if same_task else {}, cfg.options())
     try:
         spec = TaskSpec.resolve(name, cfg.embodiment or (trained.embodiment if same_task else None), options)
     except ArtifactError as exc:
@@ -859,7 +865,7 @@ def evaluate_expert(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
     if cfg.async_envs and min(cfg.batch_size, cfg.n_episodes) > 1:
         raise EvalError("--async_envs is for policies: a scripted expert plans from its env in this process")
     try:
-        spec = TaskSpec.resolve(cfg.task, cfg.embodiment, cfg.options() or {})
+        spec = TaskSpec.resolve(cfg.task, cfg.embodiment, merge_options({}, cfg.options()))
         expert_cls = expert_for(spec.name, spec.embodiment)
     except (ArtifactError, KeyError) as exc:
         raise EvalError(str(exc).strip("'\"")) from None

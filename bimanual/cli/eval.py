@@ -76,7 +76,8 @@ def build_parser() -> cli.OneLineErrorParser:
         "--task_options",
         default=None,
         metavar="JSON",
-        help="task config overrides as a JSON object (default: those the training demos were recorded with)",
+        help="task config changes as a JSON object, applied to the options the training demos were recorded "
+        "with (null: a field back to its default)",
     )
     cli.add_threads(p, help=f"torch threads (default: physical cores - 1, 1 to 8; here {default_threads()})")
     cli.add_executor_args(

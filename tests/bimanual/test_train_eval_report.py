@@ -191,13 +191,26 @@ def test_eval_temporal_ensembling_and_cli(trained, tmp_path, cli):
         "--temporal_ensemble_coeff=0.01",
         "--episode_length=10",
         "--videos=0",
+        '--task_options={"cube_half_size_m": 0.025}',
     )
     assert res.returncode == 0, res.stderr[-2000:]
     info = json.loads((out / "eval_info.json").read_text())
     assert info["policy"]["temporal_ensemble_coeff"] == 0.01
+    # --task_options changes the recorded variant's fields and keeps the others
+    assert info["task_options"] == {"episode_steps": 300, "cube_half_size_m": 0.025}
     # with ensembling the network runs at every step
     assert info["latency_ms"]["per_chunk"]["n"] == info["latency_ms"]["per_step"]["n"] == 20
     assert "success" in res.stdout and "95% CI" in res.stdout
+
+
+def test_task_options_change_the_recorded_ones_and_null_restores_a_default():
+    from bimanual.evaluate import merge_options
+
+    recorded = {"terrain": "stairs", "segments": 1, "privileged_scan": True}
+    assert merge_options(recorded, {"segments": None, "difficulty": 0.3}) == {
+        "terrain": "stairs", "privileged_scan": True, "difficulty": 0.3
+    }
+    assert merge_options(recorded, None) == recorded and merge_options({}, {"a": None}) == {}
 
 
 def test_bad_input_errors(recorded, tmp_path, cli):
