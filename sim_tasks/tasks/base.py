@@ -21,8 +21,16 @@ import numpy as np
 from sim_tasks.checks import ConfigChecks, positive
 from sim_tasks.embodiments.base import Embodiment
 
-#: failure-mode tags an evaluation may count (tasks use a subset)
-FAILURE_TAGS = ("temporal_desync", "grasp_slip", "contact_collision", "wrong_sequence", "overshoot")
+#: failure-mode tags an evaluation may count (tasks use a subset): the product's five, then ``stalled`` (the
+#: time ran out before the task's main motion started, with no other fault: a policy that waits)
+FAILURE_TAGS = (
+    "temporal_desync",
+    "grasp_slip",
+    "contact_collision",
+    "wrong_sequence",
+    "overshoot",
+    "stalled",
+)
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,9 @@ keeps a mid-pour moment (when "any step succeeded" is how episodes are scored) f
 Failure tags: ``overshoot`` (more than the cup's capacity left the pitcher, or the pitcher tilted past
 ``overshoot_tilt_rad``), ``grasp_slip`` (the pitcher or the cup fell from its gripper, or the cup tipped
 over), ``temporal_desync`` (the pitcher tilted past ``desync_tilt_rad``, the pour-start angle, while its
-lip was not above the cup's mouth, i.e. pouring before the cup is in place or after it left).
+lip was not above the cup's mouth, i.e. pouring before the cup is in place or after it left), ``stalled``
+(the episode's last step came and the pitcher had never tilted past ``desync_tilt_rad``, nothing dropped:
+the pour never started; about half the failures of a Diffusion policy measured on pour).
 
 The expert's tilt schedule (``tilt_schedule_rad``, default 30 -> 60 -> 75 degrees), tilt speed and
 holds are config fields too, so that a variant of the task carries them into recording.
@@ -313,6 +315,7 @@ class PourTask(Task[PourConfig]):
 
     def _reset_episode_state(self) -> None:
         self._max_tilt = 0.0
+        self._steps = 0
         self._lifted = {"pitcher": False, "cup": False}
         self._air_steps = {"pitcher": 0, "cup": 0}
         self._dropped = {"pitcher": False, "cup": False}
@@ -450,6 +453,11 @@ class PourTask(Task[PourConfig]):
             self.tag_failure("overshoot")
         if tilt > c.desync_tilt_rad and not self._lip_above_cup(data):
             self.tag_failure("temporal_desync")
+        self._steps += 1
+        # the last step (the env truncates after it): a pour that never started, with no drop to explain it
+        started = self._max_tilt > c.desync_tilt_rad
+        if self._steps >= c.episode_steps and not started and not any(self._dropped.values()):
+            self.tag_failure("stalled")
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
         return self._reward_terms(data, self._holding(data), *self.classify(data))
@@ -517,6 +525,7 @@ class PourTask(Task[PourConfig]):
         return {
             **super().get_state(),
             "max_tilt": self._max_tilt,
+            "steps": self._steps,
             "lifted": dict(self._lifted),
             "air_steps": dict(self._air_steps),
             "dropped": dict(self._dropped),
@@ -524,6 +533,7 @@ class PourTask(Task[PourConfig]):
 
     def set_state(self, state: dict[str, Any]) -> None:
         self._max_tilt = float(state["max_tilt"])
+        self._steps = int(state.get("steps", 0))
         super().set_state(state)
         self._lifted = dict(state["lifted"])
         self._air_steps = dict(state["air_steps"])

@@ -241,6 +241,19 @@ def pour_pitcher_knocked_over(env: BimanualEnv) -> dict:
     return place_and_hold(env, q, pos, (np.cos(0.5), 0.0, np.sin(0.5), 0.0), 10)  # 1 rad about y
 
 
+def pour_policy_waits(env: BimanualEnv) -> dict:
+    """Every joint held where it starts until the episode's last step (a 40-step episode): the pour never
+    starts."""
+    env = make("pour", episode_steps=40)
+    env.reset(seed=SEED)
+    info: dict = {}
+    a = hold_action(env)
+    for _ in range(env.episode_steps):
+        _, _, _, trunc, info = env.step(a)
+    assert trunc
+    return info
+
+
 # ----- assembly -----
 def screw_cap_dropped_on_the_thread(env: BimanualEnv) -> dict:
     """The cap lands on the bottle's thread with neither gripper having held anything."""
@@ -314,6 +327,7 @@ CASES = [
     Case("towel_fold", "overshoot", "far edge pulled 40% longer", towel_hands_pull_the_edge_apart),
     Case("pour", "overshoot", "more than a cup left the pitcher", pour_more_than_a_cup_left_the_pitcher),
     Case("pour", "grasp_slip", "pitcher knocked over", pour_pitcher_knocked_over),
+    Case("pour", "stalled", "the arms wait out the episode", pour_policy_waits),
     Case("screw_cap", "wrong_sequence", "cap on the thread, nothing held", screw_cap_dropped_on_the_thread),
     Case("screw_cap", "contact_collision", "right pushes the bottle", right_gripper_pushes_the_held_part),
     Case("peg_in_hole", "grasp_slip", "left lets go of the base", peg_left_lets_go_of_the_base),

@@ -127,6 +127,26 @@ def test_cup_falling_from_the_air_is_grasp_slip(env):
     assert m["cup_dropped"] and "grasp_slip" in task.failure_tags(env.model, d)
 
 
+def test_waiting_out_the_episode_is_stalled_at_its_last_step_unless_the_pour_started(env):
+    task, d = env.task, env.data
+    n = task.config.episode_steps
+    for started in (False, True):
+        env.reset(seed=0)
+        if started:
+            task._max_tilt = task.config.desync_tilt_rad + 0.1  # as if the pitcher had tilted into a pour
+        for _ in range(n - 1):
+            task.after_step(env.model, d)
+        assert "stalled" not in task.failure_tags(env.model, d)
+        task.after_step(env.model, d)
+        assert ("stalled" in task.failure_tags(env.model, d)) is not started
+    # a drop explains the failure: no stall on top of it
+    env.reset(seed=0)
+    task._dropped["cup"] = True
+    for _ in range(n):
+        task.after_step(env.model, d)
+    assert "stalled" not in task.failure_tags(env.model, d)
+
+
 def test_schedule_comes_from_the_config():
     options = {"tilt_schedule_rad": [0.4, 1.2], "tilt_speed_rad_s": 0.4}
     e = gym.make(gym_id("pour"), task_options=options).unwrapped
