@@ -520,7 +520,7 @@ def append_round(
     cams = CameraSetup.from_dataset_features(start.features)
     rows: list[dict[str, Any]] = []
     try:
-        with locked(wdir):
+        with locked(root):
             try:
                 executor.check_shared(wdir)
                 recover(root, wdir)

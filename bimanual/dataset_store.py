@@ -312,10 +312,9 @@ def offline_hub() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def locked(wdir: Path) -> Iterator[None]:
-    """Hold an exclusive lock on ``wdir`` (one recorder per root at a time)."""
-    root = wdir.parent / wdir.name.removeprefix(".").removesuffix(".bimanual")  # work_dir's inverse
-    with exclusive_lock(wdir / "lock", f"another bimanual-record is writing to {root}", StoreError):
+def locked(root: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the dataset ``root`` (in its work dir): one recorder per root at a time."""
+    with exclusive_lock(work_dir(root) / "lock", f"another bimanual-record is writing to {root}", StoreError):
         yield
 
 

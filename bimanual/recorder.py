@@ -689,7 +689,7 @@ def _record_under_lock(
     interrupted = None
     try:
         root.parent.mkdir(parents=True, exist_ok=True)
-        with locked(wdir), _signals_as_interrupts():
+        with locked(root), _signals_as_interrupts():
             disk_full = False
             try:
                 # Workers must see the scratch space before the root is touched (a leftover merge included).

@@ -222,9 +222,9 @@ def test_full_disk_for_real(tmp_path):
 
 
 def test_one_recorder_per_root_and_the_lock_goes_with_its_holder(tmp_path):
-    wdir = work_dir(tmp_path / "ds")
+    root = tmp_path / "ds"
     busy = r"^another bimanual-record is writing to .*ds$"
-    with dataset_store.locked(wdir), pytest.raises(StoreError, match=busy), dataset_store.locked(wdir):
+    with dataset_store.locked(root), pytest.raises(StoreError, match=busy), dataset_store.locked(root):
         pass
-    with dataset_store.locked(wdir):  # released: the next recorder goes ahead
+    with dataset_store.locked(root):  # released: the next recorder goes ahead
         pass
