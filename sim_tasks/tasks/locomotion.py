@@ -4,7 +4,7 @@ The tasks read the robot through the ``Humanoid`` interface (``sim_tasks.embodim
 named joints and sensors, the leg and arm joints a locomotion observation reports, effectors ``left`` /
 ``right``. The joint names below are the h1_2 ones.
 
-Gymnasium ids ``sim_tasks/Walk-v1``, ``sim_tasks/WalkAndReach-v2``, ``sim_tasks/Carry-v1`` (history
+Gymnasium ids ``sim_tasks/Walk-v1``, ``sim_tasks/WalkAndReach-v3``, ``sim_tasks/Carry-v1`` (history
 below); flat ground (``assets/locomotion.xml``); control at 50 Hz on a 2 ms physics step.
 
 Observation (``environment_state``), the 61 locomotion values in this order, all in the pelvis (base)
@@ -26,8 +26,9 @@ frame unless said otherwise:
 The robot's ankle roll joints are not among the ten leg values (the issue's layout has five per leg); they
 are in ``agent_pos`` like every other joint. Task extras follow the 61 values: ``walk`` with
 ``arm_task="reach"`` adds the left and right hand targets (6, heading frame, relative to the pelvis);
-``walk_and_reach`` adds the walk target (2, heading frame, relative to the pelvis) and the reach point (3,
-same frame); ``carry`` adds the payload position relative to the pelvis (3, heading frame).
+``walk_and_reach`` adds the walk target (2, heading frame, relative to the pelvis), the reach point (3,
+same frame) and, per hand (left, right), the reach point minus the hand (3, same axes); ``carry`` adds the
+payload position relative to the pelvis (3, heading frame).
 
 Randomization: the command (vx, vy, yaw rate) is drawn uniformly from the config ranges, and, with
 ``command_change``, once more at a random time in ``command_change_s``; the base starts with a random
@@ -73,6 +74,9 @@ the target); carry: the box (0.12 x 0.32 x 0.12 m) is carried on the upturned pa
 inward-facing palms, which did not hold it), drops measured from the held position (``drop_distance_m``
 0.12 m, was 0.25 m from the hands' midpoint). v2 — walk_and_reach only: the ``walk_progress`` reward term is
 the walk-target distance covered over the step (it read the distance after the step twice and was always 0).
+v3 — walk_and_reach only: the state also carries each hand's offset to the reach point
+(``left_hand_to_point_x`` ... ``right_hand_to_point_z``): a learned arm saw the point and its joint angles
+only and had to learn the arm's forward kinematics to within the 5 cm success radius.
 """
 
 from __future__ import annotations
@@ -476,7 +480,7 @@ class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
     """Walk to a target 2-5 m ahead, then bring a hand within 5 cm of a point at table height."""
 
     name = "walk_and_reach"
-    version = 2
+    version = 3
     description = "Walk to the table ahead and touch the green marker on it with the nearer hand."
     scene_bodies = ("table", "reach_target")
 
@@ -551,14 +555,19 @@ class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
             self.arrived = True
 
     def extra_state_names(self) -> list[str]:
-        return ["walk_target_x", "walk_target_y"] + [f"reach_point_{a}" for a in "xyz"]
+        names = ["walk_target_x", "walk_target_y"] + [f"reach_point_{a}" for a in "xyz"]
+        return names + [f"{e}_hand_to_point_{a}" for e in self._humanoid().effectors for a in "xyz"]
 
     def extra_state(self, data: mujoco.MjData) -> np.ndarray:
         b = self.base_state(data)
         walk = to_heading(self.walk_target - b["pos"][:2], b["yaw"])
-        rel = self.reach_point - b["pos"]
-        reach = np.array([*to_heading(rel[:2], b["yaw"]), rel[2]])
-        return np.concatenate([walk, reach])
+
+        def heading(vec: np.ndarray) -> np.ndarray:
+            return np.array([*to_heading(vec[:2], b["yaw"]), vec[2]])
+
+        reach = heading(self.reach_point - b["pos"])
+        hands = [heading(self.reach_point - self.emb.effector_pose(data, e)[0]) for e in self.emb.effectors]
+        return np.concatenate([walk, reach, *hands])
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
         terms = super().reward_terms(model, data)

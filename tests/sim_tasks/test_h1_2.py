@@ -271,6 +271,27 @@ def test_walk_and_reach_expert_touches_the_point():
     assert not info["fallen"] and info["success"] and info["hand_distance_m"] < 0.03
 
 
+def test_walk_and_reach_state_carries_each_hands_offset_to_the_point_in_the_heading_frame():
+    env = BimanualEnv("walk_and_reach", task_options={"target_distance_range_m": [2.0, 2.0]})
+    obs, _ = env.reset(seed=3)
+    expert = EXPERTS.get("walk_and_reach")(env)
+    expert.reset(env.np_random)
+    for _ in range(40):  # walking: the pelvis has turned a little and the offsets are not the start's
+        obs, *_ = env.step(expert.act(obs))
+    names = env.task.environment_state_names
+    state = dict(zip(names, obs["environment_state"], strict=True))
+    point = np.array([state[f"reach_point_{a}"] for a in "xyz"])
+    for side in ("left", "right"):
+        offset = np.array([state[f"{side}_hand_to_point_{a}"] for a in "xyz"])
+        hand_world = env.embodiment.effector_pose(env.data, side)[0]
+        # the same vector, in the same frame as reach_point: the point minus the hand, both pelvis-relative
+        true = env.task.reach_point - hand_world
+        assert np.linalg.norm(offset) == pytest.approx(np.linalg.norm(true), abs=1e-5)
+        assert offset[2] == pytest.approx(true[2], abs=1e-5)
+        assert np.linalg.norm(point - offset) < 0.8  # the hand is near the pelvis, the point 2.3 m ahead
+    assert names[-6:] == [f"{s}_hand_to_point_{a}" for s in ("left", "right") for a in "xyz"]
+
+
 def test_walk_and_reach_expert_takes_the_arm_on_the_points_side_of_the_pelvis_not_of_the_world():
     # a point 3 cm left of the centre line; once the robot has stopped, it is moved 8 cm to the left (the
     # whole robot, before the reach starts): the point is then on the pelvis's right, which is what a policy
