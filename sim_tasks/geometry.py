@@ -72,10 +72,11 @@ def tilt_of(rot: np.ndarray) -> float:
     return float(np.arccos(np.clip(z, -1.0, 1.0)))
 
 
-def to_heading(vec_xy: np.ndarray, yaw: float) -> np.ndarray:
-    """A world xy vector expressed in the heading frame of ``yaw`` (x forward, y to the left)."""
+def to_heading(vec: np.ndarray, yaw: float) -> np.ndarray:
+    """A world xy (or xyz) vector expressed in the heading frame of ``yaw`` (x forward, y to the left; a z
+    value, if given, is unchanged: the heading frame only turns about the vertical)."""
     c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([c * vec_xy[0] + s * vec_xy[1], -s * vec_xy[0] + c * vec_xy[1]])
+    return np.array([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], *vec[2:]])
 
 
 def mat_to_quat(mat: np.ndarray) -> np.ndarray:

@@ -561,12 +561,9 @@ class WalkAndReachTask(WalkTask[WalkAndReachConfig]):
     def extra_state(self, data: mujoco.MjData) -> np.ndarray:
         b = self.base_state(data)
         walk = to_heading(self.walk_target - b["pos"][:2], b["yaw"])
-
-        def heading(vec: np.ndarray) -> np.ndarray:
-            return np.array([*to_heading(vec[:2], b["yaw"]), vec[2]])
-
-        reach = heading(self.reach_point - b["pos"])
-        hands = [heading(self.reach_point - self.emb.effector_pose(data, e)[0]) for e in self.emb.effectors]
+        reach = to_heading(self.reach_point - b["pos"], b["yaw"])
+        hand_pos = [self.emb.effector_pose(data, e)[0] for e in self.emb.effectors]
+        hands = [to_heading(self.reach_point - pos, b["yaw"]) for pos in hand_pos]
         return np.concatenate([walk, reach, *hands])
 
     def reward_terms(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, float]:
@@ -713,8 +710,7 @@ class CarryTask(WalkTask[CarryConfig]):
         if not self.has_payload:
             return np.zeros(3)
         b = self.base_state(data)
-        rel = data.xpos[self.payload_body] - b["pos"]
-        return np.array([*to_heading(rel[:2], b["yaw"]), rel[2]])
+        return to_heading(data.xpos[self.payload_body] - b["pos"], b["yaw"])
 
     def evaluate(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
         metrics = super().evaluate(model, data)
