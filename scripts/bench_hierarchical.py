@@ -17,7 +17,11 @@ the phase-1 legs frozen (`configs/train/hierarchical_arms.yaml`, `--policy.legs_
 with beta 0 in which the learned legs walk and the expert's arms act and label (demos recorded with the
 learned legs in the loop), fine-tuning the arms only; then `--phase2-arm-rounds` DAgger rounds in which the
 learned arms act (the expert's with probability 0.5, halving), the expert labels and the arms alone are
-fine-tuned, so that the arms learn from their own deviations before phase 3 moves the legs.
+fine-tuned, so that the arms learn from their own deviations before phase 3 moves the legs; last, the arms
+retrained from scratch on the aggregate (the demos and every phase-2 round, `--phase2-final-steps` steps),
+as DAgger proper trains each policy on all the data so far: the rounds' short fine-tunes (1000 steps at a low
+learning rate) do not get the hand within the 5 cm radius, the retrain does (walk_and_reach validation
+success 80% for the best round, 95% retrained; README).
 Phase 3, both, per condition: DAgger rounds of the whole policy (`--policy.train_parts=all`) at a low
 learning rate.
 Every DAgger run evaluates its rounds on `--round-eval-episodes` validation episodes (`--eval_seeds
@@ -71,8 +75,8 @@ def sizes(args) -> dict[str, int]:
     if args.quick:
         return dict(
             demos1=3, demos2=2, steps1=30, steps2=20, rounds1=1, episodes1=1, dsteps1=20, steps1t=20,
-            rounds1t=1, episodes2=1, dsteps2=20, rounds2a=1, rounds3=1, episodes3=1, dsteps3=20, eval=2,
-            round_eval=1,
+            rounds1t=1, episodes2=1, dsteps2=20, rounds2a=1, steps2agg=20, rounds3=1, episodes3=1, dsteps3=20,
+            eval=2, round_eval=1,
         )
     return dict(
         demos1=args.demos,
@@ -87,6 +91,7 @@ def sizes(args) -> dict[str, int]:
         episodes2=args.phase2_episodes,
         dsteps2=1000,
         rounds2a=args.phase2_arm_rounds,
+        steps2agg=args.phase2_final_steps,
         rounds3=args.phase3_rounds,
         episodes3=args.phase3_episodes,
         dsteps3=1000,
@@ -166,6 +171,9 @@ def main() -> None:
                    help="phase-2 DAgger rollouts per round (the learned legs in the loop)")
     p.add_argument("--phase2-arm-lr", type=float, default=None,
                    help="learning rate of those rounds (default: the arm preset's, 1e-3)")
+    p.add_argument("--phase2-final-steps", type=int, default=8000,
+                   help="steps of the arms' retrain from scratch on the aggregated phase-2 dataset (0: none; "
+                        "phase 2 ends with the best round)")
     p.add_argument("--phase3-rounds", type=int, default=2, help="phase-3 DAgger rounds per condition")
     p.add_argument("--phase3-episodes", type=int, default=10, help="phase-3 DAgger rollouts per round")
     p.add_argument("--phase3-lr", type=float, default=1e-4, help="phase-3 learning rate")
@@ -184,7 +192,7 @@ def main() -> None:
                           "phase3_episodes",
                           "eval_episodes", "round_eval_episodes",
                           "workers", "threads")
-        for name in ("phase1_task_rounds", "phase2_arm_rounds"):
+        for name in ("phase1_task_rounds", "phase2_arm_rounds", "phase2_final_steps"):
             if getattr(args, name) < 0:
                 raise bc.BenchError(f"--{name.replace('_', '-')} must be >= 0")
         if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
@@ -202,6 +210,8 @@ def main() -> None:
             want["phase1_task_lr"] = args.phase1_task_lr
         if not n["rounds2a"]:  # sizes of runs made before phase 2 had rounds of its own arms
             del want["rounds2a"]
+        if not n["steps2agg"]:  # sizes of runs made before phase 2 ended in a retrain on the aggregate
+            del want["steps2agg"]
         if args.phase2_arm_lr is not None:  # recorded when set (runs made before the option resume)
             want["phase2_arm_lr"] = args.phase2_arm_lr
         bc.check_run_sizes(out, want)
@@ -283,6 +293,11 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
                  f"--eval_episodes={n['round_eval']}", *lr, *workers, *threads],
             )
             offset += n["rounds2a"]
+        if n["steps2agg"]:
+            arms = runs / f"{cond}_phase2_aggregate"
+            bc.train(preset2, d2, task, arms, logs / f"train_{cond}_phase2_aggregate.log",
+                     [f"--task={task}", f"--policy.legs_from={cond_legs}", f"--steps={n['steps2agg']}",
+                      f"--save_freq={n['steps2agg']}", *threads])
         times.took(f"{cond}_phase2_min", t2)
         t3 = time.monotonic()
         both = dagger(
