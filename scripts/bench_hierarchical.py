@@ -129,7 +129,8 @@ def copy_dataset(src: Path, dst: Path) -> None:
 class Times:
     """Minutes per phase and the machine's load at its end, kept in ``path`` (and ``*_loads.json`` beside it)
     across resumed runs: a phase a rerun skipped keeps the time it took and the load it ran under when it ran
-    (a phase counts as run when it took over 0.2 min)."""
+    (a phase counts as run when it took over 1 min: skipping a finished phase starts bimanual-dagger and
+    bimanual-train once per step to find it done, 10-20 s in all, which a 0.2 min rule took for a run)."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -141,7 +142,7 @@ class Times:
 
     def took(self, name: str, since: float) -> None:
         minutes = (time.monotonic() - since) / 60
-        if minutes > 0.2 or name not in self.minutes:
+        if minutes > 1.0 or name not in self.minutes:
             self.minutes[name] = minutes
             self.path.write_text(json.dumps(self.minutes, indent=1))
             # the 5- and 15-minute averages at a phase's end are the load it ran under
