@@ -272,9 +272,8 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
                                   [*workers, f"--policy.optimizer_lr={args.phase1_task_lr}"])
             times.took(f"{cond}_phase1_task_min", t2)
             t2 = time.monotonic()
-        bc.train(preset2, d2, task, runs / f"{cond}_phase2_bc", logs / f"train_{cond}_phase2.log",
-                 [f"--task={task}", f"--policy.legs_from={cond_legs}", f"--steps={n['steps2']}",
-                  f"--save_freq={n['steps2']}", *threads])
+        train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_bc",
+                   logs / f"train_{cond}_phase2.log", n["steps2"], threads)
         arms_bc = dagger(
             runs / f"{cond}_phase2_bc", d2, task, runs / f"{cond}_phase2_dagger",
             logs / f"dagger_{cond}_phase2.log",
@@ -295,10 +294,8 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
             )
             offset += n["rounds2a"]
         if n["steps2agg"]:
-            arms = runs / f"{cond}_phase2_aggregate"
-            bc.train(preset2, d2, task, arms, logs / f"train_{cond}_phase2_aggregate.log",
-                     [f"--task={task}", f"--policy.legs_from={cond_legs}", f"--steps={n['steps2agg']}",
-                      f"--save_freq={n['steps2agg']}", *threads])
+            arms = train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_aggregate",
+                              logs / f"train_{cond}_phase2_aggregate.log", n["steps2agg"], threads)
         times.took(f"{cond}_phase2_min", t2)
         t3 = time.monotonic()
         both = dagger(
@@ -334,6 +331,14 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
     times.took("this_run_min", t0)
     bc.report([evals], out / "report", "Hierarchical humanoid controller", logs / "report.log")
     return write_table(out, results, times, loads, n)
+
+
+def train_arms(preset: Path, data: Path, task: str, legs: Path, run: Path, log: Path, steps: int,
+               threads: list[str]) -> Path:
+    """The arm policy trained from scratch on ``data`` as it is now, the legs of run ``legs`` frozen."""
+    flags = [f"--task={task}", f"--policy.legs_from={legs}", f"--steps={steps}", f"--save_freq={steps}"]
+    bc.train(preset, data, task, run, log, [*flags, *threads])
+    return run
 
 
 def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: dict[str, int], data: Path,
