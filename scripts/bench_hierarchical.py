@@ -38,14 +38,18 @@ condition, which can cost a condition the legs already walked). Conditions (the 
 Writes DIR/eval/<condition>/<row>/eval_info.json (fall rate `overall.metrics.fallen`, tracking error
 `overall.metrics.tracking_error_mps`), DIR/hierarchical.md and .json (the table with the bars, the phase
 times and the machine's load), and DIR/report. Steps whose output exists are skipped: a rerun of the same
-command resumes.
+command resumes. After phase 1 the conditions are independent: `--jobs 2` trains two at once (each step is
+its own process; on 2 cores give each `--threads 1 --workers 1`); the phase times are then each condition's
+own wall time, so they overlap.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -183,6 +187,8 @@ def main() -> None:
     p.add_argument("--round-eval-episodes", type=int, default=20,
                    help="validation episodes per DAgger round (each run goes on from its best round)")
     p.add_argument("--workers", type=int, default=2, help="recording and rollout workers")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="conditions trained at once after phase 1 (each its own processes; 2 on 2 cores)")
     p.add_argument("--threads", type=int, default=None, help="bimanual-train/-eval/-dagger --threads")
     p.add_argument("--quick", action="store_true", help="tiny sizes: a check that every step runs")
     args = p.parse_args()
@@ -192,7 +198,7 @@ def main() -> None:
         bc.check_positive(args, "demos", "demos2", "phase1_rounds", "phase2_episodes", "phase3_rounds",
                           "phase3_episodes",
                           "eval_episodes", "round_eval_episodes",
-                          "workers", "threads")
+                          "workers", "jobs", "threads")
         for name in ("phase1_task_rounds", "phase2_arm_rounds", "phase2_final_steps"):
             if getattr(args, name) < 0:
                 raise bc.BenchError(f"--{name.replace('_', '-')} must be >= 0")
@@ -251,86 +257,116 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
     times.took("phase1_min", t0)
     loads["after_phase1"] = bc.load_now()
 
-    # ----- phases 2 and 3, per condition -----
-    preset2 = bc.ROOT / "configs" / "train" / "hierarchical_arms.yaml"
+    # ----- phases 2 and 3, per condition (--jobs of them at once: each step is a subprocess) -----
     results: dict[str, dict[str, dict[str, Any]]] = {}
-    for cond in conditions:
-        task, opts = CONDITIONS[cond][:2]
-        t2 = time.monotonic()
-        d2 = data / cond
-        if cond == PHASE1:
-            copy_dataset(d1_clean, d2)
-        else:
-            bc.record(task, option_flags(opts), n["demos2"], d2, logs / f"record_{cond}.log",
-                      workers=args.workers)
-            # its own entry: a resumed run that re-records must not stand in for the legs' rounds' time
-            times.took(f"{cond}_record_min", t2)
-            t2 = time.monotonic()
-        cond_legs = legs
-        if task != task1 and n["rounds1t"]:
-            cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads,
-                                  [*workers, f"--policy.optimizer_lr={args.phase1_task_lr}"])
-            times.took(f"{cond}_phase1_task_min", t2)
-            t2 = time.monotonic()
-        train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_bc",
-                   logs / f"train_{cond}_phase2.log", n["steps2"], threads)
-        arms_bc = dagger(
-            runs / f"{cond}_phase2_bc", d2, task, runs / f"{cond}_phase2_dagger",
-            logs / f"dagger_{cond}_phase2.log",
-            ["--rounds=1", "--beta=0", f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
-             f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
-        )
-        arms, offset = arms_bc, 1
-        if n["rounds2a"]:
-            # the learned arms act (with the expert's, beta 0.5 halving) on the frozen legs: the arms meet
-            # their own deviations before phase 3; rounds 2.. of this dataset
-            lr = [] if args.phase2_arm_lr is None else [f"--policy.optimizer_lr={args.phase2_arm_lr}"]
-            arms = dagger(
-                arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger",
-                logs / f"dagger_{cond}_phase2_arms.log",
-                [f"--rounds={n['rounds2a']}", f"--round_offset={offset}", "--beta=0.5",
-                 f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
-                 f"--eval_episodes={n['round_eval']}", *lr, *workers, *threads],
-            )
-            offset += n["rounds2a"]
-        if n["steps2agg"]:
-            arms = train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_aggregate",
-                              logs / f"train_{cond}_phase2_aggregate.log", n["steps2agg"], threads)
-        times.took(f"{cond}_phase2_min", t2)
-        t3 = time.monotonic()
-        both = dagger(
-            arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
-            # phase 2's rounds come first in this dataset: phase 3's rounds continue after them (new seeds)
-            [f"--rounds={n['rounds3']}", f"--round_offset={offset}", f"--beta={args.phase3_beta}",
-             f"--episodes={n['episodes3']}", f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}",
-             "--policy.train_parts=all", f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
-        )
-        times.took(f"{cond}_phase3_min", t3)
-        ev = evals / cond
-        ep = n["eval"]
-        results[cond] = {
-            "expert": bc.evaluate_expert(task, opts, ev / "expert", logs / f"eval_{cond}_expert.log",
-                                         episodes=ep),
-            "phase1": bc.evaluate(arms_bc, ev / "phase1", logs / f"eval_{cond}_phase1.log", episodes=ep,
-                                  extra=["--expert_actions=arms", *threads]),
-            "phase2": bc.evaluate(arms, ev / "phase2", logs / f"eval_{cond}_phase2.log", episodes=ep,
-                                  extra=threads),
-            "phase3": bc.evaluate(both, ev / "phase3", logs / f"eval_{cond}_phase3.log", episodes=ep,
-                                  extra=threads),
-        }
-        val = {
-            row: bc.evaluate(ckpt, out / "validation" / cond / row, logs / f"validation_{cond}_{row}.log",
-                             episodes=ep, extra=[f"--seed_start={VALIDATION_SEED_START}", *threads])
-            for row, ckpt in zip(CANDIDATES, (arms, both), strict=True)
-        }
-        chosen = choose(cond, val)
-        results[cond]["final"] = {**results[cond][chosen], "chosen": chosen,
-                                  "validation": {r: summary(cond, v) for r, v in val.items()}}
-        write_table(out, results, times, loads, n)  # each finished condition is in the table at once
+    lock = threading.Lock()
+
+    def one(cond: str) -> None:
+        by_row = run_condition(args, cond, n, out, legs, d1_clean, times, lock)
+        with lock:
+            results[cond] = by_row
+            # each finished condition is in the table at once, in the order asked for
+            write_table(out, {c: results[c] for c in conditions if c in results}, times, loads, n)
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        futures = [pool.submit(one, cond) for cond in conditions]
+        # every condition runs to its end (a finished one is kept for a resume); then the first error
+        errors = [f.exception() for f in futures]
+    for exc in errors:
+        if exc is not None:
+            raise exc
     loads["end"] = bc.load_now()
     times.took("this_run_min", t0)
     bc.report([evals], out / "report", "Hierarchical humanoid controller", logs / "report.log")
-    return write_table(out, results, times, loads, n)
+    return write_table(out, {c: results[c] for c in conditions}, times, loads, n)
+
+
+def run_condition(args, cond: str, n: dict[str, int], out: Path, legs: Path, d1_clean: Path, times: Times,
+                  lock: threading.Lock) -> dict[str, dict[str, Any]]:
+    """Phases 2 and 3 of one condition on the phase-1 ``legs`` and its evaluation rows (``lock`` guards
+    ``times``, which conditions running at once share)."""
+    logs, data, runs, evals = out / "logs", out / "data", out / "runs", out / "eval"
+    threads = bc.thread_flags(args.threads)
+    workers = [f"--workers={args.workers}"]
+    preset2 = bc.ROOT / "configs" / "train" / "hierarchical_arms.yaml"
+    task1 = CONDITIONS[PHASE1][0]
+
+    def took(name: str, since: float) -> None:
+        with lock:
+            times.took(name, since)
+
+    task, opts = CONDITIONS[cond][:2]
+    t2 = time.monotonic()
+    d2 = data / cond
+    if cond == PHASE1:
+        copy_dataset(d1_clean, d2)
+    else:
+        bc.record(task, option_flags(opts), n["demos2"], d2, logs / f"record_{cond}.log",
+                  workers=args.workers)
+        # its own entry: a resumed run that re-records must not stand in for the legs' rounds' time
+        took(f"{cond}_record_min", t2)
+        t2 = time.monotonic()
+    cond_legs = legs
+    if task != task1 and n["rounds1t"]:
+        cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads,
+                              [*workers, f"--policy.optimizer_lr={args.phase1_task_lr}"])
+        took(f"{cond}_phase1_task_min", t2)
+        t2 = time.monotonic()
+    train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_bc",
+               logs / f"train_{cond}_phase2.log", n["steps2"], threads)
+    arms_bc = dagger(
+        runs / f"{cond}_phase2_bc", d2, task, runs / f"{cond}_phase2_dagger",
+        logs / f"dagger_{cond}_phase2.log",
+        ["--rounds=1", "--beta=0", f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
+         f"--eval_episodes={n['round_eval']}", "--expert_actions=arms", *workers, *threads],
+    )
+    arms, offset = arms_bc, 1
+    if n["rounds2a"]:
+        # the learned arms act (with the expert's, beta 0.5 halving) on the frozen legs: the arms meet
+        # their own deviations before phase 3; rounds 2.. of this dataset
+        lr = [] if args.phase2_arm_lr is None else [f"--policy.optimizer_lr={args.phase2_arm_lr}"]
+        arms = dagger(
+            arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger",
+            logs / f"dagger_{cond}_phase2_arms.log",
+            [f"--rounds={n['rounds2a']}", f"--round_offset={offset}", "--beta=0.5",
+             f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
+             f"--eval_episodes={n['round_eval']}", *lr, *workers, *threads],
+        )
+        offset += n["rounds2a"]
+    if n["steps2agg"]:
+        arms = train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_aggregate",
+                          logs / f"train_{cond}_phase2_aggregate.log", n["steps2agg"], threads)
+    took(f"{cond}_phase2_min", t2)
+    t3 = time.monotonic()
+    both = dagger(
+        arms, d2, task, runs / f"{cond}_phase3_dagger", logs / f"dagger_{cond}_phase3.log",
+        # phase 2's rounds come first in this dataset: phase 3's rounds continue after them (new seeds)
+        [f"--rounds={n['rounds3']}", f"--round_offset={offset}", f"--beta={args.phase3_beta}",
+         f"--episodes={n['episodes3']}", f"--steps={n['dsteps3']}", f"--eval_episodes={n['round_eval']}",
+         "--policy.train_parts=all", f"--policy.optimizer_lr={args.phase3_lr}", *workers, *threads],
+    )
+    took(f"{cond}_phase3_min", t3)
+    ev = evals / cond
+    ep = n["eval"]
+    by_row = {
+        "expert": bc.evaluate_expert(task, opts, ev / "expert", logs / f"eval_{cond}_expert.log",
+                                     episodes=ep),
+        "phase1": bc.evaluate(arms_bc, ev / "phase1", logs / f"eval_{cond}_phase1.log", episodes=ep,
+                              extra=["--expert_actions=arms", *threads]),
+        "phase2": bc.evaluate(arms, ev / "phase2", logs / f"eval_{cond}_phase2.log", episodes=ep,
+                              extra=threads),
+        "phase3": bc.evaluate(both, ev / "phase3", logs / f"eval_{cond}_phase3.log", episodes=ep,
+                              extra=threads),
+    }
+    val = {
+        row: bc.evaluate(ckpt, out / "validation" / cond / row, logs / f"validation_{cond}_{row}.log",
+                         episodes=ep, extra=[f"--seed_start={VALIDATION_SEED_START}", *threads])
+        for row, ckpt in zip(CANDIDATES, (arms, both), strict=True)
+    }
+    chosen = choose(cond, val)
+    by_row["final"] = {**by_row[chosen], "chosen": chosen,
+                       "validation": {r: summary(cond, v) for r, v in val.items()}}
+    return by_row
 
 
 def train_arms(preset: Path, data: Path, task: str, legs: Path, run: Path, log: Path, steps: int,

@@ -72,6 +72,7 @@ def test_help(name):
         ("bench_hierarchical.py", ["--phase1-task-rounds", "-1"], "--phase1-task-rounds must be >= 0"),
         ("bench_hierarchical.py", ["--phase2-arm-rounds", "-1"], "--phase2-arm-rounds must be >= 0"),
         ("bench_hierarchical.py", ["--phase2-final-steps", "-5"], "--phase2-final-steps must be >= 0"),
+        ("bench_hierarchical.py", ["--jobs", "0"], "--jobs must be at least 1"),
         ("bench_hierarchical.py", ["--phase3-episodes", "0"], "--phase3-episodes must be at least 1"),
         ("bench_hierarchical.py", ["--round-eval-episodes", "0"], "--round-eval-episodes must be at least 1"),
         ("bench_hierarchical.py", ["--phase1-task-lr", "0"], "--phase1-task-lr must be > 0"),
