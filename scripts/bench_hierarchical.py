@@ -70,6 +70,11 @@ CONDITIONS: dict[str, tuple[str, dict[str, Any], float | None, float | None]] = 
 #: the walk_and_reach success bar
 REACH_SUCCESS_BAR = 0.80
 PHASE1 = "reach"
+#: the legs' learning rate in their DAgger rounds on a condition's own task (--phase1-task-lr: one for all):
+#: on walk_and_reach the rounds at 1e-3 swung (validation 40, 65, 25, 60, 55%) and climbed at 1e-4 (40, 45,
+#: 70, 95, 85%); on carry, legs that fall in every episode with the payload, 1e-4 was too slow (2 kg: 0, 0,
+#: 0, 25, 60%; 5 kg: 0, 0, 0, 30, 70%) where 1e-3 walked with it in 90-94% (README)
+PHASE1_TASK_LR = {"carry": 1e-3, "walk_and_reach": 1e-4}
 ROWS = ("expert", "phase1", "phase2", "phase3", "final")
 #: the checkpoints the final controller is chosen from, by their validation episodes
 CANDIDATES = ("phase2", "phase3")
@@ -168,8 +173,9 @@ def main() -> None:
     p.add_argument("--phase1-rounds", type=int, default=4, help="phase-1 DAgger rounds")
     p.add_argument("--phase1-task-rounds", type=int, default=4,
                    help="phase-1 DAgger rounds of the legs on each condition not on walk (0: none)")
-    p.add_argument("--phase1-task-lr", type=float, default=1e-4,
-                   help="learning rate of the legs' DAgger rounds on each condition not on walk")
+    p.add_argument("--phase1-task-lr", type=float, default=None,
+                   help="learning rate of the legs' DAgger rounds on each condition not on walk (default per "
+                        "task: " + ", ".join(f"{t} {lr:g}" for t, lr in PHASE1_TASK_LR.items()) + ")")
     p.add_argument("--phase2-arm-rounds", type=int, default=2,
                    help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
     p.add_argument("--phase2-episodes", type=int, default=10,
@@ -214,7 +220,7 @@ def main() -> None:
         if not n["rounds1t"]:  # sizes of runs made before phase 1 went on per task
             del want["steps1t"], want["rounds1t"]
         else:
-            want["phase1_task_lr"] = args.phase1_task_lr
+            want["phase1_task_lr"] = args.phase1_task_lr if args.phase1_task_lr else dict(PHASE1_TASK_LR)
         if not n["rounds2a"]:  # sizes of runs made before phase 2 had rounds of its own arms
             del want["rounds2a"]
         if not n["steps2agg"]:  # sizes of runs made before phase 2 ended in a retrain on the aggregate
@@ -308,8 +314,9 @@ def run_condition(args, cond: str, n: dict[str, int], out: Path, legs: Path, d1_
         t2 = time.monotonic()
     cond_legs = legs
     if task != task1 and n["rounds1t"]:
+        legs_lr = args.phase1_task_lr or PHASE1_TASK_LR[task]
         cond_legs = task_legs(cond, task, legs, d2, preset2, n, data, runs, logs, threads,
-                              [*workers, f"--policy.optimizer_lr={args.phase1_task_lr}"])
+                              [*workers, f"--policy.optimizer_lr={legs_lr}"])
         took(f"{cond}_phase1_task_min", t2)
         t2 = time.monotonic()
     train_arms(preset2, d2, task, cond_legs, runs / f"{cond}_phase2_bc",
@@ -382,9 +389,8 @@ def task_legs(cond: str, task: str, legs: Path, demos: Path, preset: Path, n: di
     """Phase 1 continued on ``task``: the phase-1 legs fine-tuned on the condition's demos, then DAgger rounds
     of the legs alone (the expert drives the arms and labels every state) on a copy of the demos, so the
     arms' phase-2 dataset stays the clean demos; ``flags`` go to those rounds (workers, the learning rate).
-    The best round's run: its legs are the condition's. The rounds fine-tune at --phase1-task-lr (1e-4):
-    at the preset's 1e-3 the walk_and_reach legs swung from round to round (validation success 40, 65, 25,
-    60, 55% under the expert's arms), at 1e-4 they climbed (40, 45, 70, 95, 85%) from the same start."""
+    The best round's run: its legs are the condition's. The rounds fine-tune at ``PHASE1_TASK_LR`` of the
+    task (or --phase1-task-lr)."""
     d = data / f"{cond}_legs"
     copy_dataset(demos, d)
     bc.train(preset, d, task, runs / f"{cond}_phase1_bc", logs / f"train_{cond}_phase1.log",
