@@ -73,7 +73,7 @@ PHASE1 = "reach"
 #: the legs' learning rate in their DAgger rounds on a condition's own task (--phase1-task-lr: one for all):
 #: on walk_and_reach the rounds at 1e-3 swung (validation 40, 65, 25, 60, 55%) and climbed at 1e-4 (40, 45,
 #: 70, 95, 85%); on carry, legs that fall in every episode with the payload, 1e-4 was too slow (2 kg: 0, 0,
-#: 0, 25, 60%; 5 kg: 0, 0, 0, 30, 70%) where 1e-3 walked with it in 90-94% (README)
+#: 0, 25, 60%; 5 kg: 0, 0, 0, 30, 70%) where 1e-3 got there (0, 10, 10, 90, 95%; 0, 0, 20, 60, 85%; README)
 PHASE1_TASK_LR = {"carry": 1e-3, "walk_and_reach": 1e-4}
 ROWS = ("expert", "phase1", "phase2", "phase3", "final")
 #: the checkpoints the final controller is chosen from, by their validation episodes
