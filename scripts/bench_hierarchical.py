@@ -176,12 +176,12 @@ def main() -> None:
     p.add_argument("--phase1-task-lr", type=float, default=None,
                    help="learning rate of the legs' DAgger rounds on each condition not on walk (default per "
                         "task: " + ", ".join(f"{t} {lr:g}" for t, lr in PHASE1_TASK_LR.items()) + ")")
-    p.add_argument("--phase2-arm-rounds", type=int, default=2,
+    p.add_argument("--phase2-arm-rounds", type=int, default=4,
                    help="phase-2 DAgger rounds with the learned arms acting (legs frozen; 0: none)")
-    p.add_argument("--phase2-episodes", type=int, default=10,
+    p.add_argument("--phase2-episodes", type=int, default=20,
                    help="phase-2 DAgger rollouts per round (the learned legs in the loop)")
-    p.add_argument("--phase2-arm-lr", type=float, default=None,
-                   help="learning rate of those rounds (default: the arm preset's, 1e-3)")
+    p.add_argument("--phase2-arm-lr", type=float, default=1e-4,
+                   help="learning rate of those rounds (the arm preset's is 1e-3)")
     p.add_argument("--phase2-final-steps", type=int, default=8000,
                    help="steps of the arms' retrain from scratch on the aggregated phase-2 dataset (0: none; "
                         "phase 2 ends with the best round)")
@@ -210,7 +210,7 @@ def main() -> None:
                 raise bc.BenchError(f"--{name.replace('_', '-')} must be >= 0")
         if not (args.action_noise >= 0 and args.phase3_lr > 0 and 0 <= args.phase3_beta <= 1):
             raise bc.BenchError("--action-noise must be >= 0, --phase3-lr > 0, --phase3-beta in [0, 1]")
-        for name in ("phase1_task_lr", "phase2_arm_lr"):  # None: the preset's
+        for name in ("phase1_task_lr", "phase2_arm_lr"):  # phase1_task_lr None: per task
             if getattr(args, name) is not None and not getattr(args, name) > 0:
                 raise bc.BenchError(f"--{name.replace('_', '-')} must be > 0")
         n = sizes(args)
@@ -225,8 +225,7 @@ def main() -> None:
             del want["rounds2a"]
         if not n["steps2agg"]:  # sizes of runs made before phase 2 ended in a retrain on the aggregate
             del want["steps2agg"]
-        if args.phase2_arm_lr is not None:  # recorded when set (runs made before the option resume)
-            want["phase2_arm_lr"] = args.phase2_arm_lr
+        want["phase2_arm_lr"] = args.phase2_arm_lr
         bc.check_run_sizes(out, want)
     except bc.BenchError as exc:
         bc.fail(PROG, str(exc))
@@ -331,13 +330,13 @@ def run_condition(args, cond: str, n: dict[str, int], out: Path, legs: Path, d1_
     if n["rounds2a"]:
         # the learned arms act (with the expert's, beta 0.5 halving) on the frozen legs: the arms meet
         # their own deviations before phase 3; rounds 2.. of this dataset
-        lr = [] if args.phase2_arm_lr is None else [f"--policy.optimizer_lr={args.phase2_arm_lr}"]
         arms = dagger(
             arms_bc, d2, task, runs / f"{cond}_phase2_arms_dagger",
             logs / f"dagger_{cond}_phase2_arms.log",
             [f"--rounds={n['rounds2a']}", f"--round_offset={offset}", "--beta=0.5",
              f"--episodes={n['episodes2']}", f"--steps={n['dsteps2']}",
-             f"--eval_episodes={n['round_eval']}", *lr, *workers, *threads],
+             f"--eval_episodes={n['round_eval']}", f"--policy.optimizer_lr={args.phase2_arm_lr}", *workers,
+             *threads],
         )
         offset += n["rounds2a"]
     if n["steps2agg"]:
