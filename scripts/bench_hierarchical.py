@@ -274,7 +274,9 @@ def run(args, conditions: list[str], n: dict[str, int], out: Path) -> str:
             write_table(out, {c: results[c] for c in conditions if c in results}, times, loads, n)
 
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(one, cond) for cond in conditions]
+        # the longest condition first (walk_and_reach: phase 1 on its task is the longest step), so that with
+        # --jobs 2 the shorter ones fill the other core meanwhile; the table keeps the order asked for
+        futures = [pool.submit(one, cond) for cond in sorted(conditions, key=lambda c: c != "walk_and_reach")]
         # every condition runs to its end (a finished one is kept for a resume); then the first error
         errors = [f.exception() for f in futures]
     for exc in errors:
