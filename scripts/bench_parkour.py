@@ -96,18 +96,31 @@ def run_episode(env, expert, seed: int) -> dict[str, Any]:
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_episode(job: tuple[dict[str, Any], int]) -> dict[str, Any]:
+def teacher_params(shares_at_soles: bool = False):
+    """The teacher's plan parameters; ``shares_at_soles`` (``--shares-at-soles``): its double supports
+    put each foot's share of the ground force at its own sole centre (``WalkingParams.shares_at_soles``)."""
+    import dataclasses
+
+    from sim_tasks.experts.parkour import ParkourPlanParams
+
+    pp = ParkourPlanParams()
+    if not shares_at_soles:
+        return pp
+    return dataclasses.replace(pp, walking=dataclasses.replace(pp.walking, shares_at_soles=True))
+
+
+def _worker_episode(job: tuple[dict[str, Any], int, bool]) -> dict[str, Any]:
     """Process-pool entry: one episode, with the env and expert of its options built once per process."""
     from sim_tasks.env import BimanualEnv
     from sim_tasks.experts.parkour import ParkourExpert
 
-    options, seed = job
-    key = json.dumps(options, sort_keys=True)
+    options, seed, shares_at_soles = job
+    key = json.dumps([options, shares_at_soles], sort_keys=True)
     if _WORKER.get("key") != key:
         if "env" in _WORKER:
             _WORKER["env"].close()
         env = BimanualEnv("parkour", render_mode=None, task_options=options)
-        _WORKER.update(key=key, env=env, expert=ParkourExpert(env))
+        _WORKER.update(key=key, env=env, expert=ParkourExpert(env, params=teacher_params(shares_at_soles)))
     return run_episode(_WORKER["env"], _WORKER["expert"], seed)
 
 
@@ -163,8 +176,10 @@ def load_student(path: str) -> dict[str, Any]:
     return out
 
 
-def run_cell(options: dict[str, Any], seeds: list[int], pool) -> list[dict[str, Any]]:
-    jobs = [(options, s) for s in seeds]
+def run_cell(
+    options: dict[str, Any], seeds: list[int], pool, shares_at_soles: bool = False
+) -> list[dict[str, Any]]:
+    jobs = [(options, s, shares_at_soles) for s in seeds]
     if pool is None:
         return [_worker_episode(j) for j in jobs]
     return list(pool.imap(_worker_episode, jobs))
@@ -250,8 +265,9 @@ def bench_table(args, pool) -> str:
             options = {"terrain": terrain, "difficulty": d}
             t = time.perf_counter()
             if student is None:
-                episodes = run_cell(options, seeds, pool)
-                result = write_cell(out, terrain, d, options, episodes, seeds)
+                episodes = run_cell(options, seeds, pool, args.shares_at_soles)
+                name = "teacher_soles" if args.shares_at_soles else "teacher"
+                result = write_cell(out, terrain, d, options, episodes, seeds, name)
             else:
                 options = {**student["options"], **options}
                 episodes = run_student_cell(student, options, seeds)
@@ -423,6 +439,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--curriculum-window", type=int, default=10)
     p.add_argument("--student", default=None, help="a trained closed_loop student run: its rows instead")
     p.add_argument("--student-name", default="student", help="the student's row name and cell folder")
+    p.add_argument(
+        "--shares-at-soles",
+        action="store_true",
+        help="the teacher with WalkingParams.shares_at_soles (cells and rows named teacher_soles)",
+    )
     p.add_argument("--speed-only", action="store_true")
     p.add_argument("--report-only", action="store_true", help="rebuild OUT/report.md from the cells in OUT")
     p.add_argument("--speed-steps", type=int, default=1000)

@@ -74,6 +74,11 @@ class WalkingParams:
     #: solve the swing leg's IK from the measured pelvis orientation (so a tilted pelvis does not
     #: swing the foot off its path)
     swing_from_measured: bool = False
+    #: double support: each foot's share of the ground force at its own sole centre
+    #: (``split_ground_wrench``). False, the default every locomotion expert's demos and benchmarks were
+    #: made with: each share about the ZMP, an equal and opposite moment on each sole that grows with
+    #: the distance between the feet (a long step lands with the front foot's toe turned up)
+    shares_at_soles: bool = False
     #: ZMP kept this far inside the sole edges (m)
     zmp_margin_m: float = 0.015
     #: fastest change of the pelvis height after the start crouch (m/s), towards ``height_goal``
@@ -111,6 +116,33 @@ class PreviewController:
         err_sum += float(self.c @ state) - zmp_now
         u = -self.gi * err_sum - float(self.gx @ state) - float(self.gd @ zmp_future)
         return self.a @ state + self.b * u, err_sum
+
+
+def split_ground_wrench(
+    f_tot: np.ndarray,
+    m_tot: np.ndarray,
+    point: np.ndarray,
+    centres: dict[str, np.ndarray],
+    share: dict[str, float],
+    at_soles: bool = False,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each stance foot's (force, moment about its sole centre) from the total ground wrench about
+    ``point``: the force split by ``share``; together they give the total wrench back.
+
+    ``at_soles`` False: each foot's moment is its share of the whole wrench taken about its centre, so
+    with the feet apart each sole carries an equal and opposite moment (share x distance to ``point`` x
+    force) that only cancels between the feet. True: each share acts at its own centre and only the
+    moment the centres cannot carry (``point`` off their weighted mean) is split, which is the
+    physical split when ``point`` lies between them.
+    """
+    ref = None
+    if at_soles:
+        ref = sum(share[s] * centres[s] for s in share)
+    out = {}
+    for s, w in share.items():
+        arm = point - (centres[s] if ref is None else ref)
+        out[s] = (w * f_tot, w * (m_tot + np.cross(arm, f_tot)))
+    return out
 
 
 class WalkingController:
@@ -523,11 +555,9 @@ class WalkingController:
             share = {"left": 1.0 - lam, "right": lam}
         else:
             share = {stance[0]: 1.0}
-        for s in stance:
-            cop = centres[s]
-            f = share[s] * f_tot
-            m = share[s] * (m_tot + np.cross(point - cop, f_tot))
-            mujoco.mj_jac(model, pd, self._jacp, jacr, cop, emb.foot_body[s])
+        split = split_ground_wrench(f_tot, m_tot, point, centres, share, self.p.shares_at_soles)
+        for s, (f, m) in split.items():
+            mujoco.mj_jac(model, pd, self._jacp, jacr, centres[s], emb.foot_body[s])
             gen -= self._jacp.T @ f + jacr.T @ m
         tau = np.zeros(len(emb.action_names))
         jidx = emb.joint_action_index

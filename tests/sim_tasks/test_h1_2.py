@@ -15,7 +15,7 @@ from sim_tasks.embodiments.h1_2 import (
     leg_ik,
 )
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.locomotion import PreviewController, WalkExpert
+from sim_tasks.experts.locomotion import PreviewController, WalkExpert, split_ground_wrench
 from sim_tasks.geometry import rot_x, rot_y, rot_z
 from sim_tasks.registry import EXPERTS
 from sim_tasks.tasks.locomotion import REST_HAND_OFFSET
@@ -155,6 +155,26 @@ def _walk_without_falling(env: BimanualEnv, seed: int) -> tuple[dict, bool]:
         obs, _, terminated, truncated, info = env.step(expert.act(obs))
         assert not terminated
     return info, truncated
+
+
+@pytest.mark.parametrize("at_soles", [False, True])
+def test_ground_wrench_split_gives_the_total_back_and_at_soles_puts_each_share_on_its_sole(at_soles):
+    # a long step's double support: feet 0.65 m apart, the ZMP a third of the way from the rear foot
+    centres = {"left": np.array([0.65, 0.1, 0.0]), "right": np.array([0.0, -0.1, 0.0])}
+    share = {"left": 1 / 3, "right": 2 / 3}
+    point = share["left"] * centres["left"] + share["right"] * centres["right"]
+    f_tot, m_tot = np.array([30.0, -5.0, 600.0]), np.array([1.0, -2.0, 4.0])
+    split = split_ground_wrench(f_tot, m_tot, point, centres, share, at_soles=at_soles)
+    f_sum = sum(f for f, _ in split.values())
+    m_sum = sum(m + np.cross(centres[s] - point, f) for s, (f, m) in split.items())
+    np.testing.assert_allclose(f_sum, f_tot, atol=1e-9)
+    np.testing.assert_allclose(m_sum, m_tot, atol=1e-9)
+    # the moment each sole must carry about its centre beyond its share of the total's own moment
+    extra = {s: np.linalg.norm(m - share[s] * m_tot) for s, (_, m) in split.items()}
+    if at_soles:
+        assert max(extra.values()) < 1e-9
+    else:  # share x lever x force: ~90 N m on each sole, twice what a 46 N m ankle holds
+        assert min(extra.values()) > 80.0
 
 
 def test_expert_stands_for_five_seconds():
