@@ -34,6 +34,10 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
   truth, m^2 per scan point, over every step) beside ``scan_input_mse_m2`` (the noisy, delayed scan it is
   given against the same truth). The report then has a row per terrain and policy.
 
+* **teacher variant** (``--shares-at-soles``): the table's teacher with ``WalkingParams.shares_at_soles``
+  (each foot's share of the ground force at its own sole in double support), written to cells named
+  ``teacher_soles`` beside the teacher's, so the report puts the two side by side.
+
 ``--workers N`` runs cells' episodes in N processes (one env each).
 """
 
