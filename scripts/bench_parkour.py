@@ -44,6 +44,7 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import multiprocessing as mp
@@ -103,8 +104,6 @@ _WORKER: dict[str, Any] = {}
 def teacher_params(shares_at_soles: bool = False):
     """The teacher's plan parameters; ``shares_at_soles`` (``--shares-at-soles``): its double supports
     put each foot's share of the ground force at its own sole centre (``WalkingParams.shares_at_soles``)."""
-    import dataclasses
-
     from sim_tasks.experts.parkour import ParkourPlanParams
 
     pp = ParkourPlanParams()
