@@ -56,8 +56,11 @@ Cap screwing — ``sim_tasks/ScrewCap-v0``
     lives in ``model.eq_data``, which MuJoCo's state does not hold, so it travels through
     ``get_state``/``set_state``.
 
-    ``environment_state`` (8): bottle x, y; cap x, y, z (world, m); cap angle (rad, clockwise turned on
-    the thread, 0 while not engaged); cap depth (m, advance along the thread); stage index. Object
+    ``environment_state`` (11): bottle x, y; cap x, y, z (world, m); cap angle (rad, clockwise turned on
+    the thread, 0 while not engaged); cap depth (m, advance along the thread); stage index; then the
+    alignment: the cap centre's offset from the thread start in the bottle's frame, squashed
+    (``tanh(offset / 5 mm)`` across, ``tanh(offset / 2 cm)`` along the axis). The squash keeps the
+    1.2 mm the thread allows visible after per-feature normalization. Object
     quaternions are left out: both parts stay upright and the bottle's yaw is fixed, the cap is round,
     so those components are near-constant and per-feature normalization would blow small knocks up;
     the bottle's z is 0 throughout.
@@ -81,8 +84,9 @@ Peg in hole — ``sim_tasks/PegInHole-v0``
     The peg is a round cylinder (2 cm, 8 cm long) standing upright; the right grips it near the top
     from above.
 
-    ``environment_state`` (8): base x, y, yaw (rad); peg x, y, z (world, m); peg depth (m, how far the
-    tip is below the hole's top, 0 above it or outside the hole); stage index.
+    ``environment_state`` (11): base x, y, yaw (rad); peg x, y, z (world, m); peg depth (m, how far the
+    tip is below the hole's top, 0 above it or outside the hole); stage index; then the tip's offset
+    from the centre of the hole's mouth in the base's frame, squashed as the cap's.
 
     Randomization: base uniform in ``base_x_range_m`` x ``base_y_range_m`` with yaw in
     ``base_yaw_range_rad``; peg upright, uniform in ``peg_x_range_m`` x ``peg_y_range_m``.
@@ -128,6 +132,23 @@ PEG_IN_HOLE_STAGES = (
 
 # contact group flags
 _TABLE, _HELD, _PART = 1, 2, 4
+
+#: scales of the squashed alignment error in the env state (m): tanh(error / scale) keeps a millimetre
+#: at ~0.2 of the feature's range across the play, where the raw world positions spread over ~10 cm
+#: (per-feature normalization would leave a millimetre at ~0.03 of a standard deviation)
+ALIGN_SCALE_XY_M = 0.005
+ALIGN_SCALE_Z_M = 0.02
+
+
+def squashed_alignment(error: np.ndarray) -> list[float]:
+    """Alignment features: the (x, y, z) error of a part to its mating point in the held object's frame,
+    squashed by tanh(error / scale). The parts' tilts stay out, as their quaternions do: the expert keeps
+    them upright, so they are near-constant and normalization would blow small knocks up."""
+    scale = np.array([ALIGN_SCALE_XY_M, ALIGN_SCALE_XY_M, ALIGN_SCALE_Z_M])
+    return np.tanh(np.asarray(error) / scale).tolist()
+
+
+ALIGNMENT_NAMES = {part: (f"{part}_err_x", f"{part}_err_y", f"{part}_err_z") for part in ("cap", "peg")}
 _LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
 _LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
 
@@ -559,14 +580,27 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
     # ----- observations, metrics -----
     @property
     def environment_state_names(self) -> list[str]:
-        return ["bottle_x", "bottle_y", "cap_x", "cap_y", "cap_z", "cap_angle_rad", "cap_depth_m", "stage"]
+        return [
+            "bottle_x",
+            "bottle_y",
+            "cap_x",
+            "cap_y",
+            "cap_z",
+            "cap_angle_rad",
+            "cap_depth_m",
+            "stage",
+            *ALIGNMENT_NAMES["cap"],
+        ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
         angle = 2 * np.pi * self.turns(data)
         depth = -float(data.qpos[self._slide_qadr]) if self._engaged else 0.0
+        rel, _ = self.cap_in_bottle(data)
+        align = squashed_alignment(rel - self._thread_pos)
         return np.array(
-            [*data.qpos[b : b + 2], *data.qpos[p : p + 3], angle, depth, self._reached], dtype=np.float32
+            [*data.qpos[b : b + 2], *data.qpos[p : p + 3], angle, depth, self._reached, *align],
+            dtype=np.float32,
         )
 
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
@@ -725,14 +759,27 @@ class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
     # ----- observations, metrics -----
     @property
     def environment_state_names(self) -> list[str]:
-        return ["base_x", "base_y", "base_yaw_rad", "peg_x", "peg_y", "peg_z", "peg_depth_m", "stage"]
+        return [
+            "base_x",
+            "base_y",
+            "base_yaw_rad",
+            "peg_x",
+            "peg_y",
+            "peg_z",
+            "peg_depth_m",
+            "stage",
+            *ALIGNMENT_NAMES["peg"],
+        ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
         yaw = yaw_of(data.xmat[self._held_bid].reshape(3, 3))
         depth, _, _ = self.insertion(data)
+        tip, _ = self.peg_in_base(data)
+        align = squashed_alignment(tip - self._hole_top)
         return np.array(
-            [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached], dtype=np.float32
+            [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached, *align],
+            dtype=np.float32,
         )
 
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:

@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 from sim_tasks import EXPERTS, gym_id
-from sim_tasks.geometry import yaw_quat
-from sim_tasks.tasks.assembly import PEG_HALF_LENGTH, PEG_IN_HOLE_STAGES, SCREW_CAP_STAGES
+from sim_tasks.geometry import yaw_of, yaw_quat
+from sim_tasks.tasks.assembly import (
+    ALIGN_SCALE_XY_M,
+    PEG_HALF_LENGTH,
+    PEG_IN_HOLE_STAGES,
+    SCREW_CAP_STAGES,
+)
 
 
 def make(task: str):
@@ -196,6 +201,32 @@ def test_peg_success_false_at_reset_true_at_scripted_end_state(peg):
     assert info["inserted"] and info["depth_m"] >= env.task.config.depth_threshold_m
     assert info["is_success"] and info["stage"] == 6 and reward == 6.0
     assert info["failure_tags"] == []
+
+
+def alignment(env, obs: dict) -> np.ndarray:
+    names, part = env.task.environment_state_names, {"peg_in_hole": "peg", "screw_cap": "cap"}[env.task.name]
+    return obs["environment_state"][[names.index(f"{part}_err_{a}") for a in "xyz"]]
+
+
+def test_alignment_features_resolve_a_millimetre_at_the_mouth_and_saturate_away(peg, screw):
+    # peg: tip 1 mm off the hole's axis (along the base's x), 5 mm above the mouth
+    obs, _ = peg.reset(seed=0)
+    assert np.all(np.abs(alignment(peg, obs)[:2]) > 0.99)  # the peg starts on the table, cm away
+    task, d = peg.task, peg.data
+    bm = d.xmat[task._held_bid].reshape(3, 3)
+    q, v = task._part_qadr, task._part_dofadr
+    d.qpos[q : q + 3] = task.hole_top(d) + bm @ (0.001, 0.0, 0.005 + PEG_HALF_LENGTH)
+    d.qpos[q + 3 : q + 7] = yaw_quat(yaw_of(bm))
+    d.qvel[v : v + 6] = 0.0
+    mujoco.mj_forward(peg.model, d)
+    err = alignment(peg, peg._observation())
+    assert err[0] == pytest.approx(np.tanh(0.001 / ALIGN_SCALE_XY_M), abs=0.02)
+    assert abs(err[1]) < 0.02 and 0.1 < err[2] < 0.4
+    # cap: on the thread start, the error is zero in all three
+    obs, _ = screw.reset(seed=0)
+    assert alignment(screw, obs)[2] < -0.99  # the cap lies on the table below the neck
+    seat_cap_on_thread(screw)
+    assert np.all(np.abs(alignment(screw, screw._observation())) < 0.05)
 
 
 def test_peg_put_in_without_the_earlier_stages_is_wrong_sequence(peg):
