@@ -56,11 +56,11 @@ Cap screwing — ``sim_tasks/ScrewCap-v0``
     lives in ``model.eq_data``, which MuJoCo's state does not hold, so it travels through
     ``get_state``/``set_state``.
 
-    ``environment_state`` (11): bottle x, y; cap x, y, z (world, m); cap angle (rad, clockwise turned on
-    the thread, 0 while not engaged); cap depth (m, advance along the thread); stage index; then the
-    alignment: the cap centre's offset from the thread start in the bottle's frame, squashed
-    (``tanh(offset / 5 mm)`` across, ``tanh(offset / 2 cm)`` along the axis). The squash keeps the
-    1.2 mm the thread allows visible after per-feature normalization. Object
+    ``environment_state`` (8): bottle x, y; cap x, y, z (world, m); cap angle (rad, clockwise turned on
+    the thread, 0 while not engaged); cap depth (m, advance along the thread); stage index. With
+    ``alignment_state`` (11), then the cap centre's offset from the thread start in the bottle's frame,
+    squashed (``tanh(offset / 5 mm)`` across, ``tanh(offset / 2 cm)`` along the axis) so that the 1.2 mm
+    the thread allows stays visible after per-feature normalization. Object
     quaternions are left out: both parts stay upright and the bottle's yaw is fixed, the cap is round,
     so those components are near-constant and per-feature normalization would blow small knocks up;
     the bottle's z is 0 throughout.
@@ -84,9 +84,10 @@ Peg in hole — ``sim_tasks/PegInHole-v0``
     The peg is a round cylinder (2 cm, 8 cm long) standing upright; the right grips it near the top
     from above.
 
-    ``environment_state`` (11): base x, y, yaw (rad); peg x, y, z (world, m); peg depth (m, how far the
-    tip is below the hole's top, 0 above it or outside the hole); stage index; then the tip's offset
-    from the centre of the hole's mouth in the base's frame, squashed as the cap's.
+    ``environment_state`` (8): base x, y, yaw (rad); peg x, y, z (world, m); peg depth (m, how far the
+    tip is below the hole's top, 0 above it or outside the hole); stage index. With ``alignment_state``
+    (11), then the tip's offset from the centre of the hole's mouth in the base's frame, squashed as the
+    cap's.
 
     Randomization: base uniform in ``base_x_range_m`` x ``base_y_range_m`` with yaw in
     ``base_yaw_range_rad``; peg upright, uniform in ``peg_x_range_m`` x ``peg_y_range_m``.
@@ -163,6 +164,9 @@ class AssemblyConfig(TaskConfig):
     slip_steps: int = at_least(1, default=5)
     #: part-to-part normal contact force that counts as a collision (N)
     impact_force_n: float = positive(40.0)
+    #: end the env state with the part's squashed offset from its mating point (``squashed_alignment``;
+    #: 3 more values). Off by default: on peg_in_hole ACT it did not help (README, issue 14 notes)
+    alignment_state: bool = False
 
 
 class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
@@ -589,15 +593,16 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
             "cap_angle_rad",
             "cap_depth_m",
             "stage",
-            *ALIGNMENT_NAMES["cap"],
+            *(ALIGNMENT_NAMES["cap"] if self.config.alignment_state else ()),
         ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
         angle = 2 * np.pi * self.turns(data)
         depth = -float(data.qpos[self._slide_qadr]) if self._engaged else 0.0
-        rel, _ = self.cap_in_bottle(data)
-        align = squashed_alignment(rel - self._thread_pos)
+        align = []
+        if self.config.alignment_state:
+            align = squashed_alignment(self.cap_in_bottle(data)[0] - self._thread_pos)
         return np.array(
             [*data.qpos[b : b + 2], *data.qpos[p : p + 3], angle, depth, self._reached, *align],
             dtype=np.float32,
@@ -768,15 +773,16 @@ class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
             "peg_z",
             "peg_depth_m",
             "stage",
-            *ALIGNMENT_NAMES["peg"],
+            *(ALIGNMENT_NAMES["peg"] if self.config.alignment_state else ()),
         ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
         yaw = yaw_of(data.xmat[self._held_bid].reshape(3, 3))
         depth, _, _ = self.insertion(data)
-        tip, _ = self.peg_in_base(data)
-        align = squashed_alignment(tip - self._hole_top)
+        align = []
+        if self.config.alignment_state:
+            align = squashed_alignment(self.peg_in_base(data)[0] - self._hole_top)
         return np.array(
             [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached, *align],
             dtype=np.float32,

@@ -208,7 +208,10 @@ def alignment(env, obs: dict) -> np.ndarray:
     return obs["environment_state"][[names.index(f"{part}_err_{a}") for a in "xyz"]]
 
 
-def test_alignment_features_resolve_a_millimetre_at_the_mouth_and_saturate_away(peg, screw):
+def test_alignment_features_resolve_a_millimetre_at_the_mouth_and_saturate_away():
+    assert len(make("peg_in_hole").task.environment_state_names) == 8  # off by default
+    peg = gym.make(gym_id("peg_in_hole"), task_options={"alignment_state": True}).unwrapped
+    screw = gym.make(gym_id("screw_cap"), task_options={"alignment_state": True}).unwrapped
     # peg: tip 1 mm off the hole's axis (along the base's x), 5 mm above the mouth
     obs, _ = peg.reset(seed=0)
     assert np.all(np.abs(alignment(peg, obs)[:2]) > 0.99)  # the peg starts on the table, cm away
