@@ -83,6 +83,22 @@ class WalkingParams:
     zmp_margin_m: float = 0.015
     #: fastest change of the pelvis height after the start crouch (m/s), towards ``height_goal``
     height_rate_mps: float = 0.1
+    #: torso yaw against the legs' (rad per m^2): ``gain * sum over feet of y * x`` (each sole in the
+    #: pelvis heading frame), so the upper body turns the way a walker's shoulders do, against the
+    #: swing leg's angular momentum about the vertical, which otherwise the stance sole's friction
+    #: alone must take (a long swing spins it). 0: torso still, as every demo so far was made
+    torso_counter_gain: float = 0.0
+
+
+def torso_counter_yaw(feet_xy: list, pelvis_xy: np.ndarray, yaw: float, gain: float) -> float:
+    """Torso yaw against the legs (``WalkingParams.torso_counter_gain``): ``gain * sum(x * y)`` over the
+    soles in the pelvis heading frame, clipped to 1 rad. The left foot ahead (x > 0 at y > 0) or the right
+    foot behind turns the torso left, the way a walker's shoulders turn against the hips."""
+    if gain == 0.0:
+        return 0.0
+    back = rot_z(-yaw)[:2, :2]
+    rel = [back @ (np.asarray(f, dtype=float) - pelvis_xy) for f in feet_xy]
+    return float(np.clip(gain * sum(r[0] * r[1] for r in rel), -1.0, 1.0))
 
 
 class PreviewController:
@@ -408,7 +424,8 @@ class WalkingController:
             z = self.z_plan + float(np.clip(self.height_goal - self.z_plan, -dz, dz))
         self.z_plan = z
         q = emb.home_action.astype(np.float64)
-        q[self._torso_idx] = 0.0
+        feet_xy = [feet_now[s][:2] for s in SIDES]
+        q[self._torso_idx] = torso_counter_yaw(feet_xy, com_ref, yaw, p.torso_counter_gain)
         for s in SIDES:
             q[self._arm_idx[s]] = self.arm_q[s]
         for _ in range(2):

@@ -15,7 +15,7 @@ from sim_tasks.embodiments.h1_2 import (
     leg_ik,
 )
 from sim_tasks.env import BimanualEnv
-from sim_tasks.experts.locomotion import PreviewController, WalkExpert, split_ground_wrench
+from sim_tasks.experts.locomotion import PreviewController, WalkExpert, split_ground_wrench, torso_counter_yaw
 from sim_tasks.geometry import rot_x, rot_y, rot_z
 from sim_tasks.registry import EXPERTS
 from sim_tasks.tasks.locomotion import REST_HAND_OFFSET
@@ -175,6 +175,19 @@ def test_ground_wrench_split_gives_the_total_back_and_at_soles_puts_each_share_o
         assert max(extra.values()) < 1e-9
     else:  # share x lever x force: ~90 N m on each sole, twice what a 46 N m ankle holds
         assert min(extra.values()) > 80.0
+
+
+def test_torso_counter_yaw_turns_against_the_leading_leg_in_the_heading_frame():
+    left_ahead = [(0.35, 0.1), (-0.35, -0.1)]  # (left, right) soles about the pelvis at the origin
+    turn = torso_counter_yaw(left_ahead, np.zeros(2), 0.0, gain=8.0)
+    assert turn == pytest.approx(8.0 * 0.07)  # left foot ahead: the torso turns left (+z)
+    assert torso_counter_yaw([(-0.35, 0.1), (0.35, -0.1)], np.zeros(2), 0.0, 8.0) == pytest.approx(-turn)
+    assert torso_counter_yaw([(0.0, 0.1), (0.0, -0.1)], np.zeros(2), 0.0, 8.0) == 0.0  # feet side by side
+    # the same stance walked at a heading of 90 degrees from (2, 3): the same turn
+    yawed = [np.array((2.0, 3.0)) + rot_z(np.pi / 2)[:2, :2] @ f for f in np.array(left_ahead)]
+    assert torso_counter_yaw(yawed, np.array((2.0, 3.0)), np.pi / 2, 8.0) == pytest.approx(turn)
+    assert torso_counter_yaw(left_ahead, np.zeros(2), 0.0, 0.0) == 0.0
+    assert torso_counter_yaw(left_ahead, np.zeros(2), 0.0, 100.0) == 1.0  # clipped
 
 
 def test_expert_stands_for_five_seconds():
