@@ -34,9 +34,11 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
   truth, m^2 per scan point, over every step) beside ``scan_input_mse_m2`` (the noisy, delayed scan it is
   given against the same truth). The report then has a row per terrain and policy.
 
-* **teacher variant** (``--shares-at-soles``): the table's teacher with ``WalkingParams.shares_at_soles``
-  (each foot's share of the ground force at its own sole in double support), written to cells named
-  ``teacher_soles`` beside the teacher's, so the report puts the two side by side.
+* **teacher variants** (``--shares-at-soles``, ``--torso-counter-gain G``): the table's teacher with
+  ``WalkingParams.shares_at_soles`` (each foot's share of the ground force at its own sole in double
+  support) and / or ``WalkingParams.torso_counter_gain`` (the torso turned against the legs), written to
+  cells named ``teacher_soles``, ``teacher_torso<G>`` or ``teacher_soles_torso<G>`` beside the teacher's,
+  so the report puts them side by side.
 
 ``--workers N`` runs cells' episodes in N processes (one env each).
 """
@@ -101,29 +103,39 @@ def run_episode(env, expert, seed: int) -> dict[str, Any]:
 _WORKER: dict[str, Any] = {}
 
 
-def teacher_params(shares_at_soles: bool = False):
+def teacher_params(shares_at_soles: bool = False, torso_counter_gain: float = 0.0):
     """The teacher's plan parameters; ``shares_at_soles`` (``--shares-at-soles``): its double supports
-    put each foot's share of the ground force at its own sole centre (``WalkingParams.shares_at_soles``)."""
+    put each foot's share of the ground force at its own sole centre (``WalkingParams.shares_at_soles``);
+    ``torso_counter_gain`` (``--torso-counter-gain``): ``WalkingParams.torso_counter_gain``."""
     from sim_tasks.experts.parkour import ParkourPlanParams
 
     pp = ParkourPlanParams()
-    if not shares_at_soles:
-        return pp
-    return dataclasses.replace(pp, walking=dataclasses.replace(pp.walking, shares_at_soles=True))
+    walking = dataclasses.replace(
+        pp.walking, shares_at_soles=shares_at_soles, torso_counter_gain=torso_counter_gain
+    )
+    return dataclasses.replace(pp, walking=walking)
 
 
-def _worker_episode(job: tuple[dict[str, Any], int, bool]) -> dict[str, Any]:
+def teacher_name(shares_at_soles: bool = False, torso_counter_gain: float = 0.0) -> str:
+    """The cell / row name of a teacher variant: teacher, teacher_soles, teacher_soles_torso8, ..."""
+    return "teacher" + ("_soles" if shares_at_soles else "") + (
+        f"_torso{torso_counter_gain:g}" if torso_counter_gain else ""
+    )
+
+
+def _worker_episode(job: tuple[dict[str, Any], int, bool, float]) -> dict[str, Any]:
     """Process-pool entry: one episode, with the env and expert of its options built once per process."""
     from sim_tasks.env import BimanualEnv
     from sim_tasks.experts.parkour import ParkourExpert
 
-    options, seed, shares_at_soles = job
-    key = json.dumps([options, shares_at_soles], sort_keys=True)
+    options, seed, shares_at_soles, torso = job
+    key = json.dumps([options, shares_at_soles, torso], sort_keys=True)
     if _WORKER.get("key") != key:
         if "env" in _WORKER:
             _WORKER["env"].close()
         env = BimanualEnv("parkour", render_mode=None, task_options=options)
-        _WORKER.update(key=key, env=env, expert=ParkourExpert(env, params=teacher_params(shares_at_soles)))
+        expert = ParkourExpert(env, params=teacher_params(shares_at_soles, torso))
+        _WORKER.update(key=key, env=env, expert=expert)
     return run_episode(_WORKER["env"], _WORKER["expert"], seed)
 
 
@@ -180,9 +192,9 @@ def load_student(path: str) -> dict[str, Any]:
 
 
 def run_cell(
-    options: dict[str, Any], seeds: list[int], pool, shares_at_soles: bool = False
+    options: dict[str, Any], seeds: list[int], pool, shares_at_soles: bool = False, torso: float = 0.0
 ) -> list[dict[str, Any]]:
-    jobs = [(options, s, shares_at_soles) for s in seeds]
+    jobs = [(options, s, shares_at_soles, torso) for s in seeds]
     if pool is None:
         return [_worker_episode(j) for j in jobs]
     return list(pool.imap(_worker_episode, jobs))
@@ -268,8 +280,8 @@ def bench_table(args, pool) -> str:
             options = {"terrain": terrain, "difficulty": d}
             t = time.perf_counter()
             if student is None:
-                episodes = run_cell(options, seeds, pool, args.shares_at_soles)
-                name = "teacher_soles" if args.shares_at_soles else "teacher"
+                episodes = run_cell(options, seeds, pool, args.shares_at_soles, args.torso_counter_gain)
+                name = teacher_name(args.shares_at_soles, args.torso_counter_gain)
                 result = write_cell(out, terrain, d, options, episodes, seeds, name)
             else:
                 options = {**student["options"], **options}
@@ -446,6 +458,12 @@ def main(argv: list[str] | None = None) -> int:
         "--shares-at-soles",
         action="store_true",
         help="the teacher with WalkingParams.shares_at_soles (cells and rows named teacher_soles)",
+    )
+    p.add_argument(
+        "--torso-counter-gain",
+        type=float,
+        default=0.0,
+        help="the teacher with WalkingParams.torso_counter_gain (cells and rows teacher[_soles]_torso<G>)",
     )
     p.add_argument("--speed-only", action="store_true")
     p.add_argument("--report-only", action="store_true", help="rebuild OUT/report.md from the cells in OUT")
