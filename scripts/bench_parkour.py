@@ -38,7 +38,8 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
   ``WalkingParams.shares_at_soles`` (each foot's share of the ground force at its own sole in double
   support) and / or ``WalkingParams.torso_counter_gain`` (the torso turned against the legs), written to
   cells named ``teacher_soles``, ``teacher_torso<G>`` or ``teacher_soles_torso<G>`` beside the teacher's,
-  so the report puts them side by side.
+  so the report puts them side by side. ``--teacher-params JSON --teacher-name NAME``: any
+  ``ParkourPlanParams`` overrides (a ``walking`` object for ``WalkingParams``), in cells named NAME.
 
 ``--workers N`` runs cells' episodes in N processes (one env each).
 """
@@ -103,39 +104,58 @@ def run_episode(env, expert, seed: int) -> dict[str, Any]:
 _WORKER: dict[str, Any] = {}
 
 
-def teacher_params(shares_at_soles: bool = False, torso_counter_gain: float = 0.0):
-    """The teacher's plan parameters; ``shares_at_soles`` (``--shares-at-soles``): its double supports
-    put each foot's share of the ground force at its own sole centre (``WalkingParams.shares_at_soles``);
-    ``torso_counter_gain`` (``--torso-counter-gain``): ``WalkingParams.torso_counter_gain``."""
+def teacher_overrides(
+    shares_at_soles: bool = False, torso_counter_gain: float = 0.0, extra: str | None = None
+) -> dict[str, Any]:
+    """``ParkourPlanParams`` overrides of a teacher variant (a ``walking`` key holds ``WalkingParams``
+    ones): ``--teacher-params`` JSON, then ``--shares-at-soles`` (each double support's foot share of the
+    ground force at its own sole centre) and ``--torso-counter-gain`` on top."""
+    try:
+        over = json.loads(extra) if extra else {}
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--teacher-params is not JSON ({e}): {extra!r}") from None
+    if not isinstance(over, dict) or not isinstance(over.get("walking", {}), dict):
+        raise ValueError(f"--teacher-params must be a JSON object (a 'walking' object inside), got {extra!r}")
+    walking = dict(over.get("walking", {}))
+    if shares_at_soles:
+        walking["shares_at_soles"] = True
+    if torso_counter_gain:
+        walking["torso_counter_gain"] = torso_counter_gain
+    return {**over, "walking": walking} if walking else over
+
+
+def teacher_params(overrides: dict[str, Any] | None = None):
+    """The teacher's plan parameters with ``overrides`` (``teacher_overrides``); unknown names: ValueError."""
     from sim_tasks.experts.parkour import ParkourPlanParams
 
+    over = dict(overrides or {})
     pp = ParkourPlanParams()
-    walking = dataclasses.replace(
-        pp.walking, shares_at_soles=shares_at_soles, torso_counter_gain=torso_counter_gain
-    )
-    return dataclasses.replace(pp, walking=walking)
+    try:
+        walking = dataclasses.replace(pp.walking, **over.pop("walking", {}))
+        return dataclasses.replace(pp, walking=walking, **over)
+    except TypeError as e:
+        raise ValueError(f"bad teacher parameter: {e}") from None
 
 
 def teacher_name(shares_at_soles: bool = False, torso_counter_gain: float = 0.0) -> str:
-    """The cell / row name of a teacher variant: teacher, teacher_soles, teacher_soles_torso8, ..."""
+    """The cell / row name of a flag variant: teacher, teacher_soles, teacher_soles_torso8, ..."""
     return "teacher" + ("_soles" if shares_at_soles else "") + (
         f"_torso{torso_counter_gain:g}" if torso_counter_gain else ""
     )
 
 
-def _worker_episode(job: tuple[dict[str, Any], int, bool, float]) -> dict[str, Any]:
+def _worker_episode(job: tuple[dict[str, Any], int, dict[str, Any]]) -> dict[str, Any]:
     """Process-pool entry: one episode, with the env and expert of its options built once per process."""
     from sim_tasks.env import BimanualEnv
     from sim_tasks.experts.parkour import ParkourExpert
 
-    options, seed, shares_at_soles, torso = job
-    key = json.dumps([options, shares_at_soles, torso], sort_keys=True)
+    options, seed, overrides = job
+    key = json.dumps([options, overrides], sort_keys=True)
     if _WORKER.get("key") != key:
         if "env" in _WORKER:
             _WORKER["env"].close()
         env = BimanualEnv("parkour", render_mode=None, task_options=options)
-        expert = ParkourExpert(env, params=teacher_params(shares_at_soles, torso))
-        _WORKER.update(key=key, env=env, expert=expert)
+        _WORKER.update(key=key, env=env, expert=ParkourExpert(env, params=teacher_params(overrides)))
     return run_episode(_WORKER["env"], _WORKER["expert"], seed)
 
 
@@ -192,9 +212,9 @@ def load_student(path: str) -> dict[str, Any]:
 
 
 def run_cell(
-    options: dict[str, Any], seeds: list[int], pool, shares_at_soles: bool = False, torso: float = 0.0
+    options: dict[str, Any], seeds: list[int], pool, overrides: dict[str, Any] | None = None
 ) -> list[dict[str, Any]]:
-    jobs = [(options, s, shares_at_soles, torso) for s in seeds]
+    jobs = [(options, s, overrides or {}) for s in seeds]
     if pool is None:
         return [_worker_episode(j) for j in jobs]
     return list(pool.imap(_worker_episode, jobs))
@@ -280,9 +300,11 @@ def bench_table(args, pool) -> str:
             options = {"terrain": terrain, "difficulty": d}
             t = time.perf_counter()
             if student is None:
-                episodes = run_cell(options, seeds, pool, args.shares_at_soles, args.torso_counter_gain)
-                name = teacher_name(args.shares_at_soles, args.torso_counter_gain)
-                result = write_cell(out, terrain, d, options, episodes, seeds, name)
+                episodes = run_cell(options, seeds, pool, args.teacher_overrides)
+                name = args.teacher_name or teacher_name(args.shares_at_soles, args.torso_counter_gain)
+                teacher = {"type": "expert", "path": None, "obs_mode": "privileged",
+                           "temporal_ensemble_coeff": None, "teacher_params": args.teacher_overrides}
+                result = write_cell(out, terrain, d, options, episodes, seeds, name, teacher)
             else:
                 options = {**student["options"], **options}
                 episodes = run_student_cell(student, options, seeds)
@@ -465,11 +487,26 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="the teacher with WalkingParams.torso_counter_gain (cells and rows teacher[_soles]_torso<G>)",
     )
+    p.add_argument(
+        "--teacher-params",
+        default=None,
+        help="ParkourPlanParams overrides as JSON, e.g. "
+        '\'{"yaw_kp": 150, "walking": {"shares_at_soles": true}}\' (needs --teacher-name)',
+    )
+    p.add_argument("--teacher-name", default=None, help="the teacher variant's cell and row name")
     p.add_argument("--speed-only", action="store_true")
     p.add_argument("--report-only", action="store_true", help="rebuild OUT/report.md from the cells in OUT")
     p.add_argument("--speed-steps", type=int, default=1000)
     p.add_argument("--no-speed", action="store_true")
     args = p.parse_args(argv)
+    if args.teacher_params and not args.teacher_name:
+        p.error("--teacher-params needs --teacher-name (the cells' name)")
+    try:
+        over = teacher_overrides(args.shares_at_soles, args.torso_counter_gain, args.teacher_params)
+        args.teacher_overrides = over
+        teacher_params(over)
+    except ValueError as e:
+        p.error(str(e))
     if args.quick:
         args.episodes, args.difficulties, args.speed_steps = 2, "0,0.3", 300
     if args.speed_only:
