@@ -46,7 +46,6 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -461,7 +460,9 @@ def bench_speed(steps: int, difficulty: float = 0.3) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    from bimanual.cli._common import OneLineErrorParser
+
+    p = OneLineErrorParser(description=__doc__.split("\n")[0])
     p.add_argument("--out", default="runs/parkour_bench", help="output folder")
     p.add_argument("--terrains", default=",".join(TERRAINS))
     p.add_argument("--difficulties", default="0,0.1,0.2,0.3")

@@ -79,6 +79,9 @@ def test_help(name):
         ("bench_hierarchical.py", ["--phase2-episodes", "0"], "--phase2-episodes must be at least 1"),
         ("bench_hierarchical.py", ["--phase2-arm-lr", "0"], "--phase2-arm-lr must be > 0"),
         ("why_bc_falls.py", ["--policy.path", "/nonexistent/run"], "no checkpoint"),
+        ("bench_parkour.py", ["--teacher-params", '{"yaw_kp": 1}'], "needs --teacher-name"),
+        ("bench_parkour.py", ["--teacher-params", '{"no": 1}', "--teacher-name", "t"], "bad teacher param"),
+        ("bench_parkour.py", ["--teacher-params", "{bad", "--teacher-name", "t"], "is not JSON"),
     ],
 )
 def test_bad_input_is_one_line_exit_2(name, args, message, tmp_path):
