@@ -39,7 +39,9 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
   support) and / or ``WalkingParams.torso_counter_gain`` (the torso turned against the legs), written to
   cells named ``teacher_soles``, ``teacher_torso<G>`` or ``teacher_soles_torso<G>`` beside the teacher's,
   so the report puts them side by side. ``--teacher-params JSON --teacher-name NAME``: any
-  ``ParkourPlanParams`` overrides (a ``walking`` object for ``WalkingParams``), in cells named NAME.
+  ``ParkourPlanParams`` overrides (a ``walking`` object for ``WalkingParams``), in cells named NAME. A
+  variant's overrides apply to the global defaults; the plain teacher uses its per-terrain parameters
+  (``sim_tasks.experts.parkour.plan_params_for``: stones have their own).
 
 ``--workers N`` runs cells' episodes in N processes (one env each).
 """
@@ -154,7 +156,10 @@ def _worker_episode(job: tuple[dict[str, Any], int, dict[str, Any]]) -> dict[str
         if "env" in _WORKER:
             _WORKER["env"].close()
         env = BimanualEnv("parkour", render_mode=None, task_options=options)
-        _WORKER.update(key=key, env=env, expert=ParkourExpert(env, params=teacher_params(overrides)))
+        # no overrides: the teacher's own parameters for the terrain (``plan_params_for``); a variant's
+        # overrides apply to the global defaults
+        params = teacher_params(overrides) if overrides else None
+        _WORKER.update(key=key, env=env, expert=ParkourExpert(env, params=params))
     return run_episode(_WORKER["env"], _WORKER["expert"], seed)
 
 

@@ -186,6 +186,23 @@ class ParkourPlanParams:
     walking: WalkingParams = WalkingParams(height_rate_mps=0.1)
 
 
+#: the teacher on stepping-stone courses: each double support's foot shares at their own soles
+#: (``WalkingParams.shares_at_soles``), the torso turned against the legs (``torso_counter_gain``) and
+#: half the pelvis yaw feedback, whose push on the stance sole spun it under long swings (README,
+#: "Parkour"; stones d = 0.2: 0% -> 85% on the evaluation seeds). The other terrains keep the defaults:
+#: the at-soles split breaks the drop landing off boxes (boxes d = 0.3: 92% -> 0%)
+STONES_PLAN = ParkourPlanParams(
+    yaw_kp=150.0,
+    yaw_kd=10.0,
+    walking=WalkingParams(height_rate_mps=0.1, shares_at_soles=True, torso_counter_gain=8.0),
+)
+
+
+def plan_params_for(terrain: str) -> ParkourPlanParams:
+    """The teacher's plan parameters on a course of one terrain type (mixed courses: the defaults)."""
+    return STONES_PLAN if terrain == "stones" else ParkourPlanParams()
+
+
 @dataclass(frozen=True)
 class Foothold:
     """One planned sole placement: centre (x, y), heading, height of the top it stands on, side."""
@@ -713,6 +730,7 @@ class ParkourExpert(Expert):
                 "the humanoid experts take no waypoint noise (--noise must be 0; --action-noise perturbs "
                 "the executed joint targets)"
             )
+        params = params or plan_params_for(env.task.config.terrain)
         self.controller = ParkourController(env, plan_params=params)
 
     def reset(self, rng: np.random.Generator) -> None:

@@ -12,7 +12,14 @@ import pytest
 import sim_tasks
 from sim_tasks import EXPERTS, TASKS, gym_id
 from sim_tasks.env import BimanualEnv, describe
-from sim_tasks.experts.parkour import ParkourExpert, PlanError, centre_line, plan_footholds
+from sim_tasks.experts.parkour import (
+    ParkourExpert,
+    ParkourPlanParams,
+    PlanError,
+    centre_line,
+    plan_footholds,
+    plan_params_for,
+)
 from sim_tasks.tasks.parkour import DifficultyCurriculum, ParkourConfig, ParkourTask
 from sim_tasks.terrain import generate_course
 
@@ -429,3 +436,16 @@ def test_curriculum_rule():
     with pytest.raises(ValueError):
         DifficultyCurriculum(start=0.5, high=0.4)
     assert len(cur.as_dict()["curve"]) == 10
+
+
+def test_the_teacher_takes_its_stones_parameters_on_stones_only():
+    stones = plan_params_for("stones")
+    assert stones.walking.shares_at_soles and stones.walking.torso_counter_gain > 0
+    assert stones.yaw_kp < ParkourPlanParams().yaw_kp
+    for terrain in ("gaps", "boxes", "stairs", "mixed", "flat"):
+        assert plan_params_for(terrain) == ParkourPlanParams()
+    env = BimanualEnv("parkour", task_options={"terrain": "stones", "difficulty": 0.1})
+    assert ParkourExpert(env).controller.pp == stones
+    given = ParkourPlanParams(yaw_kp=123.0)
+    assert ParkourExpert(env, params=given).controller.pp == given  # explicit parameters win
+    env.close()
