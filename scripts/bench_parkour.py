@@ -103,6 +103,8 @@ def run_episode(env, expert, seed: int) -> dict[str, Any]:
 
 
 _WORKER: dict[str, Any] = {}
+#: the teacher's ``policy`` entry in a cell's eval_info.json
+TEACHER_POLICY = {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None}
 
 
 def teacher_overrides(
@@ -259,8 +261,7 @@ def write_cell(
     result = {
         "task": "parkour",
         "task_options": options,
-        "policy": policy
-        or {"type": "expert", "path": None, "obs_mode": "privileged", "temporal_ensemble_coeff": None},
+        "policy": policy or TEACHER_POLICY,
         "overall": summarize(episodes),
         "latency_ms": {},
         "seeds": [seeds[0], seeds[-1]],
@@ -306,8 +307,7 @@ def bench_table(args, pool) -> str:
             if student is None:
                 episodes = run_cell(options, seeds, pool, args.teacher_overrides)
                 name = args.teacher_name or teacher_name(args.shares_at_soles, args.torso_counter_gain)
-                teacher = {"type": "expert", "path": None, "obs_mode": "privileged",
-                           "temporal_ensemble_coeff": None, "teacher_params": args.teacher_overrides}
+                teacher = {**TEACHER_POLICY, "teacher_params": args.teacher_overrides}
                 result = write_cell(out, terrain, d, options, episodes, seeds, name, teacher)
             else:
                 options = {**student["options"], **options}

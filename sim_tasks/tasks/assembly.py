@@ -133,6 +133,8 @@ PEG_IN_HOLE_STAGES = (
 
 # contact group flags
 _TABLE, _HELD, _PART = 1, 2, 4
+_LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
+_LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
 
 #: scales of the squashed alignment error in the env state (m): tanh(error / scale) keeps a millimetre
 #: at ~0.2 of the feature's range across the play, where the raw world positions spread over ~10 cm
@@ -149,11 +151,6 @@ def squashed_alignment(error: np.ndarray) -> list[float]:
     return np.tanh(np.asarray(error) / scale).tolist()
 
 
-ALIGNMENT_NAMES = {part: (f"{part}_err_x", f"{part}_err_y", f"{part}_err_z") for part in ("cap", "peg")}
-_LA, _LB, _LP, _RA, _RB, _RP = 8, 16, 32, 64, 128, 256
-_LEFT, _RIGHT = _LA | _LB | _LP, _RA | _RB | _RP
-
-
 @dataclass(frozen=True)
 class AssemblyConfig(TaskConfig):
     """Settings both assembly tasks share (SI units)."""
@@ -165,7 +162,7 @@ class AssemblyConfig(TaskConfig):
     #: part-to-part normal contact force that counts as a collision (N)
     impact_force_n: float = positive(40.0)
     #: end the env state with the part's squashed offset from its mating point (``squashed_alignment``;
-    #: 3 more values). Off by default: on peg_in_hole ACT it did not help (README, issue 14 notes)
+    #: 3 more values). Off by default: it did not help peg-in-hole ACT and Diffusion nor cap ACT (README)
     alignment_state: bool = False
 
 
@@ -177,6 +174,8 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
     #: body names of the part the left holds and of the part the right brings
     held_body: ClassVar[str] = ""
     part_body: ClassVar[str] = ""
+    #: prefix of the ``alignment_state`` names (``<part>_err_x`` ...)
+    alignment_part: ClassVar[str] = ""
 
     # ----- binding -----
     def bind(self, model: mujoco.MjModel, embodiment: Embodiment) -> None:
@@ -354,6 +353,18 @@ class StagedAssemblyTask[C: AssemblyConfig](Task[C]):
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
         """Task metrics (floats / bools) added to ``evaluate``."""
 
+    @abc.abstractmethod
+    def alignment_error(self, data: mujoco.MjData) -> np.ndarray:
+        """The part's (x, y, z) offset from its mating point in the held object's frame (m)."""
+
+    def _alignment_names(self) -> list[str]:
+        """Env state names of ``alignment_state`` (none while it is off)."""
+        return [f"{self.alignment_part}_err_{a}" for a in "xyz"] if self.config.alignment_state else []
+
+    def _alignment(self, data: mujoco.MjData) -> list[float]:
+        """Env state values of ``alignment_state`` (none while it is off)."""
+        return squashed_alignment(self.alignment_error(data)) if self.config.alignment_state else []
+
 
     # ----- state -----
     def get_state(self) -> dict[str, Any]:
@@ -458,6 +469,7 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
     stages = SCREW_CAP_STAGES
     held_body = "bottle"
     part_body = "cap"
+    alignment_part = "cap"
 
     # ----- scene -----
     def build(self, spec: mujoco.MjSpec) -> None:
@@ -533,6 +545,10 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
         if data is not None:
             data.eq_active[self._weld] = int(active)
 
+    def alignment_error(self, data: mujoco.MjData) -> np.ndarray:
+        """The cap centre's offset from the thread start, in the bottle's frame (m)."""
+        return self.cap_in_bottle(data)[0] - self._thread_pos
+
     def cap_in_bottle(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Cap centre (3,) and rotation (3, 3) in the bottle's frame."""
         bm = data.xmat[self._held_bid].reshape(3, 3)
@@ -593,20 +609,15 @@ class ScrewCapTask(StagedAssemblyTask[ScrewCapConfig]):
             "cap_angle_rad",
             "cap_depth_m",
             "stage",
-            *(ALIGNMENT_NAMES["cap"] if self.config.alignment_state else ()),
+            *self._alignment_names(),
         ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
         angle = 2 * np.pi * self.turns(data)
         depth = -float(data.qpos[self._slide_qadr]) if self._engaged else 0.0
-        align = []
-        if self.config.alignment_state:
-            align = squashed_alignment(self.cap_in_bottle(data)[0] - self._thread_pos)
-        return np.array(
-            [*data.qpos[b : b + 2], *data.qpos[p : p + 3], angle, depth, self._reached, *align],
-            dtype=np.float32,
-        )
+        parts = [*data.qpos[b : b + 2], *data.qpos[p : p + 3], angle, depth, self._reached]
+        return np.array([*parts, *self._alignment(data)], dtype=np.float32)
 
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
         return {
@@ -682,6 +693,7 @@ class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
     stages = PEG_IN_HOLE_STAGES
     held_body = "base"
     part_body = "peg"
+    alignment_part = "peg"
 
     def build(self, spec: mujoco.MjSpec) -> None:
         c = self.config
@@ -722,6 +734,10 @@ class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
         self._reset_episode_state()
 
     # ----- geometry -----
+    def alignment_error(self, data: mujoco.MjData) -> np.ndarray:
+        """The peg tip's offset from the centre of the hole's mouth, in the base's frame (m)."""
+        return self.peg_in_base(data)[0] - self._hole_top
+
     def peg_in_base(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The peg's lower tip (3,) and axis (3,, pointing up the peg) in the base's frame."""
         bm = data.xmat[self._held_bid].reshape(3, 3)
@@ -773,20 +789,15 @@ class PegInHoleTask(StagedAssemblyTask[PegInHoleConfig]):
             "peg_z",
             "peg_depth_m",
             "stage",
-            *(ALIGNMENT_NAMES["peg"] if self.config.alignment_state else ()),
+            *self._alignment_names(),
         ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         b, p = self._held_qadr, self._part_qadr
         yaw = yaw_of(data.xmat[self._held_bid].reshape(3, 3))
         depth, _, _ = self.insertion(data)
-        align = []
-        if self.config.alignment_state:
-            align = squashed_alignment(self.peg_in_base(data)[0] - self._hole_top)
-        return np.array(
-            [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached, *align],
-            dtype=np.float32,
-        )
+        parts = [*data.qpos[b : b + 2], yaw, *data.qpos[p : p + 3], depth, self._reached]
+        return np.array([*parts, *self._alignment(data)], dtype=np.float32)
 
     def metrics(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, Any]:
         c = self.config
