@@ -24,7 +24,10 @@ Observation (``environment_state``, 15 values):
 | ``water_in_pitcher, water_in_cup, water_spilled`` | fractions of all particles (sum 1)                   |
 | ``water_x, water_y, water_z``                     | centroid of all particles, m                         |
 
-Positions are in the world frame.
+Positions are in the world frame. With ``time_state`` (off by default) a 16th value follows: ``time_s``, the
+seconds since the episode began. The expert's motion is timed, not triggered: its aligned pitcher waits for
+the tilt at the same pose in every demo, so without a clock a cloned policy cannot tell "still aligning"
+from "tilt now" (the stall that fails half of a Diffusion policy's episodes).
 
 The cup's tilt is left out on purpose: the demos keep the cup upright, so it would be a near-constant
 feature that per-feature normalization blows up (the lesson of CubeTransfer-v1).
@@ -132,6 +135,8 @@ class PourConfig(TaskConfig):
     reward_holding_cup: float = 0.25
     reward_water_in_cup: float = 1.0
     reward_spill: float = -2.0
+    #: add ``time_s`` (seconds since the episode began) to the env state
+    time_state: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -410,6 +415,7 @@ class PourTask(Task[PourConfig]):
             "water_x",
             "water_y",
             "water_z",
+            *(["time_s"] if self.config.time_state else []),
         ]
 
     def environment_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -419,8 +425,10 @@ class PourTask(Task[PourConfig]):
         n = self.config.n_particles
         fp, fc = in_pitcher.sum() / n, in_cup.sum() / n
         centroid = self.particle_positions(data).mean(axis=0)
+        clock = [self._steps / self.config.control_hz] if self.config.time_state else []
+        water = [fp, fc, 1.0 - fp - fc, *centroid]
         return np.array(
-            [*ppos, tilt_of(pmat), yaw_of(pmat), *cpos, yaw_of(cmat), fp, fc, 1.0 - fp - fc, *centroid],
+            [*ppos, tilt_of(pmat), yaw_of(pmat), *cpos, yaw_of(cmat), *water, *clock],
             dtype=np.float32,
         )
 

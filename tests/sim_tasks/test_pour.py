@@ -147,6 +147,27 @@ def test_waiting_out_the_episode_is_stalled_at_its_last_step_unless_the_pour_sta
     assert "stalled" not in task.failure_tags(env.model, d)
 
 
+def test_time_state_adds_the_episode_clock_in_seconds_and_is_off_by_default(env):
+    assert "time_s" not in env.task.environment_state_names
+    assert env.observation_space["environment_state"].shape == (15,)
+    e = gym.make(gym_id("pour"), task_options={"time_state": True}).unwrapped
+    names = e.task.environment_state_names
+    assert names[-1] == "time_s" and len(names) == 16
+    obs, _ = e.reset(seed=0)
+    assert obs["environment_state"].shape == e.observation_space["environment_state"].shape == (16,)
+    assert obs["environment_state"][-1] == 0.0
+    # the other 15 values are those of the task without the clock
+    ref, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs["environment_state"][:15], ref["environment_state"])
+    hold = e.action_space.sample() * 0 + obs["agent_pos"]
+    for _ in range(25):
+        obs, *_ = e.step(hold)
+    assert obs["environment_state"][-1] == pytest.approx(25 / e.task.config.control_hz)
+    obs, _ = e.reset(seed=1)
+    assert obs["environment_state"][-1] == 0.0  # the clock restarts with the episode
+    e.close()
+
+
 def test_schedule_comes_from_the_config():
     options = {"tilt_schedule_rad": [0.4, 1.2], "tilt_speed_rad_s": 0.4}
     e = gym.make(gym_id("pour"), task_options=options).unwrapped
