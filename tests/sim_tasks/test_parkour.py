@@ -442,6 +442,20 @@ def test_the_teacher_takes_its_stones_parameters_on_stones_only():
     stones = plan_params_for("stones")
     assert stones.walking.shares_at_soles and stones.walking.torso_counter_gain > 0
     assert stones.yaw_kp < ParkourPlanParams().yaw_kp
+    # its smaller edge margins shorten the longest step over a gap, every sole still wholly on a stone
+    course = generate_course(ParkourConfig(terrain="stones", difficulty=0.3).terrain_config(), 3)
+    feet = {"left": np.array([0.03, 0.1]), "right": np.array([0.03, -0.1])}
+    longest = {}
+    for name, params in (("default", ParkourPlanParams()), ("stones", stones)):
+        plan = plan_footholds(course, feet, params)
+        longest[name] = max(b.x - a.x for a, b in zip(plan, plan[2:], strict=False))
+        for f in plan:
+            for dx in (-0.11 - 0.005 + 1e-6, 0.11 + 0.005 - 1e-6):
+                for dy in (-0.05 - 0.01 + 1e-6, 0.05 + 0.01 - 1e-6):
+                    x, y = f.x + dx, f.y + dy
+                    tops = [b.top_z for b in course.blocks if b.x0 <= x <= b.x1 and b.y0 <= y <= b.y1]
+                    assert max(tops) == pytest.approx(f.z, abs=1e-9)
+    assert longest["stones"] < longest["default"] - 0.02
     for terrain in ("gaps", "boxes", "stairs", "mixed", "flat"):
         assert plan_params_for(terrain) == ParkourPlanParams()
     env = BimanualEnv("parkour", task_options={"terrain": "stones", "difficulty": 0.1})
