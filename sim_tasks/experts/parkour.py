@@ -186,25 +186,30 @@ class ParkourPlanParams:
     walking: WalkingParams = WalkingParams(height_rate_mps=0.1)
 
 
-#: the teacher on stepping-stone courses: each double support's foot shares at their own soles
-#: (``WalkingParams.shares_at_soles``), the torso turned against the legs (``torso_counter_gain``) and
-#: half the pelvis yaw feedback, whose push on the stance sole spun it under long swings (README,
-#: "Parkour"; stones d = 0.2: 0% -> 85% on the evaluation seeds); and the soles closer to the stones'
-#: edges (margins 5 mm along, 1 cm across), which shortens the step over each gap by ~4 cm: the long steps
-#: were where it fell (stones d = 0.3, training seeds 0-19: 2 of 10 -> 20 of 20; along-x margin 0.012 m:
-#: 7 of 10, none: 0 of 10, the soles slip off). The other terrains keep the defaults: the at-soles split
-#: breaks the drop landing off boxes (boxes d = 0.3: 92% -> 0%)
-STONES_PLAN = ParkourPlanParams(
+#: the teacher on courses of long steps over holes (stepping stones, gaps): each double support's foot
+#: shares at their own soles (``WalkingParams.shares_at_soles``), the torso turned against the legs
+#: (``torso_counter_gain``) and half the pelvis yaw feedback, whose push on the stance sole spun it under
+#: long swings (README, "Parkour"; stones d = 0.2: 0% -> 85% on the evaluation seeds); and the soles closer
+#: to the edges (margins 5 mm along, 1 cm across), which shortens the step over each hole by ~4 cm: the long
+#: steps were where it fell (stones d = 0.3, training seeds 0-19: 2 of 10 -> 20 of 20; along-x margin
+#: 0.012 m: 7 of 10, none: 0 of 10, the soles slip off). On gaps (training seeds 0-19) it crosses d = 0.2
+#: in 20 of 20 (the defaults: 14) and d = 0.4 in 20 of 20 (the defaults find no plan). Boxes and stairs
+#: keep the defaults: the at-soles split breaks the drop landing off boxes (boxes d = 0.3: 92% -> 0%), and
+#: this plan crosses stairs at d = 0.4 in 3 of 10 (the defaults: all)
+LONG_STEP_PLAN = ParkourPlanParams(
     margin_m=(0.005, 0.01),
     yaw_kp=150.0,
     yaw_kd=10.0,
     walking=WalkingParams(height_rate_mps=0.1, shares_at_soles=True, torso_counter_gain=8.0),
 )
 
+#: the terrain types whose courses the teacher crosses with ``LONG_STEP_PLAN``
+LONG_STEP_TERRAINS = ("stones", "gaps")
+
 
 def plan_params_for(terrain: str) -> ParkourPlanParams:
     """The teacher's plan parameters on a course of one terrain type (mixed courses: the defaults)."""
-    return STONES_PLAN if terrain == "stones" else ParkourPlanParams()
+    return LONG_STEP_PLAN if terrain in LONG_STEP_TERRAINS else ParkourPlanParams()
 
 
 @dataclass(frozen=True)

@@ -438,7 +438,7 @@ def test_curriculum_rule():
     assert len(cur.as_dict()["curve"]) == 10
 
 
-def test_the_teacher_takes_its_stones_parameters_on_stones_only():
+def test_the_teacher_takes_its_long_step_parameters_on_stones_and_gaps_only():
     stones = plan_params_for("stones")
     assert stones.walking.shares_at_soles and stones.walking.torso_counter_gain > 0
     assert stones.yaw_kp < ParkourPlanParams().yaw_kp
@@ -456,7 +456,8 @@ def test_the_teacher_takes_its_stones_parameters_on_stones_only():
                     tops = [b.top_z for b in course.blocks if b.x0 <= x <= b.x1 and b.y0 <= y <= b.y1]
                     assert max(tops) == pytest.approx(f.z, abs=1e-9)
     assert longest["stones"] < longest["default"] - 0.02
-    for terrain in ("gaps", "boxes", "stairs", "mixed", "flat"):
+    assert plan_params_for("gaps") == stones
+    for terrain in ("boxes", "stairs", "mixed", "flat"):
         assert plan_params_for(terrain) == ParkourPlanParams()
     env = BimanualEnv("parkour", task_options={"terrain": "stones", "difficulty": 0.1})
     assert ParkourExpert(env).controller.pp == stones
