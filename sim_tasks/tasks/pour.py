@@ -25,9 +25,9 @@ Observation (``environment_state``, 15 values):
 | ``water_x, water_y, water_z``                     | centroid of all particles, m                         |
 
 Positions are in the world frame. With ``time_state`` (off by default) a 16th value follows: ``time_s``, the
-seconds since the episode began. The expert's motion is timed, not triggered: its aligned pitcher waits for
-the tilt at the same pose in every demo, so without a clock a cloned policy cannot tell "still aligning"
-from "tilt now" (the stall that fails half of a Diffusion policy's episodes).
+seconds since the episode began (the expert's motion is timed, not triggered: its tilt starts on the same
+step in every demo). Measured on a Diffusion policy it did not cure the stall that fails a fifth of its
+episodes (README, "Policy matrix benchmark"): the stall follows a poor grasp and carry.
 
 The cup's tilt is left out on purpose: the demos keep the cup upright, so it would be a near-constant
 feature that per-feature normalization blows up (the lesson of CubeTransfer-v1).

@@ -11,6 +11,7 @@ import pytest
 
 import sim_tasks
 from sim_tasks import EXPERTS, TASKS, gym_id
+from sim_tasks.embodiments.h1_2 import FOOT_HALF
 from sim_tasks.env import BimanualEnv, describe
 from sim_tasks.experts.parkour import (
     ParkourExpert,
@@ -257,23 +258,28 @@ def test_a_fall_into_a_gap_ends_the_episode():
 
 
 # ----- the teacher -----
+def assert_soles_on_their_tops(course, plan, margin_m: tuple[float, float]) -> None:
+    """Every corner of each foothold's sole, grown by ``margin_m`` (x, y), lies on the foothold's top: the
+    highest block holding the corner is at the foothold's height (stones: at the ground's, over the pit)."""
+    hx, hy = FOOT_HALF
+    mx, my = margin_m
+    for f in plan:
+        for dx in (-hx - mx + 1e-6, hx + mx - 1e-6):
+            for dy in (-hy - my + 1e-6, hy + my - 1e-6):
+                x, y = f.x + dx, f.y + dy
+                tops = [b.top_z for b in course.blocks if b.x0 <= x <= b.x1 and b.y0 <= y <= b.y1]
+                assert max(tops) == pytest.approx(f.z, abs=1e-9)
+
+
 def test_foothold_plan_avoids_edges_and_holes():
     course = generate_course(ParkourConfig(terrain="stones", difficulty=0.3).terrain_config(), 3)
     feet = {"left": np.array([0.03, 0.1]), "right": np.array([0.03, -0.1])}
     plan = plan_footholds(course, feet)
     assert plan[-1].x > course.end_x
-
-    def top_at(x: float, y: float) -> float:
-        """The exact surface height at (x, y): the highest block holding the point (stones over the pit)."""
-        return max(b.top_z for b in course.blocks if b.x0 <= x <= b.x1 and b.y0 <= y <= b.y1)
-
     for f in plan:
         assert not course.is_hole(f.x, f.y)
-        for dx in (-0.11 - 0.025 + 1e-6, 0.11 + 0.025 - 1e-6):
-            for dy in (-0.05 - 0.02 + 1e-6, 0.05 + 0.02 - 1e-6):
-                # every corner of the sole grown by the plan's margins (2.5 cm along x, 2 cm sideways) on the
-                # foothold's top (stones are at the ground's height), not the pit
-                assert top_at(f.x + dx, f.y + dy) == pytest.approx(f.z, abs=1e-9)
+    # the plan's margins are 2.5 cm along x, 2 cm sideways
+    assert_soles_on_their_tops(course, plan, ParkourPlanParams().margin_m)
     sides = [f.side for f in plan]
     assert all(a != b for a, b in zip(sides, sides[1:], strict=False))
     wide = generate_course(ParkourConfig(terrain="gaps", difficulty=1.0).terrain_config(), 0)
@@ -439,28 +445,23 @@ def test_curriculum_rule():
 
 
 def test_the_teacher_takes_its_long_step_parameters_on_stones_and_gaps_only():
-    stones = plan_params_for("stones")
-    assert stones.walking.shares_at_soles and stones.walking.torso_counter_gain > 0
-    assert stones.yaw_kp < ParkourPlanParams().yaw_kp
+    long_step = plan_params_for("stones")
+    assert long_step.walking.shares_at_soles and long_step.walking.torso_counter_gain > 0
+    assert long_step.yaw_kp < ParkourPlanParams().yaw_kp
     # its smaller edge margins shorten the longest step over a gap, every sole still wholly on a stone
     course = generate_course(ParkourConfig(terrain="stones", difficulty=0.3).terrain_config(), 3)
     feet = {"left": np.array([0.03, 0.1]), "right": np.array([0.03, -0.1])}
     longest = {}
-    for name, params in (("default", ParkourPlanParams()), ("stones", stones)):
+    for name, params in (("default", ParkourPlanParams()), ("long_step", long_step)):
         plan = plan_footholds(course, feet, params)
         longest[name] = max(b.x - a.x for a, b in zip(plan, plan[2:], strict=False))
-        for f in plan:
-            for dx in (-0.11 - 0.005 + 1e-6, 0.11 + 0.005 - 1e-6):
-                for dy in (-0.05 - 0.01 + 1e-6, 0.05 + 0.01 - 1e-6):
-                    x, y = f.x + dx, f.y + dy
-                    tops = [b.top_z for b in course.blocks if b.x0 <= x <= b.x1 and b.y0 <= y <= b.y1]
-                    assert max(tops) == pytest.approx(f.z, abs=1e-9)
-    assert longest["stones"] < longest["default"] - 0.02
-    assert plan_params_for("gaps") == stones
+        assert_soles_on_their_tops(course, plan, params.margin_m)
+    assert longest["long_step"] < longest["default"] - 0.02
+    assert plan_params_for("gaps") == long_step
     for terrain in ("boxes", "stairs", "mixed", "flat"):
         assert plan_params_for(terrain) == ParkourPlanParams()
     env = BimanualEnv("parkour", task_options={"terrain": "stones", "difficulty": 0.1})
-    assert ParkourExpert(env).controller.pp == stones
+    assert ParkourExpert(env).controller.pp == long_step
     given = ParkourPlanParams(yaw_kp=123.0)
     assert ParkourExpert(env, params=given).controller.pp == given  # explicit parameters win
     env.close()

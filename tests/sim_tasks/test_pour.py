@@ -159,7 +159,7 @@ def test_time_state_adds_the_episode_clock_in_seconds_and_is_off_by_default(env)
     # the other 15 values are those of the task without the clock
     ref, _ = env.reset(seed=0)
     np.testing.assert_array_equal(obs["environment_state"][:15], ref["environment_state"])
-    hold = e.action_space.sample() * 0 + obs["agent_pos"]
+    hold = obs["agent_pos"].copy()  # the arms' joint targets where they stand
     for _ in range(25):
         obs, *_ = e.step(hold)
     assert obs["environment_state"][-1] == pytest.approx(25 / e.task.config.control_hz)
