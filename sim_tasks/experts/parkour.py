@@ -62,7 +62,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -205,11 +205,39 @@ LONG_STEP_PLAN = ParkourPlanParams(
 
 #: the terrain types whose courses the teacher crosses with ``LONG_STEP_PLAN``
 LONG_STEP_TERRAINS = ("stones", "gaps")
+#: on a mixed course, the segment types whose steps take ``LONG_STEP_PLAN``'s margins, yaw gains and walking
+#: settings (``ParkourController``'s ``segment_params``); the other segments keep the defaults
+LONG_STEP_SEGMENTS = {"gap": LONG_STEP_PLAN, "stones": LONG_STEP_PLAN}
+#: the plan fields that a segment's parameters set for its own steps; the rest are the course's
+SEGMENT_FIELDS = ("margin_m", "yaw_kp", "yaw_kd", "walking")
+#: a step takes a segment's parameters when it lands (or stands) within this of the segment's obstacle (m)
+SEGMENT_REACH_M = 0.5
 
 
 def plan_params_for(terrain: str) -> ParkourPlanParams:
-    """The teacher's plan parameters on a course of one terrain type (mixed courses: the defaults)."""
+    """The teacher's plan parameters on a course of one terrain type (mixed courses: the defaults, with
+    ``segment_params_for``'s per segment)."""
     return LONG_STEP_PLAN if terrain in LONG_STEP_TERRAINS else ParkourPlanParams()
+
+
+def segment_params_for(terrain: str) -> dict[str, ParkourPlanParams]:
+    """Segment type -> the plan parameters of the steps in such segments, on a course of ``terrain``: on
+    mixed courses the long-step segments' (``LONG_STEP_SEGMENTS``), else none (one set for the course)."""
+    return dict(LONG_STEP_SEGMENTS) if terrain == "mixed" else {}
+
+
+def _segment_kind_at(course: Course, x: float, reach_m: float) -> str | None:
+    """The type of the segment whose obstacle lies within ``reach_m`` of ``x`` (the nearest; flat stretches
+    and the pads have none)."""
+    best, kind = math.inf, None
+    for seg in course.segments:
+        if seg.kind in ("start", "end", "flat"):
+            continue
+        x0, x1 = seg.obstacle_x
+        dist = max(x0 - x, 0.0, x - x1)
+        if dist <= reach_m and dist < best:
+            best, kind = dist, seg.kind
+    return kind
 
 
 @dataclass(frozen=True)
@@ -279,23 +307,38 @@ def centre_line(
 
 
 def plan_footholds(
-    course: Course, feet0: dict[str, np.ndarray], params: ParkourPlanParams | None = None, first: str = "left"
+    course: Course,
+    feet0: dict[str, np.ndarray],
+    params: ParkourPlanParams | None = None,
+    first: str = "left",
+    segment_params: dict[str, ParkourPlanParams] | None = None,
 ) -> list[Foothold]:
     """Footholds from the start stance (``feet0``: side -> sole (x, y)) across ``course`` to its end pad.
 
     Steps alternate sides, ``first`` swinging first. A shortest path over states (lattice position, side,
     length of the step that put the foot there, in ``length_bucket_m`` buckets): the last step's length tells
     how far the next swing foot travels (it left from that far behind the stance foot), which the cost
-    weighs. Raises PlanError when no sequence of allowed steps reaches the end pad.
+    weighs. ``segment_params`` (segment type -> parameters): over such a segment's obstacle, and within
+    ``SEGMENT_REACH_M`` of it, the soles keep its ``margin_m`` instead (over the whole segment, its run-up
+    included, the 5 mm of ``LONG_STEP_PLAN`` put a landing off a box 1 cm from the box's wall: mixed
+    d = 0.2, seed 1,000,007, fell there). Raises PlanError when no sequence of allowed steps reaches the
+    end pad.
     """
     p = params or ParkourPlanParams()
+    seg_p = segment_params or {}
     hx, hy = FOOT_HALF
-    mx, my = p.margin_m
     x_start = min(float(feet0[s][0]) for s in SIDES)
     x_goal = course.end_x + p.end_margin_m
     n = int(math.ceil((x_goal + p.max_step_m - x_start) / p.lattice_m)) + 1
     xs = x_start + np.arange(n) * p.lattice_m
-    yc = centre_line(course, xs, p.step_width_m, p.margin_m[1])
+    mx, my = np.full(n, p.margin_m[0]), np.full(n, p.margin_m[1])
+    for seg in course.segments:
+        if seg.kind in seg_p:
+            x0, x1 = seg.obstacle_x
+            sel = (xs >= x0 - SEGMENT_REACH_M) & (xs <= x1 + SEGMENT_REACH_M)
+            mx[sel], my[sel] = seg_p[seg.kind].margin_m
+    stones_margin = seg_p["stones"].margin_m[1] if "stones" in seg_p else p.margin_m[1]
+    yc = centre_line(course, xs, p.step_width_m, stones_margin)
     half_w = p.step_width_m / 2
     side_y = {"left": yc + half_w, "right": yc - half_w}
     tops = {
@@ -376,6 +419,7 @@ def plan_footholds(
     last = chain[-1]
     side = other[last.side]
     y = last.y + (p.step_width_m if side == "left" else -p.step_width_m)
+    mx, my = p.margin_m
     z = _tops(
         course,
         np.array([last.x - hx - mx]),
@@ -432,14 +476,22 @@ class ParkourController(WalkingController):
         env: BimanualEnv,
         params: WalkingParams | None = None,
         plan_params: ParkourPlanParams | None = None,
+        segment_params: dict[str, ParkourPlanParams] | None = None,
     ) -> None:
+        """``segment_params``: segment type -> parameters whose ``SEGMENT_FIELDS`` (edge margins, yaw gains,
+        walking settings) hold for the footholds over such segments and the steps that land within
+        ``SEGMENT_REACH_M`` of their obstacles; everything else is ``plan_params``."""
         self.pp = plan_params or ParkourPlanParams()
+        self.segment_params = dict(segment_params or {})
+        self._course_pp = self.pp
         super().__init__(env, params or self.pp.walking)
+        self._course_p = self.p
 
     # ----- episode -----
     def reset_plan(self, course: Course) -> None:
         """Reset the gait and plan the crossing of ``course``; PlanError when there is none (the controller
         then stands: an empty plan)."""
+        self.pp, self.p = self._course_pp, self._course_p  # the last episode may have ended in a segment's
         self.reset()
         self.course = course
         for s in SIDES:
@@ -455,7 +507,8 @@ class ParkourController(WalkingController):
         self._profile_x = np.array([float(self.feet0[s][0]) for s in SIDES])
         self._profile_z = np.array([float(self.feet0[s][3]) for s in SIDES])
         feet_xy = {s: self.feet0[s][:2] for s in SIDES}
-        self.footholds = plan_footholds(course, feet_xy, self.pp, first="left")
+        self._step_pp: list[ParkourPlanParams] = []
+        self.footholds = plan_footholds(course, feet_xy, self.pp, "left", self.segment_params)
         self._steps, self._ds = step_durations(self.footholds, self.feet0, self.pp, self.dt)
         plan = [f.placement() for f in self.footholds]
         self._drops = {
@@ -465,6 +518,7 @@ class ParkourController(WalkingController):
         self._starts = np.concatenate([[0], np.cumsum(self._steps)]).astype(int).tolist()
         self.stop_step = len(self.footholds) - 1
         self._swings = [self._swing_profile(j) for j in range(len(self.footholds))]
+        self._step_pp = [self._params_of_step(j) for j in range(len(self.footholds))]
         xz = sorted(
             [(float(self.feet0[s][0]), float(self.feet0[s][3])) for s in SIDES]
             + [(f.x, f.z) for f in self.footholds]
@@ -475,6 +529,45 @@ class ParkourController(WalkingController):
     @property
     def plan_ok(self) -> bool:
         return bool(self.footholds)
+
+    def _params_of_step(self, j: int) -> ParkourPlanParams:
+        """Step j's parameters: those of the segment whose obstacle its landing foothold is near (else its
+        stance foothold), with only ``SEGMENT_FIELDS`` taken from them; the course's elsewhere."""
+        base = self._course_pp
+        if not self.segment_params:
+            return base
+        stance_x = self.footholds[j - 1].x if j > 0 else float(self.feet0["right"][0])
+        for x in (self.footholds[j].x, stance_x):
+            kind = _segment_kind_at(self.course, x, SEGMENT_REACH_M)
+            if kind is not None:
+                if kind not in self.segment_params:
+                    return base
+                seg = self.segment_params[kind]
+                return replace(base, **{f: getattr(seg, f) for f in SEGMENT_FIELDS})
+        return base
+
+    def _use_step_params(self) -> None:
+        """The current step's parameters in effect (``pp`` and the walking controller's ``p``) from its swing
+        on: its double support keeps the last step's, so the ground wrench's split (which differs only
+        with both feet down, ``WalkingParams.shares_at_soles``) never changes under a double support, and
+        the torso gain goes from the last step's to this one's over the swing (a jump in it kicked the
+        body: mixed d = 0.2, seed 1,000,007 fell the step after such a switch)."""
+        j, i = self.step_of(self.tick)
+
+        def of(q: int) -> ParkourPlanParams:
+            return self._step_pp[q] if 0 <= q < len(self._step_pp) else self._course_pp
+
+        n, n_ds = self._ticks(j)
+        prev, pp = of(j - 1), of(j)
+        if j < 0 or i < n_ds:
+            pp = prev
+        self.pp = pp
+        walking = self._course_p if pp is self._course_pp else pp.walking
+        g0, g1 = prev.walking.torso_counter_gain, pp.walking.torso_counter_gain
+        if g0 != g1:
+            s = (i - n_ds + 1) / max(1, n - n_ds)
+            walking = replace(walking, torso_counter_gain=g0 + min(1.0, s) * (g1 - g0))
+        self.p = walking
 
     # ----- timing -----
     def _ticks(self, j: int) -> tuple[int, int]:
@@ -682,6 +775,8 @@ class ParkourController(WalkingController):
         return float(sole[2]) - float(self.footholds[j].z) > self.pp.touch_m
 
     def act(self, cmd: np.ndarray, walk: bool) -> np.ndarray:
+        if self.segment_params:
+            self._use_step_params()
         hold = self.t0 is not None and self._drop_hold()
         if self.t0 is not None:
             self.height_goal = self.pelvis_height_goal()
@@ -739,8 +834,12 @@ class ParkourExpert(Expert):
                 "the humanoid experts take no waypoint noise (--noise must be 0; --action-noise perturbs "
                 "the executed joint targets)"
             )
-        params = params or plan_params_for(env.task.config.terrain)
-        self.controller = ParkourController(env, plan_params=params)
+        terrain = env.task.config.terrain
+        # explicit parameters hold for the whole course; the teacher's own take per-segment ones on mixed
+        segments = segment_params_for(terrain) if params is None else {}
+        self.controller = ParkourController(
+            env, plan_params=params or plan_params_for(terrain), segment_params=segments
+        )
 
     def reset(self, rng: np.random.Generator) -> None:
         self._steps = 0
@@ -770,5 +869,7 @@ __all__ = [
     "ParkourPlanParams",
     "PlanError",
     "plan_footholds",
+    "plan_params_for",
+    "segment_params_for",
     "step_durations",
 ]

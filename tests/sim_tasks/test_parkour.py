@@ -20,6 +20,7 @@ from sim_tasks.experts.parkour import (
     centre_line,
     plan_footholds,
     plan_params_for,
+    segment_params_for,
 )
 from sim_tasks.tasks.parkour import DifficultyCurriculum, ParkourConfig, ParkourTask
 from sim_tasks.terrain import generate_course
@@ -464,4 +465,51 @@ def test_the_teacher_takes_its_long_step_parameters_on_stones_and_gaps_only():
     assert ParkourExpert(env).controller.pp == long_step
     given = ParkourPlanParams(yaw_kp=123.0)
     assert ParkourExpert(env, params=given).controller.pp == given  # explicit parameters win
+    env.close()
+
+
+def test_on_a_mixed_course_the_long_step_segments_take_their_own_parameters():
+    """Footholds over stones and gaps keep the long-step margins (shorter steps over the holes), those on
+    boxes the defaults; the steps there walk with the long-step settings, the steps by a box without."""
+    long_step, default = plan_params_for("stones"), ParkourPlanParams()
+    assert segment_params_for("mixed") == {"gap": long_step, "stones": long_step}
+    assert segment_params_for("stones") == {} and segment_params_for("boxes") == {}
+    env = BimanualEnv("parkour", render_mode=None, task_options={"difficulty": 0.3})
+    for seed in range(50):
+        env.reset(seed=seed)
+        kinds = [seg.kind for seg in env.task.course.segments]
+        if "stones" in kinds and "box" in kinds:
+            break
+    course = env.task.course
+    expert = ParkourExpert(env)
+    expert.reset(env.np_random)
+    ctl = expert.controller
+    assert expert.plan_error is None and ctl.pp == default
+
+    def segment_of(x: float) -> str:
+        return course.segment_at(x).kind
+
+    plan, feet = ctl.footholds, {s: ctl.feet0[s][:2] for s in ("left", "right")}
+    stones = [s.obstacle_x for s in course.segments if s.kind == "stones"]
+    on_stones = [j for j, f in enumerate(plan) if any(a <= f.x <= b for a, b in stones)]
+    on_boxes = [j for j, f in enumerate(plan) if segment_of(f.x) == "box" and f.z > 0.1]
+    assert on_stones and on_boxes
+    assert_soles_on_their_tops(course, [plan[j] for j in on_stones], long_step.margin_m)
+    assert_soles_on_their_tops(course, [plan[j] for j in on_boxes], default.margin_m)
+    uniform = plan_footholds(course, feet, default)  # the default margins everywhere
+
+    def longest_over(p: list, kind: str) -> float:
+        return max(b.x - a.x for a, b in zip(p, p[2:], strict=False) if segment_of(b.x) == kind)
+
+    assert longest_over(plan, "stones") < longest_over(uniform, "stones") - 0.02
+    assert all(ctl._step_pp[j] == default for j in on_boxes)
+    for j in on_stones:
+        assert ctl._step_pp[j].walking == long_step.walking and ctl._step_pp[j].yaw_kp == long_step.yaw_kp
+    assert all(p.step_s == default.step_s for p in ctl._step_pp)  # the rest stays the course's
+    # an episode that ended on the stones leaves the next one planned with the course's own parameters
+    ctl.pp, ctl.p = long_step, long_step.walking
+    expert.reset(env.np_random)
+    assert ctl.pp == default and ctl.p == default.walking and ctl.footholds == plan
+    # explicit parameters hold for the whole course
+    assert ParkourExpert(env, params=default).controller.segment_params == {}
     env.close()
