@@ -41,7 +41,8 @@ Modes (all in one run unless ``--speed-only`` or ``--curriculum``):
   so the report puts them side by side. ``--teacher-params JSON --teacher-name NAME``: any
   ``ParkourPlanParams`` overrides (a ``walking`` object for ``WalkingParams``), in cells named NAME. A
   variant's overrides apply to the global defaults; the plain teacher uses its per-terrain parameters
-  (``sim_tasks.experts.parkour.plan_params_for``: stones and gaps have their own).
+  (``sim_tasks.experts.parkour.plan_params_for``: stones and gaps have their own; on mixed courses the
+  steps by stones and gaps take theirs, ``segment_params_for``)
 
 ``--workers N`` runs cells' episodes in N processes (one env each).
 """
