@@ -491,7 +491,8 @@ class ParkourController(WalkingController):
     def reset_plan(self, course: Course) -> None:
         """Reset the gait and plan the crossing of ``course``; PlanError when there is none (the controller
         then stands: an empty plan)."""
-        self.pp, self.p = self._course_pp, self._course_p  # the last episode may have ended in a segment's
+        # the course's own parameters: the last episode may have ended on a segment's
+        self.pp, self.p = self._course_pp, self._course_p
         self.reset()
         self.course = course
         for s in SIDES:
@@ -550,8 +551,8 @@ class ParkourController(WalkingController):
         """The current step's parameters in effect (``pp`` and the walking controller's ``p``) from its swing
         on: its double support keeps the last step's, so the ground wrench's split (which differs only
         with both feet down, ``WalkingParams.shares_at_soles``) never changes under a double support, and
-        the torso gain goes from the last step's to this one's over the swing (a jump in it kicked the
-        body: mixed d = 0.2, seed 1,000,007 fell the step after such a switch)."""
+        the torso gain goes from the last step's to this one's over the swing, so the torso's yaw target does
+        not jump."""
         j, i = self.step_of(self.tick)
 
         def of(q: int) -> ParkourPlanParams:
