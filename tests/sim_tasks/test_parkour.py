@@ -470,13 +470,14 @@ def test_the_teacher_takes_its_long_step_parameters_on_stones_and_gaps_only():
 
 def test_on_a_mixed_course_the_long_step_segments_take_their_own_parameters():
     """Footholds over stones and gaps keep the long-step margins (shorter steps over the holes), those on
-    boxes the defaults; the steps there walk with the long-step settings, the steps by a box without."""
+    boxes the defaults; the steps there walk with the long-step settings, switched at a swing start, the
+    steps by a box without; a new episode starts from the course's own parameters."""
     long_step, default = plan_params_for("stones"), ParkourPlanParams()
     assert segment_params_for("mixed") == {"gap": long_step, "stones": long_step}
     assert segment_params_for("stones") == {} and segment_params_for("boxes") == {}
     env = BimanualEnv("parkour", render_mode=None, task_options={"difficulty": 0.3})
     for seed in range(50):
-        env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         kinds = [seg.kind for seg in env.task.course.segments]
         if "stones" in kinds and "box" in kinds:
             break
@@ -506,7 +507,23 @@ def test_on_a_mixed_course_the_long_step_segments_take_their_own_parameters():
     for j in on_stones:
         assert ctl._step_pp[j].walking == long_step.walking and ctl._step_pp[j].yaw_kp == long_step.yaw_kp
     assert all(p.step_s == default.step_s for p in ctl._step_pp)  # the rest stays the course's
+    # walking: the first long step's double support keeps the last step's settings, its swing takes its own
+    # with the torso gain ramping up over the swing
+    j = next(q for q in range(1, len(plan)) if ctl._step_pp[q] != default and ctl._step_pp[q - 1] == default)
+    n, n_ds = ctl._ticks(j)
+    while ctl.t0 is None:  # the gait starts after the crouch
+        obs, *_ = env.step(expert.act(obs))
+    seen = []
+    for i in (0, n_ds - 1, n_ds, (n + n_ds) // 2, n - 1):
+        ctl.tick = ctl.k0 + ctl._starts[j] + i
+        ctl._use_step_params()
+        seen.append((ctl.p.shares_at_soles, ctl.p.torso_counter_gain, ctl.pp.yaw_kp))
+    gain = long_step.walking.torso_counter_gain
+    assert [x[0] for x in seen] == [False, False, True, True, True]
+    assert [x[2] for x in seen] == [default.yaw_kp] * 2 + [long_step.yaw_kp] * 3
+    assert seen[1][1] == 0.0 and 0.0 < seen[2][1] < seen[3][1] < gain and seen[4][1] == pytest.approx(gain)
     # an episode that ended on the stones leaves the next one planned with the course's own parameters
+    env.reset(seed=seed)
     ctl.pp, ctl.p = long_step, long_step.walking
     expert.reset(env.np_random)
     assert ctl.pp == default and ctl.p == default.walking and ctl.footholds == plan
