@@ -272,6 +272,12 @@ def assert_soles_on_their_tops(course, plan, margin_m: tuple[float, float]) -> N
                 assert max(tops) == pytest.approx(f.z, abs=1e-9)
 
 
+def longest_step(plan, lands=lambda f: True) -> float:
+    """The longest step of a foot (from its last foothold to its next) among the steps that land where
+    ``lands(foothold)`` holds."""
+    return max(b.x - a.x for a, b in zip(plan, plan[2:], strict=False) if lands(b))
+
+
 def test_foothold_plan_avoids_edges_and_holes():
     course = generate_course(ParkourConfig(terrain="stones", difficulty=0.3).terrain_config(), 3)
     feet = {"left": np.array([0.03, 0.1]), "right": np.array([0.03, -0.1])}
@@ -455,7 +461,7 @@ def test_the_teacher_takes_its_long_step_parameters_on_stones_and_gaps_only():
     longest = {}
     for name, params in (("default", ParkourPlanParams()), ("long_step", long_step)):
         plan = plan_footholds(course, feet, params)
-        longest[name] = max(b.x - a.x for a, b in zip(plan, plan[2:], strict=False))
+        longest[name] = longest_step(plan)
         assert_soles_on_their_tops(course, plan, params.margin_m)
     assert longest["long_step"] < longest["default"] - 0.02
     assert plan_params_for("gaps") == long_step
@@ -499,10 +505,10 @@ def test_on_a_mixed_course_the_long_step_segments_take_their_own_parameters():
     assert_soles_on_their_tops(course, [plan[j] for j in on_boxes], default.margin_m)
     uniform = plan_footholds(course, feet, default)  # the default margins everywhere
 
-    def longest_over(p: list, kind: str) -> float:
-        return max(b.x - a.x for a, b in zip(p, p[2:], strict=False) if segment_of(b.x) == kind)
+    def on_stones_segment(f) -> bool:
+        return segment_of(f.x) == "stones"
 
-    assert longest_over(plan, "stones") < longest_over(uniform, "stones") - 0.02
+    assert longest_step(plan, on_stones_segment) < longest_step(uniform, on_stones_segment) - 0.02
     assert all(ctl._step_pp[j] == default for j in on_boxes)
     for j in on_stones:
         assert ctl._step_pp[j].walking == long_step.walking and ctl._step_pp[j].yaw_kp == long_step.yaw_kp
